@@ -1,0 +1,4 @@
+//! One file per subcommand; each has an `Args` struct (clap) and a `run` function.
+
+pub mod check_config;
+pub mod model;

@@ -1,0 +1,234 @@
+//! The configuration schema. Every struct has `deny_unknown_fields` and a
+//! `Default` equal to the papers' values (paper A §3.4 for the impedance gains).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::Frame;
+
+/// The whole configuration of one `graspd` process.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Which robot, and its start posture.
+    pub robot: RobotConfig,
+    /// The 1 kHz loop: impedance gains, safety limits, real-time settings.
+    pub control: ControlConfig,
+    /// The simulated robot.
+    pub sim: SimConfig,
+    /// Logging and statistics of the daemon.
+    pub service: ServiceConfig,
+}
+
+/// Robot backend.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum RobotBackend {
+    /// The built-in rigid-body simulation.
+    #[default]
+    Sim,
+    /// A real Panda through the Franka Control Interface (feature `hardware`).
+    Franka,
+}
+
+/// `[robot]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// `sim` or `franka`.
+    pub backend: RobotBackend,
+    /// URDF of the arm; absent = the embedded `models/panda.urdf`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub urdf: Option<PathBuf>,
+    /// Controlled end-effector frame: `flange`, `hand` or `tcp`.
+    pub frame: Frame,
+    /// Start / home posture (rad), also the null-space posture of the controller.
+    pub home_q: [f64; 7],
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        RobotConfig {
+            backend: RobotBackend::Sim,
+            urdf: None,
+            frame: Frame::Tcp,
+            // Franka's usual "ready" posture.
+            home_q: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398],
+        }
+    }
+}
+
+/// `[control]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ControlConfig {
+    /// Impedance law gains.
+    pub impedance: ImpedanceConfig,
+    /// Limits applied to every command.
+    pub safety: SafetyConfig,
+    /// Thread placement and scheduling of the loop.
+    pub realtime: RealtimeConfig,
+}
+
+/// `[control.impedance]`: paper A eq. 15 with a null-space posture term.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ImpedanceConfig {
+    /// Kt, translational stiffness (N/m). Paper A: 525.
+    pub translational_stiffness: f64,
+    /// Kr, rotational stiffness (Nm/rad). Paper A: 52.5.
+    pub rotational_stiffness: f64,
+    /// Bt, translational damping (Ns/m). Paper A: 35.
+    pub translational_damping: f64,
+    /// Br, rotational damping (Nms/rad). Paper A: 11.
+    pub rotational_damping: f64,
+    /// Null-space posture stiffness (Nm/rad); damping is 2·√k.
+    pub nullspace_stiffness: f64,
+    /// Fraction of the way the internal target and gains move towards the commanded
+    /// ones each tick (first-order filter, 0 < a ≤ 1). franka_ros uses 0.005.
+    pub target_smoothing: f64,
+}
+
+impl Default for ImpedanceConfig {
+    fn default() -> Self {
+        ImpedanceConfig {
+            translational_stiffness: 525.0,
+            rotational_stiffness: 52.5,
+            translational_damping: 35.0,
+            rotational_damping: 11.0,
+            nullspace_stiffness: 10.0,
+            target_smoothing: 0.005,
+        }
+    }
+}
+
+/// `[control.safety]`: the layers every command passes before the driver.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SafetyConfig {
+    /// Joint torque limits (Nm); at most the Panda's 87/87/87/87/12/12/12.
+    pub torque_limits: [f64; 7],
+    /// Torque rate limit (Nm/s); at most the Panda's 1000.
+    pub torque_rate_limit: f64,
+    /// Distance from a joint limit (rad) at which the guard stops the arm.
+    pub joint_limit_margin: f64,
+    /// Fraction of the Panda's joint velocity limits at which the guard stops the arm.
+    pub velocity_limit_fraction: f64,
+    /// Lower corner of the box the target must stay in (m, base frame).
+    pub workspace_min: [f64; 3],
+    /// Upper corner of that box (m, base frame).
+    pub workspace_max: [f64; 3],
+    /// Consecutive missed deadlines after which the loop brings the arm to rest.
+    pub max_consecutive_misses: u32,
+    /// Joint damping (Nms/rad) of the controller that brings the arm to rest.
+    pub rest_damping: f64,
+    /// Joint stiffness (Nm/rad) holding the rest posture once still.
+    pub rest_stiffness: f64,
+}
+
+impl Default for SafetyConfig {
+    fn default() -> Self {
+        SafetyConfig {
+            torque_limits: [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0],
+            torque_rate_limit: 1000.0,
+            joint_limit_margin: 0.03,
+            velocity_limit_fraction: 0.9,
+            workspace_min: [-0.2, -0.8, 0.0],
+            workspace_max: [0.9, 0.8, 1.0],
+            max_consecutive_misses: 5,
+            rest_damping: 10.0,
+            rest_stiffness: 40.0,
+        }
+    }
+}
+
+/// `[control.realtime]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RealtimeConfig {
+    /// CPU core the loop thread is pinned to; absent = not pinned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub core: Option<usize>,
+    /// SCHED_FIFO priority (1–99).
+    pub priority: u8,
+    /// Refuse to start when real-time scheduling or memory locking is not permitted.
+    pub require_realtime: bool,
+    /// Lock the process's memory (mlockall) before the loop starts.
+    pub lock_memory: bool,
+    /// Spin this long (µs) before each deadline instead of sleeping (better wake-up latency).
+    pub spin_us: u32,
+    /// A tick whose work ends later than this after its deadline (µs) counts as missed.
+    pub miss_threshold_us: u32,
+}
+
+impl Default for RealtimeConfig {
+    fn default() -> Self {
+        RealtimeConfig {
+            core: None,
+            priority: 80,
+            require_realtime: false,
+            lock_memory: true,
+            spin_us: 200,
+            miss_threshold_us: 1000,
+        }
+    }
+}
+
+/// How the simulated robot's clock runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum SimPacing {
+    /// Virtual clock: as fast as the CPU allows (batch simulation).
+    #[default]
+    Virtual,
+    /// Paced by the wall clock at 1 kHz, like the real robot.
+    Realtime,
+}
+
+/// `[sim]`: the simulated robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Seed of every random source of the simulation.
+    pub seed: u64,
+    /// `virtual` (faster than real time) or `realtime`.
+    pub pacing: SimPacing,
+    /// Viscous joint friction (Nms/rad) the sim applies; the real robot's is compensated.
+    pub viscous_friction: [f64; 7],
+    /// Standard deviation of the joint position measurement noise (rad).
+    pub joint_noise_std: f64,
+    /// Standard deviation of the measured-torque noise (Nm).
+    pub torque_noise_std: f64,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            seed: 1,
+            pacing: SimPacing::Virtual,
+            viscous_friction: [0.0; 7],
+            joint_noise_std: 0.0,
+            torque_noise_std: 0.0,
+        }
+    }
+}
+
+/// `[service]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ServiceConfig {
+    /// Log filter (`error`, `warn`, `info`, `debug`, `trace`, or a tracing filter); `RUST_LOG` overrides.
+    pub log_level: String,
+    /// Period of the loop statistics log line (s).
+    pub stats_interval_s: f64,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            log_level: "info".into(),
+            stats_interval_s: 5.0,
+        }
+    }
+}

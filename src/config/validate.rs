@@ -1,0 +1,211 @@
+//! Validation of a parsed configuration: finite, positive, inside the Panda's limits.
+
+use super::Config;
+use crate::model::{JointLimits, PANDA_TORQUE_RATE_LIMIT};
+
+/// The first problem found: dotted key and a message saying what is allowed.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct Problem {
+    pub key: String,
+    pub message: String,
+}
+
+fn problem(key: &str, message: String) -> Result<(), Problem> {
+    Err(Problem {
+        key: key.to_string(),
+        message,
+    })
+}
+
+fn positive(key: &str, v: f64) -> Result<(), Problem> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        problem(key, format!("is {v}; must be a finite number > 0"))
+    }
+}
+
+fn non_negative(key: &str, v: f64) -> Result<(), Problem> {
+    if v.is_finite() && v >= 0.0 {
+        Ok(())
+    } else {
+        problem(key, format!("is {v}; must be a finite number >= 0"))
+    }
+}
+
+fn in_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), Problem> {
+    if v.is_finite() && v >= lo && v <= hi {
+        Ok(())
+    } else {
+        problem(key, format!("is {v}; allowed: {lo} to {hi}"))
+    }
+}
+
+/// Checks every value; returns the first problem.
+pub(super) fn validate(c: &Config) -> Result<(), Problem> {
+    let limits = JointLimits::panda();
+
+    for (i, &q) in c.robot.home_q.iter().enumerate() {
+        in_range(
+            &format!("robot.home_q[{i}]"),
+            q,
+            limits.q_min[i],
+            limits.q_max[i],
+        )?;
+    }
+
+    let imp = &c.control.impedance;
+    positive(
+        "control.impedance.translational_stiffness",
+        imp.translational_stiffness,
+    )?;
+    in_range(
+        "control.impedance.translational_stiffness",
+        imp.translational_stiffness,
+        0.0,
+        3000.0,
+    )?;
+    positive(
+        "control.impedance.rotational_stiffness",
+        imp.rotational_stiffness,
+    )?;
+    in_range(
+        "control.impedance.rotational_stiffness",
+        imp.rotational_stiffness,
+        0.0,
+        300.0,
+    )?;
+    positive(
+        "control.impedance.translational_damping",
+        imp.translational_damping,
+    )?;
+    in_range(
+        "control.impedance.translational_damping",
+        imp.translational_damping,
+        0.0,
+        200.0,
+    )?;
+    positive(
+        "control.impedance.rotational_damping",
+        imp.rotational_damping,
+    )?;
+    in_range(
+        "control.impedance.rotational_damping",
+        imp.rotational_damping,
+        0.0,
+        60.0,
+    )?;
+    non_negative(
+        "control.impedance.nullspace_stiffness",
+        imp.nullspace_stiffness,
+    )?;
+    in_range(
+        "control.impedance.nullspace_stiffness",
+        imp.nullspace_stiffness,
+        0.0,
+        100.0,
+    )?;
+    if !(imp.target_smoothing > 0.0 && imp.target_smoothing <= 1.0) {
+        problem(
+            "control.impedance.target_smoothing",
+            format!(
+                "is {}; must be in (0, 1] (fraction per 1 ms tick)",
+                imp.target_smoothing
+            ),
+        )?;
+    }
+
+    let s = &c.control.safety;
+    for (i, &t) in s.torque_limits.iter().enumerate() {
+        let key = format!("control.safety.torque_limits[{i}]");
+        positive(&key, t)?;
+        if t > limits.tau_max[i] {
+            problem(
+                &key,
+                format!(
+                    "is {t} Nm; the Panda allows at most {} Nm on joint {}",
+                    limits.tau_max[i],
+                    i + 1
+                ),
+            )?;
+        }
+    }
+    positive("control.safety.torque_rate_limit", s.torque_rate_limit)?;
+    if s.torque_rate_limit > PANDA_TORQUE_RATE_LIMIT {
+        problem(
+            "control.safety.torque_rate_limit",
+            format!(
+                "is {} Nm/s; the Panda allows at most {PANDA_TORQUE_RATE_LIMIT} Nm/s",
+                s.torque_rate_limit
+            ),
+        )?;
+    }
+    in_range(
+        "control.safety.joint_limit_margin",
+        s.joint_limit_margin,
+        0.0,
+        0.3,
+    )?;
+    if !(s.velocity_limit_fraction > 0.0 && s.velocity_limit_fraction <= 1.0) {
+        problem(
+            "control.safety.velocity_limit_fraction",
+            format!("is {}; must be in (0, 1]", s.velocity_limit_fraction),
+        )?;
+    }
+    for i in 0..3 {
+        let (lo, hi) = (s.workspace_min[i], s.workspace_max[i]);
+        in_range(&format!("control.safety.workspace_min[{i}]"), lo, -1.0, 1.5)?;
+        in_range(&format!("control.safety.workspace_max[{i}]"), hi, -1.0, 1.5)?;
+        if lo >= hi {
+            problem(
+                &format!("control.safety.workspace_max[{i}]"),
+                format!("is {hi}; must be greater than workspace_min[{i}] = {lo}"),
+            )?;
+        }
+    }
+    if s.max_consecutive_misses == 0 {
+        problem(
+            "control.safety.max_consecutive_misses",
+            "is 0; must be at least 1".into(),
+        )?;
+    }
+    positive("control.safety.rest_damping", s.rest_damping)?;
+    in_range("control.safety.rest_damping", s.rest_damping, 0.0, 100.0)?;
+    non_negative("control.safety.rest_stiffness", s.rest_stiffness)?;
+    in_range(
+        "control.safety.rest_stiffness",
+        s.rest_stiffness,
+        0.0,
+        500.0,
+    )?;
+
+    let rt = &c.control.realtime;
+    if !(1..=99).contains(&rt.priority) {
+        problem(
+            "control.realtime.priority",
+            format!("is {}; SCHED_FIFO priorities are 1 to 99", rt.priority),
+        )?;
+    }
+    if rt.spin_us > 900 {
+        problem(
+            "control.realtime.spin_us",
+            format!("is {}; allowed 0 to 900 µs of a 1000 µs period", rt.spin_us),
+        )?;
+    }
+    if !(100..=100_000).contains(&rt.miss_threshold_us) {
+        problem(
+            "control.realtime.miss_threshold_us",
+            format!("is {}; allowed 100 to 100000 µs", rt.miss_threshold_us),
+        )?;
+    }
+
+    let sim = &c.sim;
+    for (i, &f) in sim.viscous_friction.iter().enumerate() {
+        non_negative(&format!("sim.viscous_friction[{i}]"), f)?;
+    }
+    in_range("sim.joint_noise_std", sim.joint_noise_std, 0.0, 0.01)?;
+    in_range("sim.torque_noise_std", sim.torque_noise_std, 0.0, 5.0)?;
+
+    positive("service.stats_interval_s", c.service.stats_interval_s)?;
+    Ok(())
+}

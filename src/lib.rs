@@ -1,0 +1,19 @@
+//! graspd: see an object with two cheap cameras and pick it up with a Franka Emika Panda,
+//! also off a moving conveyor belt.
+//!
+//! The pipeline, one folder a stage:
+//! camera capture → detection ([`vision`]) → localization and tracking ([`estimate`]) →
+//! task planning ([`plan`]) with movement primitives ([`motion`]) → the 1 kHz Cartesian
+//! impedance loop ([`control`]) → the robot ([`robot`]), real or simulated.
+//! [`model`] holds the Panda's rigid-body model, [`config`] the TOML schema,
+//! [`service`] the systemd integration.
+
+pub mod config;
+pub mod control;
+pub mod estimate;
+pub mod model;
+pub mod motion;
+pub mod plan;
+pub mod robot;
+pub mod service;
+pub mod vision;

@@ -1,0 +1,1 @@
+//! (Stage under construction: see the project's issues.)

@@ -1,0 +1,1 @@
+//! Robot driver trait and backends.
