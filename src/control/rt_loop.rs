@@ -1,0 +1,418 @@
+//! The 1 kHz control loop.
+//!
+//! Every tick: read the robot state → check it ([`check_state`]) → take the newest
+//! planner command from the wait-free handoff → evaluate the model terms → impedance
+//! law (or the rest controller) → torque stages ([`CommandFilter`]) → send.
+//! Nothing in a tick allocates, locks, logs or does I/O (proved by
+//! `tests/control_loop_no_alloc.rs` with a counting allocator); statistics go out
+//! through a second handoff and are logged by another thread.
+//!
+//! Pacing: with [`Pacing::Host`] the thread sleeps to absolute 1 ms deadlines
+//! ([`clock::sleep_until_ns`]); with [`Pacing::Robot`] `read_state` blocks for the
+//! robot's packet; with [`Pacing::Virtual`] ticks run back to back (batch
+//! simulation). A tick whose command is out later than `miss_threshold_us` after its
+//! deadline is a missed deadline; ticks skipped while late count as missed too.
+//! After `max_consecutive_misses` misses in a row, any safety violation, any driver
+//! error, a stop request or a `Rest` command, the loop switches to the
+//! [`RestController`]: it brakes the arm to rest and holds it there. After a fault
+//! it stays there; after a commanded rest, a new `Track` command resumes.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use nalgebra::UnitQuaternion;
+
+use super::clock;
+use super::handoff::{HandoffReader, HandoffWriter, handoff};
+use super::impedance::{CartesianTarget, ImpedanceController};
+use super::rest::RestController;
+use super::safety::{CommandFilter, SafetyViolation, Workspace, check_state, check_target};
+use super::stats::{LatencyHistogram, LoopMode, LoopStats, RestReason};
+use crate::config::Config;
+use crate::model::{Frame, JointLimits, JointVector, ModelTerms, PandaModel};
+use crate::robot::{DriverError, Pacing, RobotDriver, RobotState};
+
+const PERIOD_NS: u64 = 1_000_000;
+/// Ticks between refreshes of the latency percentiles in the published stats.
+const SUMMARY_EVERY: u64 = 100;
+/// Consecutive driver errors (1 ms each) after which the loop gives up.
+const MAX_DRIVER_ERRORS: u32 = 100;
+/// Ticks the arm must be held still after a stop request before the loop ends.
+const HOLD_BEFORE_EXIT: u64 = 100;
+/// Ticks of braking after a stop request before the loop ends anyway.
+const REST_TIMEOUT_TICKS: u64 = 10_000;
+
+/// What the planner side asks of the loop.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ControlCommand {
+    /// Keep the current target (at start: the pose the arm is in).
+    Hold,
+    /// Follow this Cartesian target.
+    Track(CartesianTarget),
+    /// Bring the arm to rest and hold it (joint space).
+    Rest,
+}
+
+/// A command with its sequence number; the loop acts on each new number once.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CommandMessage {
+    /// Increases with every new command.
+    pub seq: u64,
+    /// The command.
+    pub command: ControlCommand,
+}
+
+/// The planner's ends of the loop's handoffs.
+pub struct LoopLink {
+    /// Commands to the loop.
+    pub commands: HandoffWriter<CommandMessage>,
+    /// Statistics and state from the loop.
+    pub stats: HandoffReader<LoopStats>,
+    seq: u64,
+}
+
+impl LoopLink {
+    /// Sends a command (wait-free).
+    pub fn send(&mut self, command: ControlCommand) {
+        self.seq += 1;
+        self.commands.write(CommandMessage { seq: self.seq, command });
+    }
+    /// The newest statistics.
+    pub fn stats(&mut self) -> LoopStats {
+        *self.stats.read()
+    }
+}
+
+/// Why [`ControlLoop::run`] returned.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LoopEnd {
+    /// The requested number of ticks ran.
+    TickLimit,
+    /// A stop was requested and the arm is held at rest.
+    StoppedAtRest,
+    /// A stop was requested but the arm did not come to rest in time.
+    RestTimeout,
+    /// The driver kept failing; the robot stops itself when commands stop.
+    DriverFailed(DriverError),
+}
+
+/// Errors creating the loop.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum LoopError {
+    /// The first state could not be read.
+    #[error("cannot read the robot's first state: {0}")]
+    Driver(#[from] DriverError),
+    /// The robot starts in an unsafe state.
+    #[error("robot starts in an unsafe state: {0}; move it away by hand (guiding mode) and restart")]
+    UnsafeStart(SafetyViolation),
+}
+
+/// The control loop over a driver `D`.
+pub struct ControlLoop<D: RobotDriver> {
+    driver: D,
+    model: PandaModel,
+    frame: Frame,
+    limits: JointLimits,
+    margin: f64,
+    velocity_fraction: f64,
+    max_misses: u32,
+    miss_threshold_ns: u64,
+    spin_ns: u64,
+    workspace: Workspace,
+    impedance: ImpedanceController,
+    rest: RestController,
+    filter: CommandFilter,
+    commands: HandoffReader<CommandMessage>,
+    stats_out: HandoffWriter<LoopStats>,
+    latency: LatencyHistogram,
+    compute: LatencyHistogram,
+    stats: LoopStats,
+    consecutive_misses: u32,
+    consecutive_driver_errors: u32,
+    last_state: RobotState,
+    last_terms: Option<ModelTerms>,
+    stop_ticks: u64,
+}
+
+impl<D: RobotDriver> ControlLoop<D> {
+    /// Builds the loop: reads the first state, checks it, puts the target at the current
+    /// pose (no motion at start). Allocates everything the loop needs.
+    pub fn new(config: &Config, model: PandaModel, mut driver: D) -> Result<(Self, LoopLink), LoopError> {
+        let s = &config.control.safety;
+        let state = driver.read_state()?;
+        let limits = *model.limits();
+        check_state(&state, &limits, s.joint_limit_margin, s.velocity_limit_fraction).map_err(LoopError::UnsafeStart)?;
+        let frame = config.robot.frame;
+        let pose = model.pose(&state.q, frame);
+        let impedance = ImpedanceController::new(
+            &config.control.impedance,
+            JointVector::from(config.robot.home_q),
+            pose.translation.vector,
+            pose.rotation,
+        );
+        let initial = CommandMessage { seq: 0, command: ControlCommand::Hold };
+        let (cmd_w, cmd_r) = handoff(initial);
+        let (stats_w, stats_r) = handoff(LoopStats::default());
+        let rt = &config.control.realtime;
+        let this = ControlLoop {
+            driver,
+            model,
+            frame,
+            limits,
+            margin: s.joint_limit_margin,
+            velocity_fraction: s.velocity_limit_fraction,
+            max_misses: s.max_consecutive_misses,
+            miss_threshold_ns: u64::from(rt.miss_threshold_us) * 1000,
+            spin_ns: u64::from(rt.spin_us) * 1000,
+            workspace: Workspace::from_config(s),
+            impedance,
+            rest: RestController::new(s.rest_damping, s.rest_stiffness),
+            filter: CommandFilter::new(s),
+            commands: cmd_r,
+            stats_out: stats_w,
+            latency: LatencyHistogram::new(),
+            compute: LatencyHistogram::new(),
+            stats: LoopStats { mode: LoopMode::Tracking, ..LoopStats::default() },
+            consecutive_misses: 0,
+            consecutive_driver_errors: 0,
+            last_state: state,
+            last_terms: None,
+            stop_ticks: 0,
+        };
+        Ok((this, LoopLink { commands: cmd_w, stats: stats_r, seq: 0 }))
+    }
+
+    /// The driver (for inspection after a run).
+    pub fn driver(&self) -> &D {
+        &self.driver
+    }
+
+    /// The newest statistics (also published through the link).
+    pub fn stats(&self) -> &LoopStats {
+        &self.stats
+    }
+
+    fn enter_rest(&mut self, reason: RestReason) {
+        if matches!(self.stats.mode, LoopMode::Tracking) {
+            self.rest.reset();
+            self.stats.mode = LoopMode::Resting;
+            self.stats.rest_reason = Some(reason);
+        } else if self.stats.rest_reason.is_none() || matches!(self.stats.rest_reason, Some(RestReason::Commanded)) {
+            // A fault while resting on command turns the rest into a fault rest.
+            if !matches!(reason, RestReason::Commanded) {
+                self.stats.rest_reason = Some(reason);
+            }
+        }
+    }
+
+    fn take_command(&mut self, state: &RobotState) {
+        if !self.commands.has_update() {
+            return;
+        }
+        let msg = *self.commands.read();
+        if msg.seq == self.stats.command_seq {
+            return;
+        }
+        self.stats.command_seq = msg.seq;
+        match msg.command {
+            ControlCommand::Hold => {}
+            ControlCommand::Rest => self.enter_rest(RestReason::Commanded),
+            ControlCommand::Track(target) => {
+                if !target.is_finite() || check_target(&target.position, &self.workspace).is_err() {
+                    // Rejected: counted, the last valid target is kept.
+                    self.filter.count_rejected_target();
+                    return;
+                }
+                let resumable = matches!(self.stats.rest_reason, Some(RestReason::Commanded));
+                if matches!(self.stats.mode, LoopMode::Resting | LoopMode::Holding) && resumable {
+                    let pose = self.model.pose(&state.q, self.frame);
+                    self.impedance.reset_target(pose.translation.vector, pose.rotation);
+                    self.stats.mode = LoopMode::Tracking;
+                    self.stats.rest_reason = None;
+                }
+                self.impedance.set_target(&target);
+            }
+        }
+    }
+
+    /// One tick's work after the state was read (or failed to be read).
+    fn tick(&mut self, read: Result<RobotState, DriverError>, stop: bool) {
+        let state = match read {
+            Ok(s) => {
+                self.consecutive_driver_errors = 0;
+                Some(s)
+            }
+            Err(e) => {
+                self.stats.driver_errors += 1;
+                self.consecutive_driver_errors += 1;
+                self.enter_rest(RestReason::Driver(e.kind()));
+                None
+            }
+        };
+        let state = state.and_then(|s| match check_state(&s, &self.limits, self.margin, self.velocity_fraction) {
+            Ok(()) => Some(s),
+            Err(v) => {
+                self.enter_rest(RestReason::Safety(v));
+                // A non-finite state cannot be controlled from; a limit violation still can (rest).
+                if matches!(v, SafetyViolation::NonFinite { .. }) { None } else { Some(s) }
+            }
+        });
+        if stop {
+            self.enter_rest(RestReason::StopRequested);
+        }
+        let desired = match state {
+            Some(s) => {
+                self.take_command(&s);
+                let terms = self.model.terms(&s.q, &s.dq, self.frame);
+                let tau = match self.stats.mode {
+                    LoopMode::Tracking => self.impedance.step(&s.q, &s.dq, &terms),
+                    _ => {
+                        let t = self.rest.step(&s.q, &s.dq, &terms.coriolis);
+                        if self.rest.is_holding() {
+                            self.stats.mode = LoopMode::Holding;
+                        }
+                        t
+                    }
+                };
+                self.last_state = s;
+                self.last_terms = Some(terms);
+                tau
+            }
+            // No usable state: let the command ramp to zero (the robot still compensates gravity).
+            None => JointVector::zeros(),
+        };
+        let (tau, violation) = self.filter.filter(&desired);
+        if let Some(v) = violation {
+            self.enter_rest(RestReason::Safety(v));
+        }
+        if let Err(e) = self.driver.send_torque(&tau) {
+            self.stats.driver_errors += 1;
+            self.enter_rest(RestReason::Driver(e.kind()));
+        }
+        self.record_state(&tau);
+    }
+
+    fn record_state(&mut self, tau: &JointVector) {
+        let s = &self.last_state;
+        self.stats.ticks += 1;
+        self.stats.time_s = s.time.as_secs_f64();
+        self.stats.q = s.q.into();
+        self.stats.dq = s.dq.into();
+        self.stats.tau = (*tau).into();
+        self.stats.safety = *self.filter.counters();
+        if let Some(terms) = &self.last_terms {
+            let p = terms.pose.translation.vector;
+            let o = terms.pose.rotation;
+            self.stats.position = p.into();
+            self.stats.orientation = [o.i, o.j, o.k, o.w];
+            let target = self.impedance.commanded();
+            self.stats.position_error_m = (p - target.position).norm();
+            self.stats.orientation_error_rad = angle_between(&o, &target.orientation);
+        }
+    }
+
+    fn count_timing(&mut self, lateness_ns: u64, compute_ns: u64, skipped: u64) {
+        self.latency.record(lateness_ns);
+        self.compute.record(compute_ns);
+        if lateness_ns > self.miss_threshold_ns || skipped > 0 {
+            let misses = skipped.max(1);
+            self.stats.deadline_misses += misses;
+            self.consecutive_misses = self.consecutive_misses.saturating_add(misses as u32);
+            self.stats.max_consecutive_misses = self.stats.max_consecutive_misses.max(self.consecutive_misses);
+            if self.consecutive_misses >= self.max_misses {
+                self.enter_rest(RestReason::Safety(SafetyViolation::DeadlineMisses {
+                    consecutive: self.consecutive_misses,
+                }));
+            }
+        } else {
+            self.consecutive_misses = 0;
+        }
+    }
+
+    fn publish(&mut self) {
+        if self.stats.ticks % SUMMARY_EVERY == 1 {
+            self.stats.latency = self.latency.summary();
+            self.stats.compute = self.compute.summary();
+        }
+        self.stats_out.write(self.stats);
+    }
+
+    /// Runs until `max_ticks` ticks ran, or after `stop` is set and the arm is held at
+    /// rest, or the driver keeps failing. Allocation-free.
+    pub fn run(&mut self, stop: &AtomicBool, max_ticks: Option<u64>) -> LoopEnd {
+        let pacing = self.driver.pacing();
+        let mut deadline = clock::now_ns() + PERIOD_NS;
+        let mut previous_read = 0u64;
+        let mut ticks = 0u64;
+        let end = loop {
+            if max_ticks.is_some_and(|m| ticks >= m) {
+                break LoopEnd::TickLimit;
+            }
+            if pacing == Pacing::Host {
+                clock::sleep_until_ns(deadline, self.spin_ns);
+            }
+            let start = clock::now_ns();
+            let read = self.driver.read_state();
+            let after_read = clock::now_ns();
+            let read_error = read.as_ref().err().cloned();
+            let stopping = stop.load(Ordering::Relaxed);
+            self.tick(read, stopping);
+            let done = clock::now_ns();
+            let (lateness, skipped) = match pacing {
+                Pacing::Host => {
+                    let late = done.saturating_sub(deadline);
+                    let skipped = late / PERIOD_NS;
+                    deadline += PERIOD_NS * (skipped + 1);
+                    (late, skipped)
+                }
+                Pacing::Robot => {
+                    let gap = if previous_read == 0 { PERIOD_NS } else { after_read - previous_read };
+                    previous_read = after_read;
+                    (gap.saturating_sub(PERIOD_NS) + (done - after_read), 0)
+                }
+                Pacing::Virtual => (done - start, 0),
+            };
+            self.count_timing(lateness, done - start, skipped);
+            self.publish();
+            ticks += 1;
+            if self.consecutive_driver_errors >= MAX_DRIVER_ERRORS {
+                break LoopEnd::DriverFailed(read_error.unwrap_or(DriverError::ConnectionLost(String::new())));
+            }
+            if stopping {
+                self.stop_ticks += 1;
+                if self.stats.mode == LoopMode::Holding && self.stop_ticks >= HOLD_BEFORE_EXIT {
+                    break LoopEnd::StoppedAtRest;
+                }
+                if self.stop_ticks >= REST_TIMEOUT_TICKS {
+                    break LoopEnd::RestTimeout;
+                }
+            }
+        };
+        self.stats.latency = self.latency.summary();
+        self.stats.compute = self.compute.summary();
+        if !matches!(end, LoopEnd::TickLimit) {
+            self.stats.mode = LoopMode::Stopped;
+        }
+        self.stats_out.write(self.stats);
+        end
+    }
+}
+
+/// Angle (rad) of the rotation between two orientations, in [0, π].
+fn angle_between(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
+    let d = a.coords.dot(&b.coords).abs().min(1.0);
+    2.0 * d.acos()
+}
+
+impl DriverError {
+    /// A static name of the error kind (for the allocation-free loop statistics).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            DriverError::ConnectionLost(_) => "connection_lost",
+            DriverError::Reflex { .. } => "reflex",
+            DriverError::NonFiniteState { .. } => "non_finite_state",
+            DriverError::CommandRejected(_) => "command_rejected",
+            DriverError::Injected { .. } => "injected",
+        }
+    }
+}

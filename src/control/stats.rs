@@ -1,0 +1,131 @@
+//! Loop statistics: a latency histogram kept inside the loop (allocated once,
+//! `hdrhistogram` records without allocating) and the fixed-size summary the loop
+//! publishes through a handoff for logging outside it.
+
+use hdrhistogram::Histogram;
+
+use super::safety::{SafetyCounters, SafetyViolation};
+
+/// Percentiles of a latency distribution (µs).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LatencySummary {
+    /// Samples recorded.
+    pub count: u64,
+    /// Median (µs).
+    pub p50_us: f64,
+    /// 99th percentile (µs).
+    pub p99_us: f64,
+    /// 99.9th percentile (µs).
+    pub p999_us: f64,
+    /// Maximum (µs).
+    pub max_us: f64,
+}
+
+/// Latency histogram in nanoseconds, 1 ns to 10 s, 3 significant digits.
+pub struct LatencyHistogram {
+    histogram: Option<Histogram<u64>>,
+}
+
+impl LatencyHistogram {
+    /// Allocates the buckets (outside the loop).
+    pub fn new() -> Self {
+        LatencyHistogram { histogram: Histogram::new_with_bounds(1, 10_000_000_000, 3).ok() }
+    }
+
+    /// Records one latency (ns), saturating at the upper bound. Never allocates.
+    pub fn record(&mut self, ns: u64) {
+        if let Some(h) = self.histogram.as_mut() {
+            h.saturating_record(ns.max(1));
+        }
+    }
+
+    /// Percentiles so far.
+    pub fn summary(&self) -> LatencySummary {
+        match &self.histogram {
+            Some(h) if !h.is_empty() => LatencySummary {
+                count: h.len(),
+                p50_us: h.value_at_quantile(0.5) as f64 / 1e3,
+                p99_us: h.value_at_quantile(0.99) as f64 / 1e3,
+                p999_us: h.value_at_quantile(0.999) as f64 / 1e3,
+                max_us: h.max() as f64 / 1e3,
+            },
+            _ => LatencySummary::default(),
+        }
+    }
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// What the loop is doing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum LoopMode {
+    /// Not started yet.
+    #[default]
+    Starting,
+    /// Following Cartesian targets with the impedance law.
+    Tracking,
+    /// Braking the arm to rest after a fault or a stop request.
+    Resting,
+    /// Holding the arm still where it came to rest.
+    Holding,
+    /// The loop has ended.
+    Stopped,
+}
+
+/// Why the loop left [`LoopMode::Tracking`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RestReason {
+    /// A safety rule was violated.
+    Safety(SafetyViolation),
+    /// The driver returned an error (its kind).
+    Driver(&'static str),
+    /// A stop was requested (SIGTERM, end of a scenario).
+    StopRequested,
+    /// The planner asked for rest.
+    Commanded,
+}
+
+/// The summary the loop publishes (fixed size, `Copy`: publishing never allocates).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LoopStats {
+    /// Ticks run.
+    pub ticks: u64,
+    /// Robot time of the last state (s).
+    pub time_s: f64,
+    /// Deadlines missed in total.
+    pub deadline_misses: u64,
+    /// Longest run of consecutive misses.
+    pub max_consecutive_misses: u32,
+    /// Driver errors seen.
+    pub driver_errors: u64,
+    /// Wake-up-to-command latency relative to the deadline (host pacing) or compute time.
+    pub latency: LatencySummary,
+    /// Compute time of a tick (read state → command sent).
+    pub compute: LatencySummary,
+    /// Current mode.
+    pub mode: LoopMode,
+    /// Why the loop went to rest, if it did.
+    pub rest_reason: Option<RestReason>,
+    /// Torque-stage counters.
+    pub safety: SafetyCounters,
+    /// Controlled frame position (m).
+    pub position: [f64; 3],
+    /// Controlled frame orientation (x, y, z, w).
+    pub orientation: [f64; 4],
+    /// Distance of the frame from the commanded target (m).
+    pub position_error_m: f64,
+    /// Angle between the frame and the commanded orientation (rad).
+    pub orientation_error_rad: f64,
+    /// Joint positions (rad).
+    pub q: [f64; 7],
+    /// Joint velocities (rad/s).
+    pub dq: [f64; 7],
+    /// Last torque command (Nm).
+    pub tau: [f64; 7],
+    /// Sequence number of the last command taken from the planner.
+    pub command_seq: u64,
+}
