@@ -24,6 +24,10 @@ enum Command {
     CheckConfig(cli::check_config::CheckConfigArgs),
     /// Evaluate the Panda model at a joint configuration (JSON on stdout).
     Model(cli::model::ModelArgs),
+    /// Run a simulated scenario (default: the arm steps its target 10 cm / 30°).
+    Sim(cli::sim::SimArgs),
+    /// Run the daemon (as the systemd service does) until SIGTERM.
+    Run(cli::run::RunArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +35,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::CheckConfig(args) => cli::check_config::run(&args),
         Command::Model(args) => cli::model::run(&args),
+        Command::Sim(args) => cli::sim::run(&args),
+        Command::Run(args) => cli::run::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,4 +1,7 @@
 //! One file per subcommand; each has an `Args` struct (clap) and a `run` function.
 
 pub mod check_config;
+pub mod common;
 pub mod model;
+pub mod run;
+pub mod sim;

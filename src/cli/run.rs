@@ -1,0 +1,150 @@
+//! `graspd run --config FILE`: the daemon, as the systemd service runs it.
+//!
+//! Starts the 1 kHz loop on its own real-time thread, tells systemd READY, pets the
+//! watchdog while the loop ticks, logs loop statistics periodically, and on
+//! SIGTERM/SIGINT brings the arm to rest before exiting 0.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use graspd::config::RobotBackend;
+use graspd::control::realtime::setup_current_thread;
+use graspd::control::{ControlLoop, LoopEnd, LoopMode, LoopStats};
+use graspd::model::JointVector;
+use graspd::robot::{Pacing, RobotDriver, SimRobot, SimRobotOptions};
+use graspd::service;
+
+use super::common::{load_config, load_model};
+
+/// Arguments of `graspd run`.
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// Config file (default: the embedded config/sim.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Stop (bringing the arm to rest) after this many seconds; default: run until SIGTERM.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Connect to the robot, read and print its state, and exit without moving it.
+    #[arg(long)]
+    pub dry_run: bool,
+}
+
+fn log_stats(s: &LoopStats) {
+    tracing::info!(
+        ticks = s.ticks,
+        misses = s.deadline_misses,
+        p50_us = format!("{:.1}", s.latency.p50_us),
+        p99_us = format!("{:.1}", s.latency.p99_us),
+        max_us = format!("{:.1}", s.latency.max_us),
+        compute_p50_us = format!("{:.1}", s.compute.p50_us),
+        mode = ?s.mode,
+        "control loop"
+    );
+}
+
+/// Runs the daemon until stopped.
+pub fn run(args: &RunArgs) -> Result<()> {
+    let config = load_config(args.config.as_deref())?;
+    service::init_logging(&config.service.log_level);
+    let model = load_model(&config)?;
+    let home = JointVector::from(config.robot.home_q);
+    let mut driver: Box<dyn RobotDriver> = match config.robot.backend {
+        RobotBackend::Sim => {
+            let mut options = SimRobotOptions::from_config(&config.sim, home);
+            // The daemon always runs in real time.
+            options.pacing = Pacing::Host;
+            Box::new(SimRobot::new(model.clone(), options))
+        }
+        RobotBackend::Franka => bail!(
+            "robot.backend = \"franka\" needs a build with the `hardware` feature \
+             (cargo build --release --features hardware); this binary has only the sim backend"
+        ),
+    };
+    if args.dry_run {
+        let state = driver.read_state().context("reading the robot state")?;
+        println!(
+            "{}",
+            serde_json::json!({
+                "driver": driver.name(),
+                "q": state.q.as_slice(),
+                "dq": state.dq.as_slice(),
+                "tau_measured": state.tau_measured.as_slice(),
+                "time_s": state.time.as_secs_f64(),
+            })
+        );
+        return Ok(());
+    }
+    let stop = service::stop_flag().context("installing the SIGTERM handler")?;
+    let (mut control, mut link) = ControlLoop::new(&config, model, driver)?;
+    let rt = config.control.realtime.clone();
+    let loop_stop = Arc::clone(&stop);
+    let (report_tx, report_rx) = crossbeam_channel::bounded(1);
+    let handle = std::thread::Builder::new()
+        .name("graspd-control".into())
+        .spawn(move || {
+            let setup = setup_current_thread(&rt);
+            let ok = setup.is_ok();
+            let _ = report_tx.send(setup);
+            if ok { Some(control.run(&loop_stop, None)) } else { None }
+        })
+        .context("starting the control thread")?;
+    match report_rx.recv_timeout(Duration::from_secs(5)) {
+        Ok(Ok(report)) => {
+            for w in &report.warnings {
+                tracing::warn!("{w}; continuing without it (control.realtime.require_realtime = false)");
+            }
+        }
+        Ok(Err(e)) => {
+            let _ = handle.join();
+            return Err(e.into());
+        }
+        Err(_) => bail!("the control thread did not start within 5 s"),
+    }
+    service::notify_ready("control loop running");
+    tracing::info!("graspd running; SIGTERM brings the arm to rest and exits");
+
+    let started = Instant::now();
+    let watchdog = service::watchdog_period();
+    let mut last_pet = Instant::now();
+    let mut last_log = Instant::now();
+    let mut last_ticks = 0;
+    let log_every = Duration::from_secs_f64(config.service.stats_interval_s);
+    while !handle.is_finished() {
+        std::thread::sleep(Duration::from_millis(10));
+        let s = link.stats();
+        if let Some(period) = watchdog
+            && last_pet.elapsed() >= period
+            && s.ticks > last_ticks
+        {
+            service::notify_watchdog();
+            last_pet = Instant::now();
+            last_ticks = s.ticks;
+        }
+        if last_log.elapsed() >= log_every {
+            log_stats(&s);
+            last_log = Instant::now();
+        }
+        if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    }
+    service::notify_stopping();
+    let end = handle.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
+    let s = link.stats();
+    log_stats(&s);
+    match end {
+        Some(LoopEnd::StoppedAtRest) => {
+            tracing::info!(
+                reason = ?s.rest_reason,
+                "arm at rest; exiting (mode {:?})",
+                if s.mode == LoopMode::Stopped { LoopMode::Holding } else { s.mode }
+            );
+            Ok(())
+        }
+        Some(other) => bail!("control loop ended: {other:?}"),
+        None => bail!("control thread failed to start"),
+    }
+}
