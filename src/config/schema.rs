@@ -54,7 +54,7 @@ impl Default for RobotConfig {
             urdf: None,
             frame: Frame::Tcp,
             // Franka's usual "ready" posture.
-            home_q: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398],
+            home_q: crate::model::PANDA_READY_Q,
         }
     }
 }

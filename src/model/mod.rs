@@ -131,6 +131,17 @@ impl JointLimits {
     }
 }
 
+/// Franka's "ready" posture (rad): `[0, −π/4, 0, −3π/4, 0, π/2, π/4]`.
+pub const PANDA_READY_Q: [f64; 7] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_4,
+    0.0,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+];
+
 /// Documented torque-rate limit of the Panda (Nm/s), libfranka's `kMaxTorqueRate`.
 pub const PANDA_TORQUE_RATE_LIMIT: f64 = 1000.0;
 

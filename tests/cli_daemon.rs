@@ -1,0 +1,140 @@
+//! `graspd sim` and `graspd run` as a user (or systemd) runs them.
+
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn graspd() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_graspd"))
+}
+
+#[test]
+fn sim_step_reports_settling_as_json() {
+    let out = graspd()
+        .args(["sim", "--scenario", "step", "--json"])
+        .output()
+        .expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let settle = v["settling_time_s"].as_f64().expect("settled");
+    assert!(settle > 0.1 && settle < 3.0, "{v}");
+    assert!(v["final_position_error_m"].as_f64().expect("number") < 0.001);
+    assert_eq!(v["ticks"], 4000);
+    assert!(v["latency_us"].as_array().is_some_and(|a| a.len() == 3));
+}
+
+#[test]
+fn sim_rejects_bad_arguments() {
+    let out = graspd()
+        .args(["sim", "--duration", "-1"])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--duration"));
+    let out = graspd()
+        .args(["sim", "--scenario", "dance"])
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+}
+
+#[test]
+fn run_for_a_while_then_rests_and_exits_zero() {
+    let out = graspd()
+        .args(["run", "--duration", "0.5"])
+        .env("RUST_LOG", "info")
+        .output()
+        .expect("run");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("arm at rest"), "{stderr}");
+}
+
+#[test]
+fn sigterm_brings_the_arm_to_rest_and_exits_zero() {
+    let mut child = graspd()
+        .args(["run"])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: sending a signal to our own child process.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(15),
+            "did not exit after SIGTERM"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut stderr = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().expect("stderr"), &mut stderr)
+        .expect("read");
+    assert!(status.success(), "{status:?} {stderr}");
+    assert!(
+        stderr.contains("StopRequested") && stderr.contains("arm at rest"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn dry_run_reads_state_without_moving() {
+    let out = graspd().args(["run", "--dry-run"]).output().expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["driver"], "sim");
+    assert_eq!(v["q"].as_array().map(Vec::len), Some(7));
+}
+
+#[test]
+fn required_realtime_that_cannot_be_had_refuses_to_start() {
+    let mut file = tempfile::Builder::new()
+        .suffix(".toml")
+        .tempfile()
+        .expect("temp");
+    file.write_all(b"[control.realtime]\nrequire_realtime = true\ncore = 4096\n")
+        .expect("write");
+    let out = graspd()
+        .args(["run", "--duration", "0.2", "--config"])
+        .arg(file.path())
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("require_realtime") && stderr.contains("core 4096"),
+        "{stderr}"
+    );
+}
+
+#[test]
+fn franka_backend_without_hardware_feature_says_how_to_build() {
+    let mut file = tempfile::Builder::new()
+        .suffix(".toml")
+        .tempfile()
+        .expect("temp");
+    file.write_all(b"[robot]\nbackend = \"franka\"\n")
+        .expect("write");
+    let out = graspd()
+        .args(["run", "--config"])
+        .arg(file.path())
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--features hardware"));
+}
