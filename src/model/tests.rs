@@ -597,3 +597,48 @@ fn world_link_above_the_base_is_ignored() {
     let q = JointVector::from([0.3, 0.2, -0.1, -1.5, 0.4, 1.2, -0.3]);
     assert_eq!(w.pose(&q, Frame::Tcp), model().pose(&q, Frame::Tcp));
 }
+
+mod properties {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    fn joint_vector(
+        range: impl Strategy<Value = f64> + Clone,
+    ) -> impl Strategy<Value = JointVector> {
+        proptest::array::uniform7(range).prop_map(JointVector::from)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+
+        #[test]
+        fn no_evaluation_panics_on_any_input(
+            q in joint_vector(proptest::num::f64::ANY),
+            qd in joint_vector(proptest::num::f64::ANY),
+        ) {
+            let m = model();
+            for frame in FRAMES {
+                let _ = m.terms(&q, &qd, frame);
+            }
+            let _ = m.forward_dynamics(&q, &qd, &qd);
+            let _ = m.inverse_dynamics(&q, &qd, &qd);
+            let _ = (m.kinetic_energy(&q, &qd), m.potential_energy(&q));
+        }
+
+        #[test]
+        fn forward_and_inverse_dynamics_round_trip_anywhere(
+            q in joint_vector(-4.0..4.0f64),
+            qd in joint_vector(-3.0..3.0f64),
+            qdd in joint_vector(-20.0..20.0f64),
+        ) {
+            // Outside the joint limits too: the identities hold for any configuration.
+            let m = model();
+            let tau = m.inverse_dynamics(&q, &qd, &qdd);
+            let back = m.forward_dynamics(&q, &qd, &tau);
+            prop_assert!((back - qdd).abs().max() < 1e-7, "{back} vs {qdd}");
+            let mm = m.mass_matrix(&q);
+            prop_assert!(nalgebra::Cholesky::new(mm).is_some());
+        }
+    }
+}
