@@ -11,6 +11,7 @@
 pub mod config;
 pub mod control;
 pub mod estimate;
+pub mod gripper;
 pub mod model;
 pub mod motion;
 pub mod plan;
