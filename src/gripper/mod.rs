@@ -1,7 +1,7 @@
-//! Grippers: the [`Gripper`] trait (gripper.rs) and its backends — the simulated
+//! Grippers: the [`Gripper`] trait (driver.rs) and its backends — the simulated
 //! hand (sim, with the daemon issue), the Franka Hand and the qb SoftHand (feature
 //! `hardware`).
 
-mod gripper;
+mod driver;
 
-pub use gripper::{Gripper, GripperError, GripperState};
+pub use driver::{Gripper, GripperError, GripperState};
