@@ -138,3 +138,39 @@ fn franka_backend_without_hardware_feature_says_how_to_build() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--features hardware"));
 }
+
+#[test]
+fn tells_systemd_ready_and_pets_the_watchdog() {
+    use std::os::unix::net::UnixDatagram;
+    let dir = tempfile::tempdir().expect("temp dir");
+    let socket_path = dir.path().join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).expect("bind notify socket");
+    socket
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    let child = graspd()
+        .args(["run", "--duration", "1.5"])
+        .env("NOTIFY_SOCKET", &socket_path)
+        .env("WATCHDOG_USEC", "400000")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let mut messages = Vec::new();
+    let mut buf = [0u8; 512];
+    while let Ok(n) = socket.recv(&mut buf) {
+        messages.push(String::from_utf8_lossy(&buf[..n]).into_owned());
+        if messages.iter().any(|m| m.contains("STOPPING=1")) {
+            break;
+        }
+    }
+    let output = child.wait_with_output().expect("wait");
+    assert!(output.status.success());
+    let all = messages.join("|");
+    assert!(all.contains("READY=1"), "{all}");
+    assert!(
+        messages.iter().filter(|m| m.contains("WATCHDOG=1")).count() >= 3,
+        "{all}"
+    );
+    assert!(all.contains("STOPPING=1"), "{all}");
+}

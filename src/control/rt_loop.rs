@@ -137,6 +137,19 @@ pub struct ControlLoop<D: RobotDriver> {
     last_state: RobotState,
     last_terms: Option<ModelTerms>,
     stop_ticks: u64,
+    pose_tap: Option<crossbeam_channel::Sender<PoseSample>>,
+}
+
+/// One sample of the controlled frame's pose, sent every tick to an optional
+/// [`ControlLoop::set_pose_tap`] channel (teach mode records demonstrations from it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSample {
+    /// Robot time (s).
+    pub time_s: f64,
+    /// Position (m, base frame).
+    pub position: [f64; 3],
+    /// Orientation (x, y, z, w).
+    pub orientation: [f64; 4],
 }
 
 impl<D: RobotDriver> ControlLoop<D> {
@@ -199,6 +212,7 @@ impl<D: RobotDriver> ControlLoop<D> {
             last_state: state,
             last_terms: None,
             stop_ticks: 0,
+            pose_tap: None,
         };
         Ok((
             this,
@@ -369,7 +383,25 @@ impl<D: RobotDriver> ControlLoop<D> {
         }
     }
 
+    /// Sends the frame's pose every tick into `tap`. Use a *bounded* channel
+    /// (`crossbeam_channel::bounded`): its buffer is allocated up front, so `try_send`
+    /// never allocates or blocks; samples that do not fit are dropped and counted
+    /// in [`LoopStats::pose_samples_dropped`].
+    pub fn set_pose_tap(&mut self, tap: crossbeam_channel::Sender<PoseSample>) {
+        self.pose_tap = Some(tap);
+    }
+
     fn publish(&mut self) {
+        if let Some(tap) = &self.pose_tap {
+            let sample = PoseSample {
+                time_s: self.stats.time_s,
+                position: self.stats.position,
+                orientation: self.stats.orientation,
+            };
+            if tap.try_send(sample).is_err() {
+                self.stats.pose_samples_dropped += 1;
+            }
+        }
         if self.stats.ticks % SUMMARY_EVERY == 1 {
             self.stats.latency = self.latency.summary();
             self.stats.compute = self.compute.summary();

@@ -130,4 +130,6 @@ pub struct LoopStats {
     pub tau: [f64; 7],
     /// Sequence number of the last command taken from the planner.
     pub command_seq: u64,
+    /// Pose samples the tap channel had no room for.
+    pub pose_samples_dropped: u64,
 }

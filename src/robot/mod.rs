@@ -6,6 +6,8 @@
 pub mod driver;
 pub mod fault;
 pub mod sim;
+pub mod sim_hand;
 
 pub use driver::{DriverError, Pacing, RobotDriver, RobotState};
 pub use sim::{ExternalTorque, SimRobot, SimRobotOptions};
+pub use sim_hand::{SimHand, SimHandConfig, SimHandError};
