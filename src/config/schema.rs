@@ -19,6 +19,9 @@ pub struct Config {
     pub sim: SimConfig,
     /// Logging and statistics of the daemon.
     pub service: ServiceConfig,
+    /// Dynamic Movement Primitives (paper A §3.5).
+    #[serde(default)]
+    pub motion: crate::motion::MotionConfig,
 }
 
 /// Robot backend.

@@ -207,5 +207,9 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
     in_range("sim.torque_noise_std", sim.torque_noise_std, 0.0, 5.0)?;
 
     positive("service.stats_interval_s", c.service.stats_interval_s)?;
+
+    if let Err((key, message)) = c.motion.check() {
+        problem(key, message)?;
+    }
     Ok(())
 }
