@@ -24,6 +24,8 @@ enum Command {
     CheckConfig(cli::check_config::CheckConfigArgs),
     /// Evaluate the Panda model at a joint configuration (JSON on stdout).
     Model(cli::model::ModelArgs),
+    /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
+    Dmp(cli::dmp::DmpArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +33,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::CheckConfig(args) => cli::check_config::run(&args),
         Command::Model(args) => cli::model::run(&args),
+        Command::Dmp(args) => cli::dmp::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -255,7 +255,10 @@ impl CartesianStepper<'_> {
 
     /// Linear velocity (m/s) and angular velocity (rad/s, base frame).
     pub fn velocity(&self) -> (Vector3<f64>, Vector3<f64>) {
-        (self.pos.v / self.pos_run.tau, self.ori.eta / self.ori_run.tau)
+        (
+            self.pos.v / self.pos_run.tau,
+            self.ori.eta / self.ori_run.tau,
+        )
     }
 
     /// Time since the start (s).
@@ -350,6 +353,54 @@ mod tests {
         assert!(s.velocity().0.norm() > 0.0);
     }
 
+    fn shared() -> &'static (Demonstration, CartesianDmp) {
+        static LEARNED: std::sync::OnceLock<(Demonstration, CartesianDmp)> =
+            std::sync::OnceLock::new();
+        LEARNED.get_or_init(learned)
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::test_runner::Config::with_cases(24))]
+
+        /// Any goal near the workspace: the rollout ends at it, every quaternion is unit.
+        #[test]
+        fn random_goals_are_reached_on_the_unit_sphere(
+            dp in proptest::array::uniform3(-0.2f64..0.2),
+            dr in proptest::array::uniform3(-0.9f64..0.9),
+            ds in proptest::array::uniform3(-0.2f64..0.2),
+            dq in proptest::array::uniform3(-0.9f64..0.9),
+            duration in 0.5f64..3.0,
+            difference in proptest::bool::ANY,
+        ) {
+            let (demo, dmp) = shared();
+            let start = Pose::new(
+                demo.start().position + Vector3::from(ds),
+                UnitQuaternion::from_scaled_axis(Vector3::from(dq)) * demo.start().orientation,
+            );
+            let goal = if difference {
+                Goal::Difference
+            } else {
+                Goal::Explicit(Pose::new(
+                    demo.end().position + Vector3::from(dp),
+                    UnitQuaternion::from_scaled_axis(Vector3::from(dr)) * demo.end().orientation,
+                ))
+            };
+            let traj = dmp
+                .rollout(&RolloutSpec { start, goal, duration_s: Some(duration), dt_s: 1e-3 })
+                .unwrap();
+            for p in traj.poses() {
+                proptest::prop_assert!(p.is_finite());
+                proptest::prop_assert!((p.orientation.quaternion().norm() - 1.0).abs() < 1e-9);
+            }
+            let g = traj.goal();
+            let end = traj.final_pose();
+            let ep = (end.position - g.position).norm();
+            let eq = end.orientation.angle_to(&g.orientation);
+            proptest::prop_assert!(ep < 5e-4, "position error {} m", ep);
+            proptest::prop_assert!(eq < 5e-3, "orientation error {} rad", eq);
+        }
+    }
+
     #[test]
     fn bad_specs_are_refused() {
         let (demo, dmp) = learned();
@@ -359,14 +410,23 @@ mod tests {
             duration_s: Some(0.0),
             dt_s: 1e-3,
         };
-        assert!(matches!(dmp.rollout(&spec), Err(RolloutError::Duration { .. })));
+        assert!(matches!(
+            dmp.rollout(&spec),
+            Err(RolloutError::Duration { .. })
+        ));
         spec.duration_s = Some(f64::NAN);
-        assert!(matches!(dmp.rollout(&spec), Err(RolloutError::Duration { .. })));
+        assert!(matches!(
+            dmp.rollout(&spec),
+            Err(RolloutError::Duration { .. })
+        ));
         spec.duration_s = None;
         spec.dt_s = -1.0;
         assert!(matches!(dmp.rollout(&spec), Err(RolloutError::Dt { .. })));
         spec.dt_s = 1e-9;
-        assert!(matches!(dmp.rollout(&spec), Err(RolloutError::TooManySamples { .. })));
+        assert!(matches!(
+            dmp.rollout(&spec),
+            Err(RolloutError::TooManySamples { .. })
+        ));
         spec.dt_s = 1e-3;
         spec.start.position.x = f64::NAN;
         assert!(matches!(

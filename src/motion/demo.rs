@@ -63,7 +63,9 @@ pub enum DemoError {
         source: std::io::Error,
     },
     /// No header row.
-    #[error("{file}: no header row; a demonstration starts with `{HEADER}` (after optional `#` lines)")]
+    #[error(
+        "{file}: no header row; a demonstration starts with `{HEADER}` (after optional `#` lines)"
+    )]
     NoHeader {
         /// The file.
         file: String,
@@ -210,7 +212,11 @@ struct At<'a> {
 }
 
 /// Checks one row against the previous sample's time; returns the sample.
-fn check_row(at: At<'_>, values: [f64; 8], previous_t: Option<f64>) -> Result<DemoSample, DemoError> {
+fn check_row(
+    at: At<'_>,
+    values: [f64; 8],
+    previous_t: Option<f64>,
+) -> Result<DemoSample, DemoError> {
     for (value, column) in values.iter().zip(COLUMNS) {
         if !value.is_finite() {
             return Err(DemoError::NonFinite {
@@ -469,11 +475,31 @@ pub fn write_csv(
         line.clear();
         let p = pose.position;
         let q = pose.orientation.quaternion();
-        // Writing into a String cannot fail.
-        let _ = writeln!(line, "{t},{},{},{},{},{},{},{}", p.x, p.y, p.z, q.i, q.j, q.k, q.w);
+        for (i, v) in [t, p.x, p.y, p.z, q.i, q.j, q.k, q.w]
+            .into_iter()
+            .enumerate()
+        {
+            if i > 0 {
+                line.push(',');
+            }
+            push_number(&mut line, v);
+        }
+        line.push('\n');
         out.write_all(line.as_bytes())?;
     }
     Ok(())
+}
+
+/// Appends `v` with the shortest decimals that read back to the same bits; very
+/// small or large magnitudes in exponent form (`1.5e-9`) rather than 30 digits.
+fn push_number(line: &mut String, v: f64) {
+    let a = v.abs();
+    // Writing into a String cannot fail.
+    let _ = if a == 0.0 || (1e-4..1e15).contains(&a) {
+        write!(line, "{v}")
+    } else {
+        write!(line, "{v:e}")
+    };
 }
 
 /// Records `(t, pose)` rows into a buffer allocated once: [`DemoRecorder::push`]
@@ -542,7 +568,12 @@ mod tests {
     fn rows(n: usize, dt: f64) -> String {
         let mut s = String::from("# robot: panda\n# rate: 100 Hz\nt,x,y,z,qx,qy,qz,qw\n");
         for k in 0..n {
-            let _ = writeln!(s, "{},{},0.0,0.3,1.0,0.0,0.0,0.0", k as f64 * dt, 0.4 + k as f64 * 1e-3);
+            let _ = writeln!(
+                s,
+                "{},{},0.0,0.3,1.0,0.0,0.0,0.0",
+                k as f64 * dt,
+                0.4 + k as f64 * 1e-3
+            );
         }
         s
     }
@@ -588,21 +619,30 @@ mod tests {
         assert_eq!(back.samples().len(), d.samples().len());
         for (a, b) in back.samples().iter().zip(d.samples()) {
             // Times and positions are written with shortest round-trip decimals.
-            assert!(a.t == b.t && a.pose.position == b.pose.position, "{a:?} vs {b:?}");
+            assert!(
+                a.t == b.t && a.pose.position == b.pose.position,
+                "{a:?} vs {b:?}"
+            );
             // Loading renormalises the quaternion: the last bit may change.
             assert!(a.pose.orientation.angle_to(&b.pose.orientation) < 1e-14);
         }
         assert_eq!(back.metadata(), d.metadata());
+        assert!(text.contains("e-"), "small values in exponent form");
     }
 
     fn err(text: &str) -> String {
-        Demonstration::parse(text, "demo.csv").unwrap_err().to_string()
+        Demonstration::parse(text, "demo.csv")
+            .unwrap_err()
+            .to_string()
     }
 
     #[test]
     fn too_few_samples() {
         let e = err(&rows(9, 0.01));
-        assert!(e.contains("demo.csv") && e.contains("9 samples") && e.contains("10"), "{e}");
+        assert!(
+            e.contains("demo.csv") && e.contains("9 samples") && e.contains("10"),
+            "{e}"
+        );
         assert!(Demonstration::parse(&rows(10, 0.01), "d").is_ok());
     }
 
@@ -611,7 +651,14 @@ mod tests {
         let text = with_row(&rows(12, 0.01), 5, "0.03,0.4,0.0,0.3,1.0,0.0,0.0,0.0");
         let e = Demonstration::parse(&text, "demo.csv").unwrap_err();
         assert!(
-            matches!(e, DemoError::TimeNotIncreasing { row: 5, line: 8, .. }),
+            matches!(
+                e,
+                DemoError::TimeNotIncreasing {
+                    row: 5,
+                    line: 8,
+                    ..
+                }
+            ),
             "{e:?}"
         );
         assert!(e.to_string().starts_with("demo.csv:8: row 5:"), "{e}");
@@ -628,7 +675,9 @@ mod tests {
             let text = with_row(&rows(12, 0.01), 5, bad);
             let e = Demonstration::parse(&text, "demo.csv").unwrap_err();
             match &e {
-                DemoError::NonFinite { row: 5, column: c, .. } => assert_eq!(*c, column),
+                DemoError::NonFinite {
+                    row: 5, column: c, ..
+                } => assert_eq!(*c, column),
                 other => panic!("{bad}: {other:?}"),
             }
             assert!(e.to_string().contains("row 5"), "{e}");
@@ -639,7 +688,10 @@ mod tests {
     fn quaternion_norm_is_checked_to_1e_3() {
         let text = with_row(&rows(12, 0.01), 7, "0.06,0.4,0.0,0.3,1.002,0.0,0.0,0.0");
         let e = Demonstration::parse(&text, "demo.csv").unwrap_err();
-        assert!(matches!(e, DemoError::QuaternionNotUnit { row: 7, .. }), "{e:?}");
+        assert!(
+            matches!(e, DemoError::QuaternionNotUnit { row: 7, .. }),
+            "{e:?}"
+        );
         assert!(e.to_string().contains("1.002"), "{e}");
         // Within tolerance: accepted and normalised.
         let text = with_row(&rows(12, 0.01), 7, "0.06,0.4,0.0,0.3,1.0009,0.0,0.0,0.0");
@@ -651,17 +703,34 @@ mod tests {
     fn gaps_over_a_tenth_of_a_second() {
         let mut text = rows(5, 0.01);
         for k in 0..6 {
-            let _ = writeln!(text, "{},0.4,0.0,0.3,1.0,0.0,0.0,0.0", 0.2 + k as f64 * 0.01);
+            let _ = writeln!(
+                text,
+                "{},0.4,0.0,0.3,1.0,0.0,0.0,0.0",
+                0.2 + k as f64 * 0.01
+            );
         }
         let e = Demonstration::parse(&text, "demo.csv").unwrap_err();
-        assert!(matches!(e, DemoError::Gap { row: 6, line: 9, .. }), "{e:?}");
+        assert!(
+            matches!(
+                e,
+                DemoError::Gap {
+                    row: 6,
+                    line: 9,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
         assert!(e.to_string().contains("0.1 s"), "{e}");
     }
 
     #[test]
     fn malformed_rows_and_headers() {
         let e = err("t,x,y,z,qw,qx,qy,qz\n");
-        assert!(e.contains("demo.csv:1") && e.contains("expected `t,x,y,z,qx,qy,qz,qw`"), "{e}");
+        assert!(
+            e.contains("demo.csv:1") && e.contains("expected `t,x,y,z,qx,qy,qz,qw`"),
+            "{e}"
+        );
         let e = err("# only comments\n");
         assert!(e.contains("no header"), "{e}");
         let e = err("");
@@ -669,15 +738,26 @@ mod tests {
         let text = with_row(&rows(12, 0.01), 2, "0.01,0.4,0.0,0.3,1.0,0.0,0.0");
         assert!(err(&text).contains("row 2: 7 fields"), "{}", err(&text));
         let text = with_row(&rows(12, 0.01), 3, "0.02,0.4,abc,0.3,1.0,0.0,0.0,0.0");
-        assert!(err(&text).contains("row 3: column `y` is `abc`"), "{}", err(&text));
+        assert!(
+            err(&text).contains("row 3: column `y` is `abc`"),
+            "{}",
+            err(&text)
+        );
         let text = with_row(&rows(12, 0.01), 3, "# late comment");
-        assert!(err(&text).contains("only allowed before the header"), "{}", err(&text));
+        assert!(
+            err(&text).contains("only allowed before the header"),
+            "{}",
+            err(&text)
+        );
     }
 
     #[test]
     fn windows_line_endings_and_blank_lines_are_fine() {
         let text = rows(12, 0.01).replace('\n', "\r\n") + "\r\n\r\n";
-        assert_eq!(Demonstration::parse(&text, "d").unwrap().samples().len(), 12);
+        assert_eq!(
+            Demonstration::parse(&text, "d").unwrap().samples().len(),
+            12
+        );
     }
 
     #[test]
@@ -699,6 +779,16 @@ mod tests {
         }
         let e = r.finish("<teach>").unwrap_err();
         // Row 5 would be on line 6 of the written file (header on line 1).
-        assert!(matches!(e, DemoError::TimeNotIncreasing { row: 5, line: 6, .. }), "{e:?}");
+        assert!(
+            matches!(
+                e,
+                DemoError::TimeNotIncreasing {
+                    row: 5,
+                    line: 6,
+                    ..
+                }
+            ),
+            "{e:?}"
+        );
     }
 }

@@ -114,7 +114,10 @@ impl MotionConfig {
         ];
         for (key, v, max) in ranges {
             if !(v.is_finite() && v > 0.0 && v <= max) {
-                return Err((key, format!("is {v}; must be a finite number > 0 and <= {max}")));
+                return Err((
+                    key,
+                    format!("is {v}; must be a finite number > 0 and <= {max}"),
+                ));
             }
         }
         Ok(())
@@ -490,7 +493,10 @@ impl PositionDmp {
         config: &MotionConfig,
     ) -> Result<PositionDmp, LearnError> {
         let tau = check_times(times, positions.len(), config)?;
-        if let Some(i) = positions.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
+        if let Some(i) = positions
+            .iter()
+            .position(|p| !p.iter().all(|v| v.is_finite()))
+        {
             return Err(LearnError::NonFinite { index: i });
         }
         let n = positions.len();
@@ -629,7 +635,10 @@ mod tests {
     #[test]
     fn paper_defaults() {
         let c = MotionConfig::default();
-        assert_eq!((c.kernels, c.alpha, c.beta, c.alpha_x), (1000, 60.0, 15.0, 1.0));
+        assert_eq!(
+            (c.kernels, c.alpha, c.beta, c.alpha_x),
+            (1000, 60.0, 15.0, 1.0)
+        );
         assert!(c.check().is_ok());
     }
 
@@ -645,6 +654,28 @@ mod tests {
             ..MotionConfig::default()
         };
         assert_eq!(bad.check().unwrap_err().0, "motion.alpha_x");
+    }
+
+    #[test]
+    fn config_section_parses_and_is_validated_with_its_line() {
+        use crate::config::Config;
+        let e = Config::from_toml_str("[motion]\nalpha = 60.0\nkernels = 0\n", "m.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("m.toml:3") && e.contains("motion.kernels"),
+            "{e}"
+        );
+        let e = Config::from_toml_str("[motion]\nkernel = 5\n", "m.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("kernel"), "{e}");
+        let c = Config::from_toml_str("[motion]\nalpha = 40.0\n", "m.toml").unwrap();
+        assert_eq!((c.motion.alpha, c.motion.kernels), (40.0, 1000));
+        assert_eq!(
+            Config::embedded_sim().unwrap().motion,
+            MotionConfig::default()
+        );
     }
 
     #[test]
@@ -678,7 +709,10 @@ mod tests {
         let w = vec![Vector3::new(2.0, -1.0, 0.5); 50];
         for &x in &[1.0, 0.7, 0.37, 0.1, 0.0, f64::NAN] {
             let m = b.mix(&w, x);
-            assert!((m - Vector3::new(2.0, -1.0, 0.5)).norm() < 1e-12, "x={x}: {m}");
+            assert!(
+                (m - Vector3::new(2.0, -1.0, 0.5)).norm() < 1e-12,
+                "x={x}: {m}"
+            );
         }
     }
 
@@ -699,7 +733,10 @@ mod tests {
         // y = 3 t² + 2 t at t = 1 with h1 = 0.1, h2 = 0.3: ẏ = 8, ÿ = 6.
         let y = |t: f64| Vector3::new(3.0 * t * t + 2.0 * t, 0.0, 0.0);
         let (v, a) = three_point(0.1, 0.3, &(y(0.9) - y(1.0)), &(y(1.3) - y(1.0)));
-        assert!((v.x - 8.0).abs() < 1e-9 && (a.x - 6.0).abs() < 1e-9, "{v} {a}");
+        assert!(
+            (v.x - 8.0).abs() < 1e-9 && (a.x - 6.0).abs() < 1e-9,
+            "{v} {a}"
+        );
     }
 
     fn demo(shape: &DemoShape) -> (Vec<f64>, Vec<Vector3<f64>>) {
@@ -741,7 +778,11 @@ mod tests {
         };
         let out = rollout(&dmp, &run, 0.001);
         assert_eq!(out.len(), p.len());
-        let mse: f64 = out.iter().zip(&p).map(|(a, b)| (a - b).norm_squared()).sum::<f64>()
+        let mse: f64 = out
+            .iter()
+            .zip(&p)
+            .map(|(a, b)| (a - b).norm_squared())
+            .sum::<f64>()
             / p.len() as f64;
         assert!(mse.sqrt() < 1e-4, "rmse {} m", mse.sqrt());
         assert!((out[out.len() - 1] - run.goal).norm() < 1e-4);
@@ -766,8 +807,16 @@ mod tests {
         let yddot = d * (60.0 * s - 180.0 * s * s + 120.0 * s.powi(3)) / (tau * tau);
         let target = yddot * tau * tau - ((run.goal - p[k]) * 15.0 - ydot * tau) * 60.0;
         let f = dmp.forcing(&run, t[k]);
-        assert!((f - target).norm() < 1e-3 * target.norm().max(1.0), "{f} vs {target}");
-        assert!(dmp.forcing_term().weights().iter().all(|w| w.iter().all(|v| v.is_finite())));
+        assert!(
+            (f - target).norm() < 1e-3 * target.norm().max(1.0),
+            "{f} vs {target}"
+        );
+        assert!(
+            dmp.forcing_term()
+                .weights()
+                .iter()
+                .all(|w| w.iter().all(|v| v.is_finite()))
+        );
     }
 
     #[test]
@@ -823,7 +872,11 @@ mod tests {
             .iter()
             .map(|&t| {
                 let s = min_jerk(t / 2.0);
-                Vector3::new(0.1 * s, 0.02 * (std::f64::consts::PI * s).sin() + 1e-4 * s, 0.0)
+                Vector3::new(
+                    0.1 * s,
+                    0.02 * (std::f64::consts::PI * s).sin() + 1e-4 * s,
+                    0.0,
+                )
             })
             .collect();
         let dmp = PositionDmp::learn(&times, &pos, &MotionConfig::default()).unwrap();
@@ -848,7 +901,12 @@ mod tests {
             .map(|&t| Vector3::new(min_jerk(t), 0.0, 0.0) * 0.1)
             .collect();
         let dmp = PositionDmp::learn(&times, &pos, &MotionConfig::default()).unwrap();
-        assert!(dmp.forcing_term().weights().iter().all(|w| w.iter().all(|v| v.is_finite())));
+        assert!(
+            dmp.forcing_term()
+                .weights()
+                .iter()
+                .all(|w| w.iter().all(|v| v.is_finite()))
+        );
         let run = PositionRun {
             start: pos[0],
             goal: pos[10],
@@ -880,13 +938,13 @@ mod tests {
             PositionDmp::learn(&[0.0, 1.0, 2.0], &q, &c),
             Err(LearnError::NonFinite { index: 1 })
         ));
-        let bad = MotionConfig {
-            beta: -1.0,
-            ..c
-        };
+        let bad = MotionConfig { beta: -1.0, ..c };
         assert!(matches!(
             PositionDmp::learn(&[0.0, 1.0, 2.0], &p, &bad),
-            Err(LearnError::InvalidConfig { key: "motion.beta", .. })
+            Err(LearnError::InvalidConfig {
+                key: "motion.beta",
+                ..
+            })
         ));
     }
 }

@@ -126,9 +126,7 @@ impl QuaternionDmp {
         let mut targets = Vec::with_capacity(n);
         for k in 0..n {
             phases.push((-config.alpha_x * (times[k] - t0) / tau).exp());
-            targets.push(
-                omega_dot[k] * (tau * tau) - (errors[k] * beta - omega[k] * tau) * alpha,
-            );
+            targets.push(omega_dot[k] * (tau * tau) - (errors[k] * beta - omega[k] * tau) * alpha);
         }
         let basis = Basis::new(config.kernels, config.alpha_x);
         let forcing = ForcingTerm::learn(basis, &phases, &targets, &errors[0], &(hi - lo));
@@ -218,9 +216,15 @@ mod tests {
     use crate::motion::dmp::substeps;
     use crate::motion::synthetic::min_jerk;
 
-    fn demo(q0: UnitQuaternion<f64>, g: UnitQuaternion<f64>) -> (Vec<f64>, Vec<UnitQuaternion<f64>>) {
+    fn demo(
+        q0: UnitQuaternion<f64>,
+        g: UnitQuaternion<f64>,
+    ) -> (Vec<f64>, Vec<UnitQuaternion<f64>>) {
         let times: Vec<f64> = (0..=2000).map(|k| k as f64 * 1e-3).collect();
-        let qs = times.iter().map(|&t| q0.slerp(&g, min_jerk(t / 2.0))).collect();
+        let qs = times
+            .iter()
+            .map(|&t| q0.slerp(&g, min_jerk(t / 2.0)))
+            .collect();
         (times, qs)
     }
 
@@ -274,7 +278,11 @@ mod tests {
         };
         let out = rollout(&dmp, &run, 1e-3);
         assert_eq!(out.len(), qs.len());
-        let mse: f64 = out.iter().zip(&qs).map(|(a, b)| a.angle_to(b).powi(2)).sum::<f64>()
+        let mse: f64 = out
+            .iter()
+            .zip(&qs)
+            .map(|(a, b)| a.angle_to(b).powi(2))
+            .sum::<f64>()
             / qs.len() as f64;
         assert!(mse.sqrt() < 1e-3, "rmse {} rad", mse.sqrt());
         assert!(out[out.len() - 1].angle_to(&g) < 1e-3);

@@ -79,7 +79,11 @@ pub enum RolloutError {
 
 /// `a` → `b` along the shorter great arc, fraction `s` (no panic for opposite
 /// quaternions, unlike nalgebra's `slerp`, which panics on an ambiguous pair).
-pub fn slerp_short(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>, s: f64) -> UnitQuaternion<f64> {
+pub fn slerp_short(
+    a: &UnitQuaternion<f64>,
+    b: &UnitQuaternion<f64>,
+    s: f64,
+) -> UnitQuaternion<f64> {
     from_rotation_vector(&(rotation_vector(&(b * a.inverse())) * s)) * a
 }
 
@@ -188,8 +192,8 @@ impl CartesianTrajectory {
     /// `[min, max]` (m), or not finite: for checks before the motion starts.
     pub fn first_outside(&self, min: &[f64; 3], max: &[f64; 3]) -> Option<(usize, f64)> {
         self.poses.iter().enumerate().find_map(|(k, p)| {
-            let inside = p.is_finite()
-                && (0..3).all(|i| p.position[i] >= min[i] && p.position[i] <= max[i]);
+            let inside =
+                p.is_finite() && (0..3).all(|i| p.position[i] >= min[i] && p.position[i] <= max[i]);
             (!inside).then(|| (k, self.time_of(k)))
         })
     }
@@ -237,7 +241,9 @@ mod tests {
     #[test]
     fn slerp_short_takes_the_shorter_way_and_never_panics() {
         let a = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1);
-        let b = UnitQuaternion::new_unchecked(-UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3).into_inner());
+        let b = UnitQuaternion::new_unchecked(
+            -UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3).into_inner(),
+        );
         let m = slerp_short(&a, &b, 0.5);
         assert!((m.angle() - 0.2).abs() < 1e-12);
         // Opposite rotations (π apart): some unit result, no panic.
@@ -250,6 +256,9 @@ mod tests {
     fn workspace_check_finds_the_first_sample_outside() {
         let t = traj();
         assert_eq!(t.first_outside(&[-1.0; 3], &[2.0; 3]), None);
-        assert_eq!(t.first_outside(&[-1.0; 3], &[1.2, 2.0, 2.0]), Some((2, 0.15)));
+        assert_eq!(
+            t.first_outside(&[-1.0; 3], &[1.2, 2.0, 2.0]),
+            Some((2, 0.15))
+        );
     }
 }
