@@ -275,6 +275,7 @@ impl CartesianStepper<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::motion::CartesianTrajectory;
     use crate::motion::synthetic::{DemoShape, min_jerk_demo};
 
     fn learned() -> (Demonstration, CartesianDmp) {
@@ -351,6 +352,64 @@ mod tests {
             assert!(p.orientation.angle_to(&tq) < 1e-9);
         }
         assert!(s.velocity().0.norm() > 0.0);
+    }
+
+    #[test]
+    fn noisy_demonstrations_are_still_reproduced() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // 0.1 mm and 1 mrad white measurement noise on every sample, clock offset 100 s.
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(7);
+        let pn = Normal::new(0.0, 1e-4).unwrap();
+        let qn = Normal::new(0.0, 1e-3).unwrap();
+        let clean = crate::motion::synthetic::min_jerk_samples(&DemoShape::default());
+        let noisy: Vec<_> = clean
+            .iter()
+            .map(|s| {
+                let dp = Vector3::from_fn(|_, _| pn.sample(&mut rng));
+                let dq = Vector3::from_fn(|_, _| qn.sample(&mut rng));
+                crate::motion::DemoSample {
+                    t: s.t + 100.0,
+                    pose: Pose::new(
+                        s.pose.position + dp,
+                        UnitQuaternion::from_scaled_axis(dq) * s.pose.orientation,
+                    ),
+                }
+            })
+            .collect();
+        let demo = Demonstration::from_samples(noisy, vec![], "<noisy>").unwrap();
+        let dmp = CartesianDmp::learn(&demo, &MotionConfig::default()).unwrap();
+        let traj = dmp
+            .rollout(&RolloutSpec {
+                start: clean[0].pose,
+                goal: Goal::Explicit(clean[clean.len() - 1].pose),
+                duration_s: None,
+                dt_s: 1e-3,
+            })
+            .unwrap();
+        let n = clean.len() as f64;
+        let (mut sp, mut sq) = (0.0, 0.0);
+        for (s, (_, p)) in clean.iter().zip(traj.iter()) {
+            sp += (p.position - s.pose.position).norm_squared();
+            sq += p.orientation.angle_to(&s.pose.orientation).powi(2);
+        }
+        assert!(
+            (sp / n).sqrt() < 1e-3,
+            "position rmse {} m",
+            (sp / n).sqrt()
+        );
+        assert!(
+            (sq / n).sqrt() < 1e-2,
+            "orientation rmse {} rad",
+            (sq / n).sqrt()
+        );
+    }
+
+    #[test]
+    fn trajectories_can_cross_threads() {
+        fn send_sync<T: Send + Sync + 'static>() {}
+        send_sync::<CartesianTrajectory>();
+        send_sync::<CartesianDmp>();
     }
 
     fn shared() -> &'static (Demonstration, CartesianDmp) {

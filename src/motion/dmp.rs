@@ -36,8 +36,10 @@
 //!
 //! # Learning (locally weighted regression)
 //!
-//! With demo samples `(t_k, y_k)`, velocities and accelerations from three-point
-//! finite differences (non-uniform spacing allowed), `g = y_last`, `y0 = y_first`:
+//! With demo samples `(t_k, y_k)`, velocities `ẏ_k` and accelerations `ÿ_k` from a
+//! local quadratic least-squares fit over ±10 ms around each sample (non-uniform
+//! spacing allowed; it averages measurement noise that second differences would
+//! amplify by 1/dt²), `g = y_last`, `y0 = y_first`:
 //!
 //! ```text
 //! f_target,k = τ² ÿ_k − α (β (g − y_k) − τ ẏ_k)
@@ -67,7 +69,7 @@
 //! `−α/(2τ)` (−15 s⁻¹ at τ = 2 s, −300 s⁻¹ at τ = 0.1 s) and the phase moves by at
 //! most half a kernel spacing per sub-step, so the forcing term is resolved.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// `[motion]`: DMP parameters (paper A §4.1).
@@ -388,18 +390,33 @@ impl ForcingTerm {
     }
 }
 
-/// Velocity and acceleration at a sample from its neighbours (three-point, non-uniform):
-/// `h1`, `h2` the intervals before and after, `d_minus = y_{k−1} − y_k`, `d_plus = y_{k+1} − y_k`.
-pub(crate) fn three_point(
-    h1: f64,
-    h2: f64,
-    d_minus: &Vector3<f64>,
-    d_plus: &Vector3<f64>,
-) -> (Vector3<f64>, Vector3<f64>) {
-    let denom = h1 * h2 * (h1 + h2);
-    let vel = (d_plus * (h1 * h1) - d_minus * (h2 * h2)) / denom;
-    let acc = (d_plus * h1 + d_minus * h2) * (2.0 / denom);
-    (vel, acc)
+/// Half-width (s) of the local fit that gives the demo's velocities and accelerations.
+pub(crate) const DIFF_HALF_WINDOW_S: f64 = 0.01;
+
+/// Velocity and acceleration at `u = 0` of the least-squares parabola
+/// `d ≈ a + b·u + c·u²` through the points `(u_j, d_j)` (at least 3 distinct `u`).
+pub(crate) fn local_quadratic(points: &[(f64, Vector3<f64>)]) -> (Vector3<f64>, Vector3<f64>) {
+    let scale = points.iter().map(|p| p.0.abs()).fold(0.0, f64::max);
+    if scale <= 0.0 || !scale.is_finite() {
+        return (Vector3::zeros(), Vector3::zeros());
+    }
+    let mut m = Matrix3::<f64>::zeros();
+    let mut r = Matrix3::<f64>::zeros();
+    for (u, d) in points {
+        let u = u / scale;
+        let basis = Vector3::new(1.0, u, u * u);
+        m += basis * basis.transpose();
+        r += basis * d.transpose();
+    }
+    match m.try_inverse() {
+        Some(inv) => {
+            let x = inv * r; // rows: a, b, c (per component)
+            let vel = x.row(1).transpose() / scale;
+            let acc = x.row(2).transpose() * (2.0 / (scale * scale));
+            (vel, acc)
+        }
+        None => (Vector3::zeros(), Vector3::zeros()),
+    }
 }
 
 /// Validates times against a value count; the DMP duration τ (s).
@@ -597,8 +614,13 @@ impl PositionDmp {
     }
 }
 
-/// Velocities and accelerations of a sampled signal by three-point differences.
-/// `diff(a, b)` is the tangent-space difference `b ⊖ a` of values at two indices.
+/// Velocities and accelerations of a sampled signal: at each sample, the local
+/// quadratic least-squares fit over the samples within ±[`DIFF_HALF_WINDOW_S`]
+/// (at least one neighbour each side, at least three points). Exact for parabolas
+/// at any spacing; unlike plain second differences it does not amplify measurement
+/// noise by 1/dt². (A Savitzky–Golay filter generalised to uneven sampling, written
+/// here because demo times need not be uniform.)
+/// `diff(a, b)` is the tangent-space difference `b ⊖ a` of the values at two indices.
 pub(crate) fn differentiate<V: Copy>(
     times: &[f64],
     value: impl Fn(usize) -> V,
@@ -610,20 +632,30 @@ pub(crate) fn differentiate<V: Copy>(
     if n < MIN_LEARN_SAMPLES {
         return (vel, acc);
     }
-    for k in 1..n - 1 {
-        let h1 = times[k] - times[k - 1];
-        let h2 = times[k + 1] - times[k];
-        let d_minus = diff(value(k), value(k - 1));
-        let d_plus = diff(value(k), value(k + 1));
-        let (v, a) = three_point(h1, h2, &d_minus, &d_plus);
-        vel[k] = v;
-        acc[k] = a;
+    let mut points: Vec<(f64, Vector3<f64>)> = Vec::new();
+    for k in 0..n {
+        let tk = times[k];
+        let mut lo = k.saturating_sub(1);
+        while lo > 0 && tk - times[lo - 1] <= DIFF_HALF_WINDOW_S {
+            lo -= 1;
+        }
+        let mut hi = (k + 1).min(n - 1);
+        while hi + 1 < n && times[hi + 1] - tk <= DIFF_HALF_WINDOW_S {
+            hi += 1;
+        }
+        // At the ends, extend inwards to three points.
+        while hi - lo < 2 {
+            if lo > 0 {
+                lo -= 1;
+            } else {
+                hi += 1;
+            }
+        }
+        let vk = value(k);
+        points.clear();
+        points.extend((lo..=hi).map(|j| (times[j] - tk, diff(vk, value(j)))));
+        (vel[k], acc[k]) = local_quadratic(&points);
     }
-    // Ends: one-sided first difference for the velocity, the neighbour's acceleration.
-    vel[0] = diff(value(0), value(1)) / (times[1] - times[0]);
-    vel[n - 1] = diff(value(n - 2), value(n - 1)) / (times[n - 1] - times[n - 2]);
-    acc[0] = acc[1];
-    acc[n - 1] = acc[n - 2];
     (vel, acc)
 }
 
@@ -729,14 +761,37 @@ mod tests {
     }
 
     #[test]
-    fn three_point_is_exact_for_parabolas_with_uneven_spacing() {
-        // y = 3 t² + 2 t at t = 1 with h1 = 0.1, h2 = 0.3: ẏ = 8, ÿ = 6.
-        let y = |t: f64| Vector3::new(3.0 * t * t + 2.0 * t, 0.0, 0.0);
-        let (v, a) = three_point(0.1, 0.3, &(y(0.9) - y(1.0)), &(y(1.3) - y(1.0)));
+    fn local_fit_is_exact_for_parabolas_with_uneven_spacing() {
+        // y = 3 t² + 2 t around t = 1: ẏ = 8, ÿ = 6.
+        let y = |t: f64| 3.0 * t * t + 2.0 * t;
+        let pts: Vec<_> = [0.9, 0.95, 1.0, 1.02, 1.3]
+            .iter()
+            .map(|&t| (t - 1.0, Vector3::new(y(t) - y(1.0), 1.0, 0.0)))
+            .collect();
+        let (v, a) = local_quadratic(&pts);
         assert!(
             (v.x - 8.0).abs() < 1e-9 && (a.x - 6.0).abs() < 1e-9,
             "{v} {a}"
         );
+        assert!(v.y.abs() < 1e-9 && a.y.abs() < 1e-9);
+    }
+
+    #[test]
+    fn differentiation_windows_reach_the_ends() {
+        // Uneven times, y = t³: ẏ = 3t², ÿ = 6t; the local parabola is close.
+        let times: Vec<f64> = (0..200)
+            .map(|k| k as f64 * 1e-3 + (k % 3) as f64 * 2e-4)
+            .collect();
+        let (v, a) = differentiate(
+            &times,
+            |k| times[k].powi(3),
+            |p, q| Vector3::new(q - p, 0.0, 0.0),
+        );
+        for &k in &[0, 1, 100, 198, 199] {
+            let t = times[k];
+            assert!((v[k].x - 3.0 * t * t).abs() < 1e-3, "k={k}: {}", v[k].x);
+            assert!((a[k].x - 6.0 * t).abs() < 0.1, "k={k}: {}", a[k].x);
+        }
     }
 
     fn demo(shape: &DemoShape) -> (Vec<f64>, Vec<Vector3<f64>>) {

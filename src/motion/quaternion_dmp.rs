@@ -19,8 +19,9 @@
 //!
 //! # Learning
 //!
-//! Angular velocity and acceleration of the demo come from three-point differences
-//! of the rotation vectors `2 log(q_{k±1} ∗ q̄_k)` to the neighbouring samples, then
+//! Angular velocity and acceleration of the demo come from the local quadratic fit
+//! of [`super::dmp`] applied to the rotation vectors `2 log(q_j ∗ q̄_k)` from each
+//! sample to its neighbours within ±10 ms, then
 //! `f_target,k = τ² ω̇_k − α (β · 2 log(g ∗ q̄_k) − τ ω_k)` is fitted by locally
 //! weighted regression with `s_k = x_k · 2 log(g ∗ q̄0)`.
 //!
