@@ -72,7 +72,7 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
-/// `[motion]`: DMP parameters (paper A §4.1).
+/// `[motion]`: DMP parameters (paper A §4.4).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct MotionConfig {
@@ -172,7 +172,7 @@ pub enum LearnError {
     },
 }
 
-/// Minimum samples for the three-point differences.
+/// Minimum samples for the local quadratic fit of the derivatives.
 pub(crate) const MIN_LEARN_SAMPLES: usize = 3;
 
 /// Half-width of the evaluated kernel window, in kernel spacings (ψ ≥ e^{−36}).
