@@ -28,6 +28,8 @@ enum Command {
     Sim(cli::sim::SimArgs),
     /// Run the daemon (as the systemd service does) until SIGTERM.
     Run(cli::run::RunArgs),
+    /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
+    Dmp(cli::dmp::DmpArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +39,7 @@ fn main() -> ExitCode {
         Command::Model(args) => cli::model::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
         Command::Run(args) => cli::run::run(&args),
+        Command::Dmp(args) => cli::dmp::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

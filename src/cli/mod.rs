@@ -2,6 +2,7 @@
 
 pub mod check_config;
 pub mod common;
+pub mod dmp;
 pub mod model;
 pub mod run;
 pub mod sim;
