@@ -30,6 +30,8 @@ enum Command {
     Run(cli::run::RunArgs),
     /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
     Dmp(cli::dmp::DmpArgs),
+    /// Teach mode: make the arm compliant and record a demonstration.
+    Teach(cli::teach::TeachArgs),
 }
 
 fn main() -> ExitCode {
@@ -40,6 +42,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => cli::sim::run(&args),
         Command::Run(args) => cli::run::run(&args),
         Command::Dmp(args) => cli::dmp::run(&args),
+        Command::Teach(args) => cli::teach::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,3 +6,4 @@ pub mod dmp;
 pub mod model;
 pub mod run;
 pub mod sim;
+pub mod teach;

@@ -22,6 +22,8 @@ pub struct Config {
     /// Dynamic Movement Primitives (paper A §3.5).
     #[serde(default)]
     pub motion: crate::motion::MotionConfig,
+    /// Teach mode: compliant gains, and the sim's scripted guiding hand.
+    pub teach: crate::motion::teach::TeachConfig,
 }
 
 /// Robot backend.

@@ -208,6 +208,9 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
 
     positive("service.stats_interval_s", c.service.stats_interval_s)?;
 
+    if let Err((key, message)) = c.teach.check() {
+        problem(key, message)?;
+    }
     if let Err((key, message)) = c.motion.check() {
         problem(key, message)?;
     }

@@ -38,6 +38,7 @@ pub mod dmp;
 pub mod quaternion_dmp;
 pub mod rollout;
 pub mod synthetic;
+pub mod teach;
 
 pub use cartesian::{CartesianDmp, CartesianStepper, Goal, Pose, RolloutSpec};
 pub use demo::{DemoError, DemoRecorder, DemoSample, Demonstration};

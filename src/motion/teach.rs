@@ -1,0 +1,292 @@
+//! Teach mode: kinesthetic teaching (paper A §3.6, SPEC §6 last line).
+//!
+//! The arm is made compliant — the impedance law of eq. 15 with the stiffnesses of
+//! `[teach]` (zero by default: gravity-compensated by the robot, only damping
+//! `B` and a weak null-space posture term remain) — and the TCP pose is recorded at
+//! the control rate from the loop's pose tap until the duration ends or SIGINT/SIGTERM.
+//!
+//! In the sim, a scripted person ([`SimHand`], `[teach.sim_hand]`) pushes the arm
+//! along a path through the same physics the controller feels, so the whole path —
+//! controller, loop, recorder, file — runs in tests and the shipped demos in
+//! `models/demos/` are made by this command.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::cartesian::Pose;
+use super::demo::{DemoError, DemoRecorder, Demonstration};
+use crate::config::Config;
+use crate::control::realtime::{RealtimeError, setup_current_thread};
+use crate::control::{
+    CartesianTarget, ControlCommand, ControlLoop, ImpedanceGains, LoopError, LoopMode, PoseSample,
+};
+use crate::model::PandaModel;
+use crate::robot::{Pacing, RobotDriver, SimHandConfig};
+
+/// `[teach]`: the compliant controller of teach mode and the sim's scripted hand.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TeachConfig {
+    /// Translational stiffness while teaching (N/m); 0 = free.
+    pub translational_stiffness: f64,
+    /// Rotational stiffness while teaching (Nm/rad); 0 = free.
+    pub rotational_stiffness: f64,
+    /// Translational damping (Ns/m): what the person feels as resistance.
+    pub translational_damping: f64,
+    /// Rotational damping (Nms/rad).
+    pub rotational_damping: f64,
+    /// Null-space posture stiffness (Nm/rad) keeping the elbow from drifting.
+    pub nullspace_stiffness: f64,
+    /// Longest recording (s); the buffer for it is allocated before recording starts.
+    pub max_duration_s: f64,
+    /// The scripted person pushing the simulated arm (sim backend only).
+    pub sim_hand: SimHandConfig,
+}
+
+impl Default for TeachConfig {
+    fn default() -> Self {
+        TeachConfig {
+            translational_stiffness: 0.0,
+            rotational_stiffness: 0.0,
+            translational_damping: 10.0,
+            rotational_damping: 1.0,
+            nullspace_stiffness: 2.0,
+            max_duration_s: 300.0,
+            sim_hand: SimHandConfig::default(),
+        }
+    }
+}
+
+impl TeachConfig {
+    /// The gains of the compliant controller.
+    pub fn gains(&self) -> ImpedanceGains {
+        ImpedanceGains {
+            translational_stiffness: self.translational_stiffness,
+            rotational_stiffness: self.rotational_stiffness,
+            translational_damping: self.translational_damping,
+            rotational_damping: self.rotational_damping,
+            nullspace_stiffness: self.nullspace_stiffness,
+        }
+    }
+
+    /// Checks the values: `(key, message)` of the first bad one.
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        let checks: [(&'static str, f64, f64, f64); 6] = [
+            (
+                "teach.translational_stiffness",
+                self.translational_stiffness,
+                0.0,
+                200.0,
+            ),
+            (
+                "teach.rotational_stiffness",
+                self.rotational_stiffness,
+                0.0,
+                20.0,
+            ),
+            (
+                "teach.translational_damping",
+                self.translational_damping,
+                0.0,
+                100.0,
+            ),
+            (
+                "teach.rotational_damping",
+                self.rotational_damping,
+                0.0,
+                20.0,
+            ),
+            (
+                "teach.nullspace_stiffness",
+                self.nullspace_stiffness,
+                0.0,
+                50.0,
+            ),
+            ("teach.max_duration_s", self.max_duration_s, 1.0, 3600.0),
+        ];
+        for (key, v, lo, hi) in checks {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err((key, format!("is {v}; allowed {lo} to {hi}")));
+            }
+        }
+        let h = &self.sim_hand;
+        for (key, v) in [
+            ("teach.sim_hand.stiffness", h.stiffness),
+            (
+                "teach.sim_hand.rotational_stiffness",
+                h.rotational_stiffness,
+            ),
+            ("teach.sim_hand.damping", h.damping),
+            ("teach.sim_hand.rotational_damping", h.rotational_damping),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((key, format!("is {v}; must be a finite number >= 0")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why teaching failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TeachError {
+    /// The loop could not start.
+    #[error(transparent)]
+    Loop(#[from] LoopError),
+    /// Real-time scheduling was required and is not available.
+    #[error(transparent)]
+    Realtime(#[from] RealtimeError),
+    /// The safety layer stopped the arm during teaching.
+    #[error("teaching stopped by the safety layer ({0}); the arm is held; nothing was saved")]
+    Stopped(String),
+    /// The recording is not a valid demonstration.
+    #[error(transparent)]
+    Demo(#[from] DemoError),
+    /// The control thread failed.
+    #[error("control thread failed: {0}")]
+    Thread(String),
+    /// Nothing to stop the recording.
+    #[error("give --duration, or a [teach.sim_hand] path in the sim, or stop with SIGINT")]
+    NoDuration,
+}
+
+fn pose_of(s: &PoseSample) -> Pose {
+    let [x, y, z, w] = s.orientation;
+    Pose::new(
+        Vector3::from(s.position),
+        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+    )
+}
+
+/// Records a demonstration on `driver`: compliant control for `duration_s` (or until
+/// `stop`), TCP pose every tick. `metadata` becomes the file's `#` lines.
+pub fn record_demonstration<D: RobotDriver + 'static>(
+    config: &Config,
+    model: PandaModel,
+    driver: D,
+    duration_s: f64,
+    stop: Arc<AtomicBool>,
+    metadata: Vec<String>,
+) -> Result<Demonstration, TeachError> {
+    let teach = &config.teach;
+    let duration_s = duration_s.min(teach.max_duration_s);
+    let ticks = (duration_s * 1000.0).round() as u64;
+    let pacing = driver.pacing();
+    let (mut control, mut link) = ControlLoop::new(config, model, driver)?;
+    let (tap_tx, tap_rx) = crossbeam_channel::bounded::<PoseSample>(4096);
+    control.set_pose_tap(tap_tx);
+    let mut recorder = DemoRecorder::new(ticks as usize + 16, metadata);
+    let gains = teach.gains();
+    let mut t0 = None;
+    let mut drain = |recorder: &mut DemoRecorder| {
+        for sample in tap_rx.try_iter() {
+            let t = sample.time_s - *t0.get_or_insert(sample.time_s);
+            recorder.push(t, pose_of(&sample));
+        }
+    };
+    let final_stats = if pacing == Pacing::Virtual {
+        let loop_stop = AtomicBool::new(false);
+        // The first tick publishes the current pose; then the compliant target goes in.
+        control.run(&loop_stop, Some(1));
+        let here = compliant_target(&link.stats(), gains);
+        link.send(ControlCommand::Track(here));
+        for _ in 1..ticks {
+            if stop.load(Ordering::Relaxed) {
+                break;
+            }
+            control.run(&loop_stop, Some(1));
+            drain(&mut recorder);
+        }
+        *control.stats()
+    } else {
+        let rt = config.control.realtime.clone();
+        let loop_stop = Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name("graspd-control".into())
+            .spawn(move || -> Result<(), RealtimeError> {
+                setup_current_thread(&rt)?;
+                control.run(&loop_stop, Some(ticks));
+                Ok(())
+            })
+            .map_err(|e| TeachError::Thread(e.to_string()))?;
+        // Wait for the loop's first published pose, then hold there compliantly.
+        while link.stats().ticks == 0 && !handle.is_finished() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let here = compliant_target(&link.stats(), gains);
+        link.send(ControlCommand::Track(here));
+        while !handle.is_finished() {
+            std::thread::sleep(Duration::from_millis(10));
+            drain(&mut recorder);
+        }
+        handle
+            .join()
+            .map_err(|_| TeachError::Thread("control thread panicked".into()))??;
+        drain(&mut recorder);
+        link.stats()
+    };
+    if final_stats.mode != LoopMode::Tracking && !stop.load(Ordering::Relaxed) {
+        return Err(TeachError::Stopped(format!(
+            "{:?}",
+            final_stats.rest_reason
+        )));
+    }
+    Ok(recorder.finish("teach recording")?)
+}
+
+/// A target at the pose the loop last published, with the compliant gains (blended
+/// in by the controller's target filter, so the switch makes no torque jump).
+fn compliant_target(stats: &crate::control::LoopStats, gains: ImpedanceGains) -> CartesianTarget {
+    let [x, y, z, w] = stats.orientation;
+    CartesianTarget {
+        position: Vector3::from(stats.position),
+        orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        gains: Some(gains),
+    }
+}
+
+/// `YYYY-MM-DD` (UTC) of a Unix time, for the demo's metadata. (Days-to-civil
+/// conversion of the proleptic Gregorian calendar; a whole date crate for one line
+/// of metadata is not worth its build time.)
+pub fn utc_date(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dates() {
+        assert_eq!(utc_date(0), "1970-01-01");
+        assert_eq!(utc_date(951_782_400), "2000-02-29");
+        assert_eq!(utc_date(1_797_206_400), "2026-12-14");
+    }
+
+    #[test]
+    fn default_gains_are_compliant_and_valid() {
+        let t = TeachConfig::default();
+        assert_eq!(t.check(), Ok(()));
+        assert_eq!(t.gains().translational_stiffness, 0.0);
+        let bad = TeachConfig {
+            translational_damping: -1.0,
+            ..TeachConfig::default()
+        };
+        assert_eq!(bad.check().unwrap_err().0, "teach.translational_damping");
+    }
+}
