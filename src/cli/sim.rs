@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use graspd::config::SimPacing;
-use graspd::plan::arm_scenario::{ArmScenario, ArmScenarioReport, run_arm_scenario};
+use graspd::plan::arm_scenario::{
+    ArmScenario, ArmScenarioReport, SETTLE_AFTER_S, run_arm_scenario,
+};
 
 use super::common::{load_config, load_model};
 
@@ -15,6 +17,8 @@ pub enum ScenarioArg {
     Hold,
     /// The target steps 10 cm and 30°; reports settling.
     Step,
+    /// The arm follows a DMP rollout of `--demo` (difference mode, from its start pose).
+    Follow,
 }
 
 /// Arguments of `graspd sim`.
@@ -35,6 +39,9 @@ pub struct SimArgs {
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
+    /// Demonstration for `--scenario follow` (default: models/demos/orange_pick.csv).
+    #[arg(long)]
+    pub demo: Option<PathBuf>,
 }
 
 fn print_table(r: &ArmScenarioReport) {
@@ -75,6 +82,53 @@ fn print_table(r: &ArmScenarioReport) {
     );
 }
 
+fn follow(
+    args: &SimArgs,
+    config: &graspd::config::Config,
+    model: graspd::model::PandaModel,
+) -> Result<()> {
+    if args.realtime {
+        anyhow::bail!("--scenario follow runs on the virtual clock; leave out --realtime");
+    }
+    let path = args
+        .demo
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("models/demos/orange_pick.csv"));
+    let demo = graspd::motion::demo::Demonstration::load(&path)?;
+    let r = graspd::plan::arm_scenario::run_follow_scenario(config, model, &demo)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&r)?);
+    } else {
+        println!("scenario            Follow ({})", path.display());
+        println!(
+            "rollout             {} samples, {:.3} s",
+            r.samples, r.duration_s
+        );
+        println!(
+            "tracking error      rms {:.3} mm, max {:.3} mm, max {:.4} rad",
+            r.rms_tracking_error_m * 1e3,
+            r.max_tracking_error_m * 1e3,
+            r.max_orientation_error_rad
+        );
+        println!(
+            "goal error          {:.3} mm, {:.4} rad ({SETTLE_AFTER_S} s after the end)",
+            r.final_goal_error_m * 1e3,
+            r.final_goal_error_rad
+        );
+        println!(
+            "final mode          {}{}",
+            r.final_mode,
+            r.rest_reason
+                .as_ref()
+                .map_or(String::new(), |w| format!(" ({w})"))
+        );
+    }
+    if let Some(reason) = r.rest_reason {
+        anyhow::bail!("the loop brought the arm to rest: {reason}");
+    }
+    Ok(())
+}
+
 /// Runs the scenario and prints its report.
 pub fn run(args: &SimArgs) -> Result<()> {
     let mut config = load_config(args.config.as_deref())?;
@@ -92,6 +146,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let scenario = match args.scenario {
         ScenarioArg::Hold => ArmScenario::Hold,
         ScenarioArg::Step => ArmScenario::Step,
+        ScenarioArg::Follow => return follow(args, &config, model),
     };
     let report = run_arm_scenario(&config, model, scenario, args.duration)?;
     if args.json {

@@ -1,7 +1,8 @@
 //! Cartesian impedance control (paper A eq. 15, SPEC §8) with a null-space posture term.
 //!
 //! ```text
-//! τ = Jᵀ (−K x̃ − B J q̇) + N (k_ns (q_ns − q) − 2√k_ns q̇) + C(q, q̇) q̇
+//! τ = Jᵀ (Λ (ẍ_d − J̇ q̇) − K x̃ − B (J q̇ − ẋ_d)) + N (k_ns (q_ns − q) − 2√k_ns q̇) + C(q, q̇) q̇
+//! Λ = (J M⁻¹ Jᵀ)⁻¹                             (task-space inertia)
 //! K = diag(Kt·I₃, Kr·I₃)   [N/m, Nm/rad]     B = diag(Bt·I₃, Br·I₃)   [Ns/m, Nms/rad]
 //! N = I₇ − Jᵀ (J⁺)ᵀ,  J⁺ = Jᵀ (J Jᵀ + λ²I)⁻¹      (damped pseudo-inverse)
 //! ```
@@ -12,6 +13,11 @@
 //! represent the same rotation; the flip takes the short way), then
 //! `e_o = −R(Q) · vec(Q⁻¹ Q_d)`, as franka_ros' example controller does.
 //! Gravity is left to the robot, which adds `G(q)` itself.
+//!
+//! `ẋ_d`, `ẍ_d` are the desired twist and its rate: zero for a set-point (then the
+//! law is exactly paper A eq. 15), the trajectory's velocity and acceleration when
+//! following a streamed trajectory ([`ImpedanceController::follow`]), so neither the
+//! damping term nor the arm's inertia drags it behind a moving target.
 //!
 //! A new target or new gains never make the torque jump: every tick the
 //! controller's internal target and gains move a fraction `a` (config
@@ -132,7 +138,16 @@ pub struct ImpedanceController {
     orientation: UnitQuaternion<f64>,
     posture: JointVector,
     smoothing: f64,
+    desired_twist: Vector6<f64>,
+    desired_acceleration: Vector6<f64>,
+    following: bool,
 }
+
+/// Largest jump (m) between a followed trajectory point and the current internal
+/// target that is taken directly; farther points are approached through the filter.
+pub const FOLLOW_MAX_JUMP_M: f64 = 0.01;
+/// Same for orientation (rad).
+pub const FOLLOW_MAX_JUMP_RAD: f64 = 0.05;
 
 /// Damping of the pseudo-inverse near singularities (λ² in `J Jᵀ + λ² I`).
 const PINV_DAMPING: f64 = 1e-4;
@@ -159,6 +174,9 @@ impl ImpedanceController {
             orientation,
             posture,
             smoothing: config.target_smoothing,
+            desired_twist: Vector6::zeros(),
+            desired_acceleration: Vector6::zeros(),
+            following: false,
         }
     }
 
@@ -180,6 +198,48 @@ impl ImpedanceController {
     pub fn set_target(&mut self, target: &CartesianTarget) {
         if target.is_finite() {
             self.commanded = *target;
+            self.desired_twist = Vector6::zeros();
+            self.desired_acceleration = Vector6::zeros();
+            self.following = false;
+        }
+    }
+
+    /// Follows a point of a smooth trajectory with its twist `[v; ω]` (m/s, rad/s, base
+    /// frame) and the acceleration term `ẍ_d − J̇ q̇` (m/s², rad/s²; the loop computes
+    /// `J̇ q̇`): the internal target is set to it directly (no filter lag) when it is
+    /// within [`FOLLOW_MAX_JUMP_M`] / [`FOLLOW_MAX_JUMP_RAD`] of the current internal
+    /// target; otherwise it is approached through the filter like a new set-point, with
+    /// no velocity feed-forward, so a far point never makes the torque jump.
+    /// Returns whether it was taken directly. Non-finite input is ignored.
+    pub fn follow(
+        &mut self,
+        target: &CartesianTarget,
+        twist: &Vector6<f64>,
+        acceleration: &Vector6<f64>,
+    ) -> bool {
+        if !target.is_finite()
+            || !twist
+                .iter()
+                .chain(acceleration.iter())
+                .all(|v| v.is_finite())
+        {
+            return false;
+        }
+        let jump = (target.position - self.position).norm();
+        let turn = self.orientation.angle_to(&target.orientation);
+        self.commanded = *target;
+        if jump <= FOLLOW_MAX_JUMP_M && turn <= FOLLOW_MAX_JUMP_RAD {
+            self.position = target.position;
+            self.orientation = target.orientation;
+            self.desired_twist = *twist;
+            self.desired_acceleration = *acceleration;
+            self.following = true;
+            true
+        } else {
+            self.desired_twist = Vector6::zeros();
+            self.desired_acceleration = Vector6::zeros();
+            self.following = false;
+            false
         }
     }
 
@@ -202,14 +262,18 @@ impl ImpedanceController {
     /// (Nm, gravity excluded) for the state `(q, q̇)` with its model `terms`.
     pub fn step(&mut self, q: &JointVector, dq: &JointVector, terms: &ModelTerms) -> JointVector {
         let a = self.smoothing;
-        self.position += (self.commanded.position - self.position) * a;
-        self.orientation = self.orientation.slerp(&self.commanded.orientation, a);
+        if !self.following {
+            self.position += (self.commanded.position - self.position) * a;
+            self.orientation = self.orientation.slerp(&self.commanded.orientation, a);
+        }
         let goal_gains = self.commanded.gains.unwrap_or(self.configured);
         self.gains = self.gains.blend(&goal_gains, a);
         compute_torque(
             &self.gains,
             &self.position,
             &self.orientation,
+            &self.desired_twist,
+            &self.desired_acceleration,
             &self.posture,
             q,
             dq,
@@ -218,11 +282,14 @@ impl ImpedanceController {
     }
 }
 
-/// The control law of the module doc for given gains and target (pure function).
+/// The control law of the module doc for given gains, target and desired twist (pure function).
+#[allow(clippy::too_many_arguments)]
 pub fn compute_torque(
     gains: &ImpedanceGains,
     target_position: &Vector3<f64>,
     target_orientation: &UnitQuaternion<f64>,
+    desired_twist: &Vector6<f64>,
+    desired_acceleration: &Vector6<f64>,
     posture: &JointVector,
     q: &JointVector,
     dq: &JointVector,
@@ -236,7 +303,7 @@ pub fn compute_torque(
         target_position,
         target_orientation,
     );
-    let velocity = j * dq;
+    let velocity = j * dq - desired_twist;
     let mut k = Vector6::zeros();
     let mut b = Vector6::zeros();
     for i in 0..3 {
@@ -246,7 +313,17 @@ pub fn compute_torque(
         b[i + 3] = gains.rotational_damping;
     }
     let wrench = -(k.component_mul(&error)) - b.component_mul(&velocity);
-    let tau_task = j.transpose() * wrench;
+    let mut tau_task = j.transpose() * wrench;
+    if desired_acceleration.iter().any(|a| *a != 0.0) {
+        // Λ ẍ_d with Λ = (J M⁻¹ Jᵀ)⁻¹; M is symmetric positive definite (fixed-size Cholesky).
+        if let Some(chol) = terms.mass.cholesky() {
+            let minv_jt: SMatrix<f64, 7, 6> = chol.solve(&j.transpose());
+            let inv_lambda: Matrix6<f64> = j * minv_jt + Matrix6::identity() * PINV_DAMPING;
+            if let Some(lambda) = inv_lambda.try_inverse() {
+                tau_task += j.transpose() * (lambda * desired_acceleration);
+            }
+        }
+    }
 
     // Null space of the task: N = I − Jᵀ (J⁺)ᵀ with J⁺ = Jᵀ (J Jᵀ + λ² I)⁻¹.
     let jjt: Matrix6<f64> = j * j.transpose() + Matrix6::identity() * PINV_DAMPING;
@@ -296,6 +373,36 @@ mod tests {
             &o,
         );
         assert!((e - Vector6::new(0.1, 0.0, -0.2, 0.0, 0.0, 0.0)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn follow_takes_near_points_directly_and_far_points_through_the_filter() {
+        let mut c = ImpedanceController::new(
+            &ImpedanceConfig::default(),
+            JointVector::zeros(),
+            Vector3::new(0.4, 0.0, 0.4),
+            UnitQuaternion::identity(),
+        );
+        let twist = Vector6::new(0.1, 0.0, 0.0, 0.0, 0.0, 0.2);
+        let near = CartesianTarget {
+            position: Vector3::new(0.405, 0.0, 0.4),
+            orientation: UnitQuaternion::identity(),
+            gains: None,
+        };
+        assert!(c.follow(&near, &twist, &Vector6::zeros()));
+        assert_eq!(c.current_target().0, near.position);
+        let far = CartesianTarget {
+            position: Vector3::new(0.5, 0.0, 0.4),
+            ..near
+        };
+        assert!(!c.follow(&far, &twist, &Vector6::zeros()));
+        assert_eq!(
+            c.current_target().0,
+            near.position,
+            "far point not taken at once"
+        );
+        let nan = Vector6::from_element(f64::NAN);
+        assert!(!c.follow(&near, &nan, &Vector6::zeros()));
     }
 
     #[test]

@@ -18,5 +18,7 @@ pub mod safety;
 pub mod stats;
 
 pub use impedance::{CartesianTarget, ImpedanceController, ImpedanceGains};
-pub use rt_loop::{ControlCommand, ControlLoop, LoopEnd, LoopError, LoopLink, PoseSample};
+pub use rt_loop::{
+    ControlCommand, ControlLoop, LoopEnd, LoopError, LoopLink, PoseSample, TrajectoryPoint,
+};
 pub use stats::{LoopMode, LoopStats, RestReason};

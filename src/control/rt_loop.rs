@@ -19,7 +19,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use nalgebra::UnitQuaternion;
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
 
 use super::clock;
 use super::handoff::{HandoffReader, HandoffWriter, handoff};
@@ -46,11 +46,35 @@ const REST_TIMEOUT_TICKS: u64 = 10_000;
 pub enum ControlCommand {
     /// Keep the current target (at start: the pose the arm is in).
     Hold,
-    /// Follow this Cartesian target.
+    /// Go to this Cartesian set-point (through the target filter).
     Track(CartesianTarget),
+    /// Follow a streamed smooth trajectory: this point and its twist (see [`TrajectoryPoint`]).
+    Follow(TrajectoryPoint),
     /// Bring the arm to rest and hold it (joint space).
     Rest,
 }
+
+/// One point of a smooth trajectory streamed by the planner, valid at robot time
+/// `time_s`. Between points the loop extrapolates with the twist for at most
+/// [`FOLLOW_HORIZON_S`]; a stream that stops leaves the target there (never further).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrajectoryPoint {
+    /// Pose (and optional gains) at `time_s`.
+    pub target: CartesianTarget,
+    /// Linear velocity (m/s, base frame).
+    pub linear_velocity: Vector3<f64>,
+    /// Angular velocity (rad/s, base frame).
+    pub angular_velocity: Vector3<f64>,
+    /// Linear acceleration (m/s², base frame); zero = no inertial feed-forward.
+    pub linear_acceleration: Vector3<f64>,
+    /// Angular acceleration (rad/s², base frame).
+    pub angular_acceleration: Vector3<f64>,
+    /// Robot time (s, the `time` of [`RobotState`]) the point is for.
+    pub time_s: f64,
+}
+
+/// Longest extrapolation of a streamed trajectory point (s).
+pub const FOLLOW_HORIZON_S: f64 = 0.05;
 
 /// A command with its sequence number; the loop acts on each new number once.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -138,6 +162,7 @@ pub struct ControlLoop<D: RobotDriver> {
     last_terms: Option<ModelTerms>,
     stop_ticks: u64,
     pose_tap: Option<crossbeam_channel::Sender<PoseSample>>,
+    follow: Option<TrajectoryPoint>,
 }
 
 /// One sample of the controlled frame's pose, sent every tick to an optional
@@ -213,6 +238,7 @@ impl<D: RobotDriver> ControlLoop<D> {
             last_terms: None,
             stop_ticks: 0,
             pose_tap: None,
+            follow: None,
         };
         Ok((
             this,
@@ -262,21 +288,75 @@ impl<D: RobotDriver> ControlLoop<D> {
             ControlCommand::Hold => {}
             ControlCommand::Rest => self.enter_rest(RestReason::Commanded),
             ControlCommand::Track(target) => {
-                if !target.is_finite() || check_target(&target.position, &self.workspace).is_err() {
-                    // Rejected: counted, the last valid target is kept.
-                    self.filter.count_rejected_target();
-                    return;
+                if self.accept_target(&target, state) {
+                    self.follow = None;
+                    self.impedance.set_target(&target);
                 }
-                let resumable = matches!(self.stats.rest_reason, Some(RestReason::Commanded));
-                if matches!(self.stats.mode, LoopMode::Resting | LoopMode::Holding) && resumable {
-                    let pose = self.model.pose(&state.q, self.frame);
-                    self.impedance
-                        .reset_target(pose.translation.vector, pose.rotation);
-                    self.stats.mode = LoopMode::Tracking;
-                    self.stats.rest_reason = None;
-                }
-                self.impedance.set_target(&target);
             }
+            ControlCommand::Follow(point) => {
+                let twist_finite = point
+                    .linear_velocity
+                    .iter()
+                    .chain(point.angular_velocity.iter())
+                    .chain(point.linear_acceleration.iter())
+                    .chain(point.angular_acceleration.iter())
+                    .all(|v| v.is_finite());
+                if twist_finite
+                    && point.time_s.is_finite()
+                    && self.accept_target(&point.target, state)
+                {
+                    self.follow = Some(point);
+                }
+            }
+        }
+    }
+
+    /// Checks a new target (finite, inside the workspace; rejected ones are counted and
+    /// the last valid target kept) and resumes tracking after a commanded rest.
+    fn accept_target(&mut self, target: &CartesianTarget, state: &RobotState) -> bool {
+        if !target.is_finite() || check_target(&target.position, &self.workspace).is_err() {
+            self.filter.count_rejected_target();
+            return false;
+        }
+        let resumable = matches!(self.stats.rest_reason, Some(RestReason::Commanded));
+        if matches!(self.stats.mode, LoopMode::Resting | LoopMode::Holding) && resumable {
+            let pose = self.model.pose(&state.q, self.frame);
+            self.impedance
+                .reset_target(pose.translation.vector, pose.rotation);
+            self.stats.mode = LoopMode::Tracking;
+            self.stats.rest_reason = None;
+        }
+        true
+    }
+
+    /// Applies the followed trajectory point, extrapolated to the state's time.
+    fn apply_follow(&mut self, state: &RobotState) {
+        let Some(point) = self.follow else { return };
+        let age = state.time.as_secs_f64() - point.time_s;
+        let dt = age.clamp(0.0, FOLLOW_HORIZON_S);
+        let mut target = point.target;
+        target.position += point.linear_velocity * dt;
+        target.orientation =
+            UnitQuaternion::from_scaled_axis(point.angular_velocity * dt) * target.orientation;
+        let (twist, acceleration) = if age > FOLLOW_HORIZON_S {
+            (Vector6::zeros(), Vector6::zeros()) // the stream stopped: stand at the last extrapolated point
+        } else {
+            let (v, w) = (point.linear_velocity, point.angular_velocity);
+            let (a, al) = (point.linear_acceleration, point.angular_acceleration);
+            // The feed-forward needs q̈ that gives ẍ_d: J q̈ = ẍ_d − J̇ q̇. J̇ q̇ by a directional
+            // finite difference of the Jacobian along q̇: (J(q + h q̇) − J(q)) q̇ / h.
+            let h = 1e-4;
+            let j0 = self.model.jacobian(&state.q, self.frame);
+            let j1 = self.model.jacobian(&(state.q + state.dq * h), self.frame);
+            let jdot_qd = (j1 - j0) * state.dq / h;
+            let desired = Vector6::new(a.x, a.y, a.z, al.x, al.y, al.z) - jdot_qd;
+            (Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z), desired)
+        };
+        if check_target(&target.position, &self.workspace).is_ok() {
+            self.impedance.follow(&target, &twist, &acceleration);
+        } else {
+            self.follow = None;
+            self.filter.count_rejected_target();
         }
     }
 
@@ -315,6 +395,9 @@ impl<D: RobotDriver> ControlLoop<D> {
             Some(s) => {
                 self.take_command(&s);
                 let terms = self.model.terms(&s.q, &s.dq, self.frame);
+                if self.stats.mode == LoopMode::Tracking {
+                    self.apply_follow(&s);
+                }
                 let tau = match self.stats.mode {
                     LoopMode::Tracking => self.impedance.step(&s.q, &s.dq, &terms),
                     _ => {

@@ -223,3 +223,126 @@ pub fn run_arm_scenario(
         rest_reason: stats.rest_reason.map(|r| format!("{r:?}")),
     })
 }
+
+/// What following a DMP rollout measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct FollowReport {
+    /// Samples of the rollout followed.
+    pub samples: usize,
+    /// Rollout duration (s).
+    pub duration_s: f64,
+    /// RMS distance between the TCP and the rollout at the same time (m).
+    pub rms_tracking_error_m: f64,
+    /// Largest such distance (m).
+    pub max_tracking_error_m: f64,
+    /// Largest angle between the TCP's and the rollout's orientation (rad).
+    pub max_orientation_error_rad: f64,
+    /// Distance to the rollout's goal [`SETTLE_AFTER_S`] after its end (m).
+    pub final_goal_error_m: f64,
+    /// Angle to the goal orientation then (rad).
+    pub final_goal_error_rad: f64,
+    /// Loop mode at the end.
+    pub final_mode: String,
+    /// Why the loop rested, if it did.
+    pub rest_reason: Option<String>,
+}
+
+/// Time the arm holds before the rollout starts (s).
+pub const FOLLOW_START_S: f64 = 0.2;
+/// Time the arm keeps tracking the final pose after the rollout ends (s).
+pub const SETTLE_AFTER_S: f64 = 3.0;
+
+/// Learns a DMP from `demo`, rolls it out in the difference mode (paper A eq. 24) from
+/// the arm's start pose, and streams it to the loop on the virtual clock, measuring how
+/// closely the impedance-controlled arm follows it.
+pub fn run_follow_scenario(
+    config: &Config,
+    model: PandaModel,
+    demo: &crate::motion::demo::Demonstration,
+) -> Result<FollowReport, FollowError> {
+    use crate::motion::{CartesianDmp, Goal, Pose, RolloutSpec};
+    let home = JointVector::from(config.robot.home_q);
+    let start = model.pose(&home, config.robot.frame);
+    let dmp = CartesianDmp::learn(demo, &config.motion)
+        .map_err(|e| FollowError::Motion(e.to_string()))?;
+    let spec = RolloutSpec {
+        start: Pose::new(start.translation.vector, start.rotation),
+        goal: Goal::Difference,
+        duration_s: None,
+        dt_s: 0.001,
+    };
+    let trajectory = dmp
+        .rollout(&spec)
+        .map_err(|e| FollowError::Motion(e.to_string()))?;
+    let s = &config.control.safety;
+    if let Some((k, v)) = trajectory.first_outside(&s.workspace_min, &s.workspace_max) {
+        return Err(FollowError::Motion(format!(
+            "the rollout leaves the workspace box at sample {k} (coordinate {v:.3} m); \
+             see control.safety.workspace_min/max"
+        )));
+    }
+    let mut sim_config = config.clone();
+    sim_config.sim.pacing = SimPacing::Virtual;
+    let robot = SimRobot::new(
+        model.clone(),
+        SimRobotOptions::from_config(&sim_config.sim, home),
+    );
+    let (mut control, mut link) = ControlLoop::new(&sim_config, model, robot)?;
+    let stop = AtomicBool::new(false);
+    let duration = trajectory.duration();
+    let total = ((FOLLOW_START_S + duration + SETTLE_AFTER_S) * 1000.0).round() as u64;
+    let (mut sum_sq, mut n, mut max_e, mut max_r) = (0.0, 0usize, 0.0f64, 0.0f64);
+    for _ in 0..total {
+        let now = control.stats().time_s + 0.001 * f64::from(u8::from(control.stats().ticks > 0));
+        let t = now - FOLLOW_START_S;
+        if t >= 0.0 {
+            link.send(ControlCommand::Follow(
+                crate::plan::stream::trajectory_point(&trajectory, t, now, None),
+            ));
+        }
+        control.run(&stop, Some(1));
+        let st = control.stats();
+        let t_state = st.time_s - FOLLOW_START_S;
+        if (0.0..=duration).contains(&t_state) {
+            let (p, q) = trajectory.sample(t_state);
+            let e = (Vector3::from(st.position) - p).norm();
+            let [x, y, z, w] = st.orientation;
+            let o = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            sum_sq += e * e;
+            n += 1;
+            max_e = max_e.max(e);
+            max_r = max_r.max(o.angle_to(&q));
+        }
+    }
+    let st = *control.stats();
+    let goal = trajectory.goal();
+    let [x, y, z, w] = st.orientation;
+    let o = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    Ok(FollowReport {
+        samples: trajectory.len(),
+        duration_s: duration,
+        rms_tracking_error_m: if n > 0 {
+            (sum_sq / n as f64).sqrt()
+        } else {
+            0.0
+        },
+        max_tracking_error_m: max_e,
+        max_orientation_error_rad: max_r,
+        final_goal_error_m: (Vector3::from(st.position) - goal.position).norm(),
+        final_goal_error_rad: o.angle_to(&goal.orientation),
+        final_mode: format!("{:?}", st.mode),
+        rest_reason: st.rest_reason.map(|r| format!("{r:?}")),
+    })
+}
+
+/// Errors of the follow scenario.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum FollowError {
+    /// The loop could not start.
+    #[error(transparent)]
+    Loop(#[from] LoopError),
+    /// Learning or rolling out the DMP failed.
+    #[error("{0}")]
+    Motion(String),
+}

@@ -1,6 +1,8 @@
 //! Task planning: what the arm should do, handed to the 1 kHz loop as Cartesian
 //! targets through its wait-free handoff.
 //!
-//! - [`arm_scenario`]: the arm-only scenarios of `graspd sim --scenario hold|step`.
+//! - [`arm_scenario`]: the arm-only scenarios of `graspd sim --scenario hold|step|follow`.
+//! - [`stream`]: streaming a precomputed trajectory to the loop as pose + twist points.
 
 pub mod arm_scenario;
+pub mod stream;
