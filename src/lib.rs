@@ -13,6 +13,7 @@ pub mod control;
 pub mod estimate;
 pub mod gripper;
 pub mod model;
+pub mod pipeline;
 pub mod motion;
 pub mod plan;
 pub mod robot;
