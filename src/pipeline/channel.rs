@@ -25,7 +25,11 @@ pub fn drop_oldest<T>(capacity: usize) -> (DropOldestSender<T>, DropOldestReceiv
             dropped: Arc::clone(&dropped),
             consumer_alive: Arc::clone(&consumer_alive),
         },
-        DropOldestReceiver { rx, dropped, consumer_alive },
+        DropOldestReceiver {
+            rx,
+            dropped,
+            consumer_alive,
+        },
     )
 }
 
