@@ -24,6 +24,10 @@ enum Command {
     CheckConfig(cli::check_config::CheckConfigArgs),
     /// Evaluate the Panda model at a joint configuration (JSON on stdout).
     Model(cli::model::ModelArgs),
+    /// Object position from a top-camera box and a side-camera box (JSON on stdout).
+    Localize(cli::localize::LocalizeArgs),
+    /// Round-trip localization errors of both methods in the config's rig (Markdown table).
+    LocalizeEval(cli::localize::LocalizeEvalArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +35,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::CheckConfig(args) => cli::check_config::run(&args),
         Command::Model(args) => cli::model::run(&args),
+        Command::Localize(args) => cli::localize::run(&args),
+        Command::LocalizeEval(args) => cli::localize::run_eval(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -47,7 +47,21 @@ fn span_of_key(table: &DeTable<'_>, path: &str) -> Option<Range<usize>> {
         Some((h, r)) => (h, Some(r)),
         None => (path, None),
     };
+    // `name[i]`: element i of an array (of tables), e.g. `cameras[1].fx`.
+    let (head, index) = match head.strip_suffix(']').and_then(|h| h.split_once('[')) {
+        Some((name, i)) => (name, i.parse::<usize>().ok()),
+        None => (head, None),
+    };
     let (key, value) = table.iter().find(|(k, _)| k.get_ref().as_ref() == head)?;
+    if let (Some(i), DeValue::Array(items)) = (index, value.get_ref()) {
+        let Some(item) = items.get(i) else {
+            return Some(key.span());
+        };
+        return match (rest, item.get_ref()) {
+            (Some(rest), DeValue::Table(inner)) => span_of_key(inner, rest).or(Some(item.span())),
+            _ => Some(item.span()),
+        };
+    }
     match (rest, value.get_ref()) {
         (None, _) => Some(key.span()),
         (Some(rest), DeValue::Table(inner)) => span_of_key(inner, rest).or(Some(key.span())),
@@ -99,6 +113,14 @@ mod tests {
         // Not written: falls back to the parent table's line.
         assert_eq!(line_of_key(text, "a.b.z"), Some(4));
         assert_eq!(line_of_key(text, "q"), None);
+    }
+
+    #[test]
+    fn finds_lines_of_array_elements() {
+        let text = "[[cams]]\nname = \"a\"\n\n[[cams]]\nname = \"b\"\nfx = 3\n[r]\nq = [1,\n 2]\n";
+        assert_eq!(line_of_key(text, "cams[1].fx"), Some(6));
+        assert_eq!(line_of_key(text, "cams[0].name"), Some(2));
+        assert_eq!(line_of_key(text, "r.q[1]"), Some(9));
     }
 
     #[test]

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::model::Frame;
+use crate::vision::config::{CameraConfig, CaptureConfig, DetectorConfig, LocalizationConfig};
 
 /// The whole configuration of one `graspd` process.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -19,6 +20,14 @@ pub struct Config {
     pub sim: SimConfig,
     /// Logging and statistics of the daemon.
     pub service: ServiceConfig,
+    /// `[[cameras]]`: intrinsics and pose of each camera (first = top, second = side).
+    pub cameras: Vec<CameraConfig>,
+    /// Where frames come from.
+    pub capture: CaptureConfig,
+    /// Two-camera localization.
+    pub localization: LocalizationConfig,
+    /// Object detection.
+    pub detector: DetectorConfig,
 }
 
 /// Robot backend.

@@ -207,5 +207,12 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
     in_range("sim.torque_noise_std", sim.torque_noise_std, 0.0, 5.0)?;
 
     positive("service.stats_interval_s", c.service.stats_interval_s)?;
+
+    crate::vision::config::validate(&c.cameras, &c.capture, &c.localization, &c.detector).map_err(
+        |p| Problem {
+            key: p.key,
+            message: p.message,
+        },
+    )?;
     Ok(())
 }
