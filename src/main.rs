@@ -24,6 +24,10 @@ enum Command {
     CheckConfig(cli::check_config::CheckConfigArgs),
     /// Evaluate the Panda model at a joint configuration (JSON on stdout).
     Model(cli::model::ModelArgs),
+    /// Run a simulated scenario (default: the arm steps its target 10 cm / 30°).
+    Sim(cli::sim::SimArgs),
+    /// Run the daemon (as the systemd service does) until SIGTERM.
+    Run(cli::run::RunArgs),
     /// Object position from a top-camera box and a side-camera box (JSON on stdout).
     Localize(cli::localize::LocalizeArgs),
     /// Round-trip localization errors of both methods in the config's rig (Markdown table).
@@ -35,6 +39,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::CheckConfig(args) => cli::check_config::run(&args),
         Command::Model(args) => cli::model::run(&args),
+        Command::Sim(args) => cli::sim::run(&args),
+        Command::Run(args) => cli::run::run(&args),
         Command::Localize(args) => cli::localize::run(&args),
         Command::LocalizeEval(args) => cli::localize::run_eval(&args),
     };

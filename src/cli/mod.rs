@@ -1,5 +1,8 @@
 //! One file per subcommand; each has an `Args` struct (clap) and a `run` function.
 
 pub mod check_config;
+pub mod common;
 pub mod localize;
 pub mod model;
+pub mod run;
+pub mod sim;
