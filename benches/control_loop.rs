@@ -32,12 +32,23 @@ fn benches(c: &mut Criterion) {
     let safety = SafetyConfig::default();
     let mut filter = CommandFilter::new(&safety);
     let limits = *model.limits();
-    let state = RobotState { q, dq, tau_measured: JointVector::zeros(), time: std::time::Duration::ZERO };
+    let state = RobotState {
+        q,
+        dq,
+        tau_measured: JointVector::zeros(),
+        time: std::time::Duration::ZERO,
+    };
 
     c.bench_function("control_step", |b| {
         b.iter(|| {
             let s = black_box(&state);
-            let ok = check_state(s, &limits, safety.joint_limit_margin, safety.velocity_limit_fraction).is_ok();
+            let ok = check_state(
+                s,
+                &limits,
+                safety.joint_limit_margin,
+                safety.velocity_limit_fraction,
+            )
+            .is_ok();
             let terms = model.terms(&s.q, &s.dq, Frame::Tcp);
             let tau = controller.step(&s.q, &s.dq, &terms);
             black_box((ok, filter.filter(&tau)))
@@ -55,9 +66,12 @@ fn benches(c: &mut Criterion) {
         model.clone(),
         SimRobotOptions::from_config(&config.sim, JointVector::from(config.robot.home_q)),
     );
-    let (mut control, _link) = graspd::control::ControlLoop::new(&config, model.clone(), robot).expect("loop");
+    let (mut control, _link) =
+        graspd::control::ControlLoop::new(&config, model.clone(), robot).expect("loop");
     let stop = AtomicBool::new(false);
-    c.bench_function("loop_tick_virtual", |b| b.iter(|| control.run(&stop, Some(1))));
+    c.bench_function("loop_tick_virtual", |b| {
+        b.iter(|| control.run(&stop, Some(1)))
+    });
 }
 
 criterion_group!(control_loop, benches);

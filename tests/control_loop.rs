@@ -5,8 +5,10 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use graspd::config::{Config, SimPacing};
-use graspd::control::{CartesianTarget, ControlCommand, ControlLoop, LoopEnd, LoopLink, LoopMode, RestReason};
 use graspd::control::safety::SafetyViolation;
+use graspd::control::{
+    CartesianTarget, ControlCommand, ControlLoop, LoopEnd, LoopLink, LoopMode, RestReason,
+};
 use graspd::model::{JointVector, PandaModel};
 use graspd::plan::arm_scenario::{ArmScenario, run_arm_scenario};
 use graspd::robot::fault::{FaultInjector, FaultPlan};
@@ -22,7 +24,10 @@ fn model() -> PandaModel {
 }
 
 fn sim(config: &Config) -> SimRobot {
-    SimRobot::new(model(), SimRobotOptions::from_config(&config.sim, JointVector::from(config.robot.home_q)))
+    SimRobot::new(
+        model(),
+        SimRobotOptions::from_config(&config.sim, JointVector::from(config.robot.home_q)),
+    )
 }
 
 fn faulty(config: &Config, plan: FaultPlan) -> (ControlLoop<FaultInjector<SimRobot>>, LoopLink) {
@@ -39,10 +44,17 @@ fn moving_target(config: &Config) -> CartesianTarget {
     }
 }
 
-fn assert_at_rest_and_held<D: graspd::robot::RobotDriver>(control: &ControlLoop<D>, sim: &SimRobot) {
+fn assert_at_rest_and_held<D: graspd::robot::RobotDriver>(
+    control: &ControlLoop<D>,
+    sim: &SimRobot,
+) {
     let s = control.stats();
     assert_eq!(s.mode, LoopMode::Holding, "{s:?}");
-    assert!(sim.true_dq().amax() < 0.01, "arm still moving: {}", sim.true_dq());
+    assert!(
+        sim.true_dq().amax() < 0.01,
+        "arm still moving: {}",
+        sim.true_dq()
+    );
 }
 
 #[test]
@@ -51,8 +63,14 @@ fn step_of_10cm_and_30deg_settles_within_3s_with_the_papers_gains() {
     let r = run_arm_scenario(&c, model(), ArmScenario::Step, 4.0).expect("scenario");
     let t = r.settling_time_s.expect("settled");
     assert!(t < 3.0, "settling time {t} s");
-    assert!(r.final_position_error_m < 0.001 && r.final_orientation_error_rad < 0.01, "{r:?}");
-    assert!(r.max_position_error_m > 0.09, "the step really happened: {r:?}");
+    assert!(
+        r.final_position_error_m < 0.001 && r.final_orientation_error_rad < 0.01,
+        "{r:?}"
+    );
+    assert!(
+        r.max_position_error_m > 0.09,
+        "the step really happened: {r:?}"
+    );
     assert!(r.rest_reason.is_none(), "{r:?}");
 }
 
@@ -66,14 +84,23 @@ fn hold_keeps_the_pose() {
 #[test]
 fn injected_driver_error_ends_at_rest() {
     let c = config();
-    let plan = FaultPlan { error_at_ticks: vec![300], ..FaultPlan::default() };
+    let plan = FaultPlan {
+        error_at_ticks: vec![300],
+        ..FaultPlan::default()
+    };
     let (mut control, mut link) = faulty(&c, plan);
     let stop = AtomicBool::new(false);
     link.send(ControlCommand::Track(moving_target(&c)));
     assert_eq!(control.run(&stop, Some(300)), LoopEnd::TickLimit);
-    assert!(control.driver().inner().true_dq().amax() > 0.05, "arm moving before the fault");
+    assert!(
+        control.driver().inner().true_dq().amax() > 0.05,
+        "arm moving before the fault"
+    );
     control.run(&stop, Some(2000));
-    assert_eq!(control.stats().rest_reason, Some(RestReason::Driver("injected")));
+    assert_eq!(
+        control.stats().rest_reason,
+        Some(RestReason::Driver("injected"))
+    );
     assert_eq!(control.stats().driver_errors, 1);
     assert_at_rest_and_held(&control, control.driver().inner());
     // A new target does not resume motion after a fault.
@@ -85,14 +112,20 @@ fn injected_driver_error_ends_at_rest() {
 #[test]
 fn non_finite_state_ends_at_rest() {
     let c = config();
-    let plan = FaultPlan { nan_at_ticks: vec![250], ..FaultPlan::default() };
+    let plan = FaultPlan {
+        nan_at_ticks: vec![250],
+        ..FaultPlan::default()
+    };
     let (mut control, mut link) = faulty(&c, plan);
     let stop = AtomicBool::new(false);
     link.send(ControlCommand::Track(moving_target(&c)));
     control.run(&stop, Some(2500));
     assert_eq!(
         control.stats().rest_reason,
-        Some(RestReason::Safety(SafetyViolation::NonFinite { what: "q", index: 3 }))
+        Some(RestReason::Safety(SafetyViolation::NonFinite {
+            what: "q",
+            index: 3
+        }))
     );
     assert_at_rest_and_held(&control, control.driver().inner());
 }
@@ -102,7 +135,10 @@ fn consecutive_deadline_misses_end_at_rest() {
     let mut c = config();
     c.sim.pacing = SimPacing::Realtime;
     // 3 ms stalls at ticks 200..210: every one of those ticks is late.
-    let plan = FaultPlan { stall: Some((200, 210, Duration::from_millis(3))), ..FaultPlan::default() };
+    let plan = FaultPlan {
+        stall: Some((200, 210, Duration::from_millis(3))),
+        ..FaultPlan::default()
+    };
     let (mut control, mut link) = faulty(&c, plan);
     let stop = AtomicBool::new(false);
     link.send(ControlCommand::Track(moving_target(&c)));
@@ -145,7 +181,8 @@ fn commanded_rest_can_be_resumed_and_bad_targets_are_rejected() {
     let _ = start;
     // NaN orientation: rejected too.
     let mut nan = moving_target(&c);
-    nan.orientation = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
+    nan.orientation =
+        UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(f64::NAN, 0.0, 0.0, 0.0));
     link.send(ControlCommand::Track(nan));
     control.run(&stop, Some(10));
     assert_eq!(control.stats().safety.rejected_targets, 2);

@@ -39,7 +39,10 @@ fn ticks_do_not_allocate() {
     let model = PandaModel::embedded().expect("model");
     let home = JointVector::from(config.robot.home_q);
     let pose = model.pose(&home, config.robot.frame);
-    let robot = SimRobot::new(model.clone(), SimRobotOptions::from_config(&config.sim, home));
+    let robot = SimRobot::new(
+        model.clone(),
+        SimRobotOptions::from_config(&config.sim, home),
+    );
     let (mut control, mut link) = ControlLoop::new(&config, model, robot).expect("loop");
     let stop = AtomicBool::new(false);
     control.run(&stop, Some(10)); // warm-up outside the measurement
@@ -55,6 +58,9 @@ fn ticks_do_not_allocate() {
     control.run(&stop, Some(1000));
     let during = ALLOCATIONS.load(Ordering::Relaxed) - before;
     assert!(control.stats().ticks >= 3000);
-    assert!(control.stats().safety.rate_limited.iter().sum::<u64>() > 0, "safety stages exercised");
+    assert!(
+        control.stats().safety.rate_limited.iter().sum::<u64>() > 0,
+        "safety stages exercised"
+    );
     assert_eq!(during, 0, "{during} allocations in 3000 ticks");
 }

@@ -50,21 +50,34 @@ fn value(range: f64) -> impl Strategy<Value = f64> {
 const READY: [f64; 7] = [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398];
 
 fn state_strategy() -> impl Strategy<Value = RobotState> {
-    (prop::array::uniform7(value(0.8)), prop::array::uniform7(value(3.0))).prop_map(|(dq_off, dq)| {
-        let mut q = JointVector::from(READY);
-        for i in 0..7 {
-            q[i] += dq_off[i];
-        }
-        RobotState { q, dq: JointVector::from(dq), tau_measured: JointVector::zeros(), time: Duration::ZERO }
-    })
+    (
+        prop::array::uniform7(value(0.8)),
+        prop::array::uniform7(value(3.0)),
+    )
+        .prop_map(|(dq_off, dq)| {
+            let mut q = JointVector::from(READY);
+            for i in 0..7 {
+                q[i] += dq_off[i];
+            }
+            RobotState {
+                q,
+                dq: JointVector::from(dq),
+                tau_measured: JointVector::zeros(),
+                time: Duration::ZERO,
+            }
+        })
 }
 
 fn target_strategy() -> impl Strategy<Value = CartesianTarget> {
-    (prop::array::uniform3(value(1.5)), prop::array::uniform4(value(1.0))).prop_map(|(p, o)| CartesianTarget {
-        position: Vector3::from(p),
-        orientation: UnitQuaternion::new_unchecked(Quaternion::new(o[3], o[0], o[1], o[2])),
-        gains: None,
-    })
+    (
+        prop::array::uniform3(value(1.5)),
+        prop::array::uniform4(value(1.0)),
+    )
+        .prop_map(|(p, o)| CartesianTarget {
+            position: Vector3::from(p),
+            orientation: UnitQuaternion::new_unchecked(Quaternion::new(o[3], o[0], o[1], o[2])),
+            gains: None,
+        })
 }
 
 proptest! {

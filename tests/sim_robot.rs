@@ -33,14 +33,22 @@ fn conserves_energy_with_zero_torque_and_no_friction() {
     let e0 = sim.energy();
     let mut worst: f64 = 0.0;
     for _ in 0..600 {
-        sim.send_torque(&JointVector::zeros()).expect("finite torque");
+        sim.send_torque(&JointVector::zeros())
+            .expect("finite torque");
         if sim.limit_hits() > 0 {
             break; // a hard stop removes energy by design
         }
         worst = worst.max((sim.energy() - e0).abs());
     }
-    assert_eq!(sim.limit_hits(), 0, "test motion must stay inside the joint limits");
-    assert!(worst < 1e-6 * e0.abs().max(1.0), "energy drift {worst} J of {e0} J");
+    assert_eq!(
+        sim.limit_hits(),
+        0,
+        "test motion must stay inside the joint limits"
+    );
+    assert!(
+        worst < 1e-6 * e0.abs().max(1.0),
+        "energy drift {worst} J of {e0} J"
+    );
 }
 
 #[test]
@@ -49,7 +57,10 @@ fn gravity_compensated_arm_keeps_its_kinetic_energy_and_rests_when_still() {
     for _ in 0..1000 {
         sim.send_torque(&JointVector::zeros()).expect("send");
     }
-    assert!((sim.true_q() - JointVector::from(READY)).amax() < 1e-9, "floats in place");
+    assert!(
+        (sim.true_q() - JointVector::from(READY)).amax() < 1e-9,
+        "floats in place"
+    );
     let mut o = options();
     o.initial_dq = JointVector::from([0.1, 0.0, -0.1, 0.1, 0.2, -0.1, 0.3]);
     let mut sim = SimRobot::new(model(), o);
@@ -98,7 +109,8 @@ fn deterministic_for_a_seed_and_noise_depends_on_it() {
         for k in 0..200 {
             let s = sim.read_state().expect("state");
             out.push(s.q[0].to_bits());
-            sim.send_torque(&JointVector::from_element(0.01 * (k as f64).sin())).expect("send");
+            sim.send_torque(&JointVector::from_element(0.01 * (k as f64).sin()))
+                .expect("send");
         }
         out
     };
@@ -109,7 +121,10 @@ fn deterministic_for_a_seed_and_noise_depends_on_it() {
 #[test]
 fn rejects_non_finite_commands_and_reports_time() {
     let mut sim = SimRobot::new(model(), options());
-    assert!(sim.send_torque(&JointVector::from_element(f64::NAN)).is_err());
+    assert!(
+        sim.send_torque(&JointVector::from_element(f64::NAN))
+            .is_err()
+    );
     sim.send_torque(&JointVector::zeros()).expect("send");
     let s = sim.read_state().expect("state");
     assert_eq!(s.time.as_micros(), 1000);

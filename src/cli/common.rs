@@ -17,8 +17,12 @@ pub fn load_config(path: Option<&Path>) -> Result<Config> {
 /// The robot model the config names (its URDF or the embedded one).
 pub fn load_model(config: &Config) -> Result<PandaModel> {
     match &config.robot.urdf {
-        Some(path) => PandaModel::from_urdf_file(path)
-            .with_context(|| format!("robot.urdf = {} (remove the key to use the embedded Panda)", path.display())),
+        Some(path) => PandaModel::from_urdf_file(path).with_context(|| {
+            format!(
+                "robot.urdf = {} (remove the key to use the embedded Panda)",
+                path.display()
+            )
+        }),
         None => Ok(PandaModel::embedded()?),
     }
 }

@@ -88,13 +88,19 @@ pub fn run(args: &RunArgs) -> Result<()> {
             let setup = setup_current_thread(&rt);
             let ok = setup.is_ok();
             let _ = report_tx.send(setup);
-            if ok { Some(control.run(&loop_stop, None)) } else { None }
+            if ok {
+                Some(control.run(&loop_stop, None))
+            } else {
+                None
+            }
         })
         .context("starting the control thread")?;
     match report_rx.recv_timeout(Duration::from_secs(5)) {
         Ok(Ok(report)) => {
             for w in &report.warnings {
-                tracing::warn!("{w}; continuing without it (control.realtime.require_realtime = false)");
+                tracing::warn!(
+                    "{w}; continuing without it (control.realtime.require_realtime = false)"
+                );
             }
         }
         Ok(Err(e)) => {
@@ -127,12 +133,17 @@ pub fn run(args: &RunArgs) -> Result<()> {
             log_stats(&s);
             last_log = Instant::now();
         }
-        if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+        if args
+            .duration
+            .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+        {
             stop.store(true, std::sync::atomic::Ordering::Relaxed);
         }
     }
     service::notify_stopping();
-    let end = handle.join().map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
+    let end = handle
+        .join()
+        .map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
     let s = link.stats();
     log_stats(&s);
     match end {

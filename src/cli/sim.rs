@@ -39,25 +39,50 @@ pub struct SimArgs {
 
 fn print_table(r: &ArmScenarioReport) {
     println!("scenario            {:?}", r.scenario);
-    println!("simulated time      {:.3} s ({} ticks)", r.duration_s, r.ticks);
-    println!("final error         {:.3} mm, {:.5} rad", r.final_position_error_m * 1e3, r.final_orientation_error_rad);
+    println!(
+        "simulated time      {:.3} s ({} ticks)",
+        r.duration_s, r.ticks
+    );
+    println!(
+        "final error         {:.3} mm, {:.5} rad",
+        r.final_position_error_m * 1e3,
+        r.final_orientation_error_rad
+    );
     println!("max error           {:.3} mm", r.max_position_error_m * 1e3);
     match r.settling_time_s {
         Some(t) => println!("settling time       {t:.3} s (to 1 mm / 0.01 rad)"),
         None => println!("settling time       not settled (to 1 mm / 0.01 rad)"),
     }
     println!("deadline misses     {}", r.deadline_misses);
-    println!("loop latency        p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", r.latency_us[0], r.latency_us[1], r.latency_us[2]);
-    println!("compute per tick    p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs", r.compute_us[0], r.compute_us[1], r.compute_us[2]);
-    println!("torque clamps       {}   rate-limited {}", r.torque_clamps, r.rate_limited);
-    println!("final mode          {}{}", r.final_mode, r.rest_reason.as_ref().map_or(String::new(), |w| format!(" ({w})")));
+    println!(
+        "loop latency        p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        r.latency_us[0], r.latency_us[1], r.latency_us[2]
+    );
+    println!(
+        "compute per tick    p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs",
+        r.compute_us[0], r.compute_us[1], r.compute_us[2]
+    );
+    println!(
+        "torque clamps       {}   rate-limited {}",
+        r.torque_clamps, r.rate_limited
+    );
+    println!(
+        "final mode          {}{}",
+        r.final_mode,
+        r.rest_reason
+            .as_ref()
+            .map_or(String::new(), |w| format!(" ({w})"))
+    );
 }
 
 /// Runs the scenario and prints its report.
 pub fn run(args: &SimArgs) -> Result<()> {
     let mut config = load_config(args.config.as_deref())?;
     if !(args.duration.is_finite() && args.duration > 0.0 && args.duration <= 3600.0) {
-        anyhow::bail!("--duration {} is not allowed: give seconds, more than 0 and at most 3600", args.duration);
+        anyhow::bail!(
+            "--duration {} is not allowed: give seconds, more than 0 and at most 3600",
+            args.duration
+        );
     }
     if args.realtime {
         config.sim.pacing = SimPacing::Realtime;
@@ -75,7 +100,10 @@ pub fn run(args: &SimArgs) -> Result<()> {
         print_table(&report);
     }
     if report.rest_reason.is_some() {
-        anyhow::bail!("the loop brought the arm to rest: {}", report.rest_reason.unwrap_or_default());
+        anyhow::bail!(
+            "the loop brought the arm to rest: {}",
+            report.rest_reason.unwrap_or_default()
+        );
     }
     Ok(())
 }

@@ -69,7 +69,10 @@ impl ImpedanceGains {
     fn blend(&self, toward: &ImpedanceGains, a: f64) -> ImpedanceGains {
         let f = |x: f64, y: f64| x + a * (y - x);
         ImpedanceGains {
-            translational_stiffness: f(self.translational_stiffness, toward.translational_stiffness),
+            translational_stiffness: f(
+                self.translational_stiffness,
+                toward.translational_stiffness,
+            ),
             rotational_stiffness: f(self.rotational_stiffness, toward.rotational_stiffness),
             translational_damping: f(self.translational_damping, toward.translational_damping),
             rotational_damping: f(self.rotational_damping, toward.rotational_damping),
@@ -147,7 +150,11 @@ impl ImpedanceController {
         ImpedanceController {
             configured: gains,
             gains,
-            commanded: CartesianTarget { position, orientation, gains: None },
+            commanded: CartesianTarget {
+                position,
+                orientation,
+                gains: None,
+            },
             position,
             orientation,
             posture,
@@ -160,7 +167,11 @@ impl ImpedanceController {
     pub fn reset_target(&mut self, position: Vector3<f64>, orientation: UnitQuaternion<f64>) {
         self.position = position;
         self.orientation = orientation;
-        self.commanded = CartesianTarget { position, orientation, gains: None };
+        self.commanded = CartesianTarget {
+            position,
+            orientation,
+            gains: None,
+        };
         self.gains = self.configured;
     }
 
@@ -195,7 +206,15 @@ impl ImpedanceController {
         self.orientation = self.orientation.slerp(&self.commanded.orientation, a);
         let goal_gains = self.commanded.gains.unwrap_or(self.configured);
         self.gains = self.gains.blend(&goal_gains, a);
-        compute_torque(&self.gains, &self.position, &self.orientation, &self.posture, q, dq, terms)
+        compute_torque(
+            &self.gains,
+            &self.position,
+            &self.orientation,
+            &self.posture,
+            q,
+            dq,
+            terms,
+        )
     }
 }
 
@@ -211,7 +230,12 @@ pub fn compute_torque(
 ) -> JointVector {
     let j = &terms.jacobian;
     let position = terms.pose.translation.vector;
-    let error = pose_error(&position, &terms.pose.rotation, target_position, target_orientation);
+    let error = pose_error(
+        &position,
+        &terms.pose.rotation,
+        target_position,
+        target_orientation,
+    );
     let velocity = j * dq;
     let mut k = Vector6::zeros();
     let mut b = Vector6::zeros();
@@ -265,7 +289,12 @@ mod tests {
     #[test]
     fn position_error_is_current_minus_target() {
         let o = UnitQuaternion::identity();
-        let e = pose_error(&Vector3::new(0.1, 0.2, 0.3), &o, &Vector3::new(0.0, 0.2, 0.5), &o);
+        let e = pose_error(
+            &Vector3::new(0.1, 0.2, 0.3),
+            &o,
+            &Vector3::new(0.0, 0.2, 0.5),
+            &o,
+        );
         assert!((e - Vector6::new(0.1, 0.0, -0.2, 0.0, 0.0, 0.0)).norm() < 1e-12);
     }
 

@@ -33,8 +33,12 @@ pub fn setup_current_thread(config: &RealtimeConfig) -> Result<RealtimeReport, R
         let ids = core_affinity::get_core_ids().unwrap_or_default();
         match ids.into_iter().find(|c| c.id == core) {
             Some(id) if core_affinity::set_for_current(id) => report.pinned_core = Some(core),
-            Some(_) => report.warnings.push(format!("cannot pin the control thread to core {core}")),
-            None => report.warnings.push(format!("core {core} does not exist (control.realtime.core)")),
+            Some(_) => report
+                .warnings
+                .push(format!("cannot pin the control thread to core {core}")),
+            None => report.warnings.push(format!(
+                "core {core} does not exist (control.realtime.core)"
+            )),
         }
     }
     let fifo = thread_priority::ThreadPriority::Crossplatform(
@@ -43,10 +47,15 @@ pub fn setup_current_thread(config: &RealtimeConfig) -> Result<RealtimeReport, R
     match thread_priority::set_thread_priority_and_policy(
         thread_priority::thread_native_id(),
         fifo,
-        thread_priority::ThreadSchedulePolicy::Realtime(thread_priority::RealtimeThreadSchedulePolicy::Fifo),
+        thread_priority::ThreadSchedulePolicy::Realtime(
+            thread_priority::RealtimeThreadSchedulePolicy::Fifo,
+        ),
     ) {
         Ok(()) => report.fifo_priority = Some(config.priority),
-        Err(e) => report.warnings.push(format!("SCHED_FIFO priority {} not permitted: {e:?}", config.priority)),
+        Err(e) => report.warnings.push(format!(
+            "SCHED_FIFO priority {} not permitted: {e:?}",
+            config.priority
+        )),
     }
     if config.lock_memory {
         // SAFETY: plain syscall with flag arguments.
@@ -54,7 +63,10 @@ pub fn setup_current_thread(config: &RealtimeConfig) -> Result<RealtimeReport, R
         if rc == 0 {
             report.memory_locked = true;
         } else {
-            report.warnings.push(format!("mlockall failed: {}", std::io::Error::last_os_error()));
+            report.warnings.push(format!(
+                "mlockall failed: {}",
+                std::io::Error::last_os_error()
+            ));
         }
     }
     if config.require_realtime && !report.warnings.is_empty() {

@@ -22,7 +22,11 @@ pub struct RestController {
 impl RestController {
     /// Joint damping `D` (Nms/rad) and holding stiffness `K` (Nm/rad).
     pub fn new(damping: f64, stiffness: f64) -> Self {
-        RestController { damping, stiffness, hold: None }
+        RestController {
+            damping,
+            stiffness,
+            hold: None,
+        }
     }
 
     /// Forgets the hold posture (a new rest episode starts with braking).
@@ -41,7 +45,12 @@ impl RestController {
     }
 
     /// One step: torque (Nm, gravity excluded) for the state and its Coriolis vector.
-    pub fn step(&mut self, q: &JointVector, dq: &JointVector, coriolis: &JointVector) -> JointVector {
+    pub fn step(
+        &mut self,
+        q: &JointVector,
+        dq: &JointVector,
+        coriolis: &JointVector,
+    ) -> JointVector {
         if self.hold.is_none() && dq.amax() < STILL_VELOCITY {
             self.hold = Some(*q);
         }
@@ -68,6 +77,9 @@ mod tests {
         assert!(r.is_holding());
         let pushed = JointVector::from_element(0.11);
         let tau = r.step(&pushed, &JointVector::zeros(), &JointVector::zeros());
-        assert!((tau - JointVector::from_element(-0.4)).amax() < 1e-12, "{tau}");
+        assert!(
+            (tau - JointVector::from_element(-0.4)).amax() < 1e-12,
+            "{tau}"
+        );
     }
 }

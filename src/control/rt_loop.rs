@@ -74,7 +74,10 @@ impl LoopLink {
     /// Sends a command (wait-free).
     pub fn send(&mut self, command: ControlCommand) {
         self.seq += 1;
-        self.commands.write(CommandMessage { seq: self.seq, command });
+        self.commands.write(CommandMessage {
+            seq: self.seq,
+            command,
+        });
     }
     /// The newest statistics.
     pub fn stats(&mut self) -> LoopStats {
@@ -103,7 +106,9 @@ pub enum LoopError {
     #[error("cannot read the robot's first state: {0}")]
     Driver(#[from] DriverError),
     /// The robot starts in an unsafe state.
-    #[error("robot starts in an unsafe state: {0}; move it away by hand (guiding mode) and restart")]
+    #[error(
+        "robot starts in an unsafe state: {0}; move it away by hand (guiding mode) and restart"
+    )]
     UnsafeStart(SafetyViolation),
 }
 
@@ -137,11 +142,21 @@ pub struct ControlLoop<D: RobotDriver> {
 impl<D: RobotDriver> ControlLoop<D> {
     /// Builds the loop: reads the first state, checks it, puts the target at the current
     /// pose (no motion at start). Allocates everything the loop needs.
-    pub fn new(config: &Config, model: PandaModel, mut driver: D) -> Result<(Self, LoopLink), LoopError> {
+    pub fn new(
+        config: &Config,
+        model: PandaModel,
+        mut driver: D,
+    ) -> Result<(Self, LoopLink), LoopError> {
         let s = &config.control.safety;
         let state = driver.read_state()?;
         let limits = *model.limits();
-        check_state(&state, &limits, s.joint_limit_margin, s.velocity_limit_fraction).map_err(LoopError::UnsafeStart)?;
+        check_state(
+            &state,
+            &limits,
+            s.joint_limit_margin,
+            s.velocity_limit_fraction,
+        )
+        .map_err(LoopError::UnsafeStart)?;
         let frame = config.robot.frame;
         let pose = model.pose(&state.q, frame);
         let impedance = ImpedanceController::new(
@@ -150,7 +165,10 @@ impl<D: RobotDriver> ControlLoop<D> {
             pose.translation.vector,
             pose.rotation,
         );
-        let initial = CommandMessage { seq: 0, command: ControlCommand::Hold };
+        let initial = CommandMessage {
+            seq: 0,
+            command: ControlCommand::Hold,
+        };
         let (cmd_w, cmd_r) = handoff(initial);
         let (stats_w, stats_r) = handoff(LoopStats::default());
         let rt = &config.control.realtime;
@@ -172,14 +190,24 @@ impl<D: RobotDriver> ControlLoop<D> {
             stats_out: stats_w,
             latency: LatencyHistogram::new(),
             compute: LatencyHistogram::new(),
-            stats: LoopStats { mode: LoopMode::Tracking, ..LoopStats::default() },
+            stats: LoopStats {
+                mode: LoopMode::Tracking,
+                ..LoopStats::default()
+            },
             consecutive_misses: 0,
             consecutive_driver_errors: 0,
             last_state: state,
             last_terms: None,
             stop_ticks: 0,
         };
-        Ok((this, LoopLink { commands: cmd_w, stats: stats_r, seq: 0 }))
+        Ok((
+            this,
+            LoopLink {
+                commands: cmd_w,
+                stats: stats_r,
+                seq: 0,
+            },
+        ))
     }
 
     /// The driver (for inspection after a run).
@@ -197,7 +225,9 @@ impl<D: RobotDriver> ControlLoop<D> {
             self.rest.reset();
             self.stats.mode = LoopMode::Resting;
             self.stats.rest_reason = Some(reason);
-        } else if self.stats.rest_reason.is_none() || matches!(self.stats.rest_reason, Some(RestReason::Commanded)) {
+        } else if self.stats.rest_reason.is_none()
+            || matches!(self.stats.rest_reason, Some(RestReason::Commanded))
+        {
             // A fault while resting on command turns the rest into a fault rest.
             if !matches!(reason, RestReason::Commanded) {
                 self.stats.rest_reason = Some(reason);
@@ -226,7 +256,8 @@ impl<D: RobotDriver> ControlLoop<D> {
                 let resumable = matches!(self.stats.rest_reason, Some(RestReason::Commanded));
                 if matches!(self.stats.mode, LoopMode::Resting | LoopMode::Holding) && resumable {
                     let pose = self.model.pose(&state.q, self.frame);
-                    self.impedance.reset_target(pose.translation.vector, pose.rotation);
+                    self.impedance
+                        .reset_target(pose.translation.vector, pose.rotation);
                     self.stats.mode = LoopMode::Tracking;
                     self.stats.rest_reason = None;
                 }
@@ -249,12 +280,18 @@ impl<D: RobotDriver> ControlLoop<D> {
                 None
             }
         };
-        let state = state.and_then(|s| match check_state(&s, &self.limits, self.margin, self.velocity_fraction) {
-            Ok(()) => Some(s),
-            Err(v) => {
-                self.enter_rest(RestReason::Safety(v));
-                // A non-finite state cannot be controlled from; a limit violation still can (rest).
-                if matches!(v, SafetyViolation::NonFinite { .. }) { None } else { Some(s) }
+        let state = state.and_then(|s| {
+            match check_state(&s, &self.limits, self.margin, self.velocity_fraction) {
+                Ok(()) => Some(s),
+                Err(v) => {
+                    self.enter_rest(RestReason::Safety(v));
+                    // A non-finite state cannot be controlled from; a limit violation still can (rest).
+                    if matches!(v, SafetyViolation::NonFinite { .. }) {
+                        None
+                    } else {
+                        Some(s)
+                    }
+                }
             }
         });
         if stop {
@@ -318,7 +355,10 @@ impl<D: RobotDriver> ControlLoop<D> {
             let misses = skipped.max(1);
             self.stats.deadline_misses += misses;
             self.consecutive_misses = self.consecutive_misses.saturating_add(misses as u32);
-            self.stats.max_consecutive_misses = self.stats.max_consecutive_misses.max(self.consecutive_misses);
+            self.stats.max_consecutive_misses = self
+                .stats
+                .max_consecutive_misses
+                .max(self.consecutive_misses);
             if self.consecutive_misses >= self.max_misses {
                 self.enter_rest(RestReason::Safety(SafetyViolation::DeadlineMisses {
                     consecutive: self.consecutive_misses,
@@ -366,7 +406,11 @@ impl<D: RobotDriver> ControlLoop<D> {
                     (late, skipped)
                 }
                 Pacing::Robot => {
-                    let gap = if previous_read == 0 { PERIOD_NS } else { after_read - previous_read };
+                    let gap = if previous_read == 0 {
+                        PERIOD_NS
+                    } else {
+                        after_read - previous_read
+                    };
                     previous_read = after_read;
                     (gap.saturating_sub(PERIOD_NS) + (done - after_read), 0)
                 }
@@ -376,7 +420,9 @@ impl<D: RobotDriver> ControlLoop<D> {
             self.publish();
             ticks += 1;
             if self.consecutive_driver_errors >= MAX_DRIVER_ERRORS {
-                break LoopEnd::DriverFailed(read_error.unwrap_or(DriverError::ConnectionLost(String::new())));
+                break LoopEnd::DriverFailed(
+                    read_error.unwrap_or(DriverError::ConnectionLost(String::new())),
+                );
             }
             if stopping {
                 self.stop_ticks += 1;

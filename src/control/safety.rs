@@ -91,23 +91,43 @@ pub fn check_state(
 ) -> Result<(), SafetyViolation> {
     for i in 0..7 {
         if !state.q[i].is_finite() {
-            return Err(SafetyViolation::NonFinite { what: "q", index: i });
+            return Err(SafetyViolation::NonFinite {
+                what: "q",
+                index: i,
+            });
         }
         if !state.dq[i].is_finite() {
-            return Err(SafetyViolation::NonFinite { what: "dq", index: i });
+            return Err(SafetyViolation::NonFinite {
+                what: "dq",
+                index: i,
+            });
         }
     }
     for i in 0..7 {
         let q = state.q[i];
         if q < limits.q_min[i] + margin {
-            return Err(SafetyViolation::JointLimit { joint: i, position: q, limit: limits.q_min[i], margin });
+            return Err(SafetyViolation::JointLimit {
+                joint: i,
+                position: q,
+                limit: limits.q_min[i],
+                margin,
+            });
         }
         if q > limits.q_max[i] - margin {
-            return Err(SafetyViolation::JointLimit { joint: i, position: q, limit: limits.q_max[i], margin });
+            return Err(SafetyViolation::JointLimit {
+                joint: i,
+                position: q,
+                limit: limits.q_max[i],
+                margin,
+            });
         }
         let v_max = limits.qd_max[i] * velocity_fraction;
         if state.dq[i].abs() > v_max {
-            return Err(SafetyViolation::JointVelocity { joint: i, velocity: state.dq[i], limit: v_max });
+            return Err(SafetyViolation::JointVelocity {
+                joint: i,
+                velocity: state.dq[i],
+                limit: v_max,
+            });
         }
     }
     Ok(())
@@ -125,7 +145,10 @@ pub struct Workspace {
 impl Workspace {
     /// The box of `[control.safety]`.
     pub fn from_config(c: &SafetyConfig) -> Self {
-        Workspace { min: Vector3::from(c.workspace_min), max: Vector3::from(c.workspace_max) }
+        Workspace {
+            min: Vector3::from(c.workspace_min),
+            max: Vector3::from(c.workspace_max),
+        }
     }
 }
 
@@ -134,7 +157,10 @@ pub fn check_target(position: &Vector3<f64>, workspace: &Workspace) -> Result<()
     for axis in 0..3 {
         let v = position[axis];
         if !v.is_finite() {
-            return Err(SafetyViolation::NonFinite { what: "target", index: axis });
+            return Err(SafetyViolation::NonFinite {
+                what: "target",
+                index: axis,
+            });
         }
         if v < workspace.min[axis] || v > workspace.max[axis] {
             return Err(SafetyViolation::TargetOutsideWorkspace {
@@ -176,7 +202,12 @@ pub fn clamp_torque(tau: &mut JointVector, limits: &JointVector, counters: &mut 
 }
 
 /// Limits each joint's change from `previous` to `±max_delta`; counts what it changed.
-pub fn limit_rate(tau: &mut JointVector, previous: &JointVector, max_delta: f64, counters: &mut SafetyCounters) {
+pub fn limit_rate(
+    tau: &mut JointVector,
+    previous: &JointVector,
+    max_delta: f64,
+    counters: &mut SafetyCounters,
+) {
     for i in 0..7 {
         let lo = previous[i] - max_delta;
         let hi = previous[i] + max_delta;
@@ -215,7 +246,10 @@ impl CommandFilter {
         let mut tau = *desired;
         if let Some(index) = tau.iter().position(|v| !v.is_finite()) {
             self.counters.non_finite_torques += 1;
-            violation = Some(SafetyViolation::NonFinite { what: "torque", index });
+            violation = Some(SafetyViolation::NonFinite {
+                what: "torque",
+                index,
+            });
             tau = JointVector::zeros();
         }
         clamp_torque(&mut tau, &self.limits, &mut self.counters);
@@ -262,7 +296,10 @@ mod tests {
         assert_eq!(check_state(&state(READY, [0.0; 7]), &l, 0.03, 0.9), Ok(()));
         let mut q = READY;
         q[3] = -0.08; // joint 4 upper limit −0.0698
-        assert!(matches!(check_state(&state(q, [0.0; 7]), &l, 0.03, 0.9), Err(SafetyViolation::JointLimit { joint: 3, .. })));
+        assert!(matches!(
+            check_state(&state(q, [0.0; 7]), &l, 0.03, 0.9),
+            Err(SafetyViolation::JointLimit { joint: 3, .. })
+        ));
         let mut dq = [0.0; 7];
         dq[5] = -2.5; // 0.9 · 2.61 = 2.349
         assert!(matches!(
@@ -273,7 +310,10 @@ mod tests {
         q[6] = f64::NAN;
         assert_eq!(
             check_state(&state(q, [0.0; 7]), &l, 0.03, 0.9),
-            Err(SafetyViolation::NonFinite { what: "q", index: 6 })
+            Err(SafetyViolation::NonFinite {
+                what: "q",
+                index: 6
+            })
         );
     }
 
@@ -282,7 +322,10 @@ mod tests {
         let w = Workspace::from_config(&SafetyConfig::default());
         assert_eq!(check_target(&Vector3::new(0.5, 0.0, 0.4), &w), Ok(()));
         let e = check_target(&Vector3::new(0.5, 0.0, -0.1), &w).unwrap_err();
-        assert!(matches!(e, SafetyViolation::TargetOutsideWorkspace { axis: 2, .. }));
+        assert!(matches!(
+            e,
+            SafetyViolation::TargetOutsideWorkspace { axis: 2, .. }
+        ));
         assert!(e.to_string().contains("target z = -0.100 m"), "{e}");
     }
 
@@ -301,7 +344,11 @@ mod tests {
             let mut tau = JointVector::from_element(desired);
             let mut c = SafetyCounters::default();
             limit_rate(&mut tau, &JointVector::from_element(prev), 1.0, &mut c);
-            assert!((tau[0] - expected).abs() < 1e-12, "{prev} → {desired}: {}", tau[0]);
+            assert!(
+                (tau[0] - expected).abs() < 1e-12,
+                "{prev} → {desired}: {}",
+                tau[0]
+            );
             assert_eq!(c.rate_limited[0], u64::from((desired - prev).abs() > 1.0));
         }
     }
@@ -321,7 +368,13 @@ mod tests {
         assert_eq!(last[4], -12.0);
         assert!((f.counters().max_torque_excess[0] - 13.0).abs() < 1e-12);
         let (tau, v) = f.filter(&JointVector::from_element(f64::NAN));
-        assert!(matches!(v, Some(SafetyViolation::NonFinite { what: "torque", index: 0 })));
+        assert!(matches!(
+            v,
+            Some(SafetyViolation::NonFinite {
+                what: "torque",
+                index: 0
+            })
+        ));
         assert_eq!(tau[0], 86.0, "ramps towards zero by 1 Nm");
     }
 }

@@ -29,7 +29,9 @@ pub struct LatencyHistogram {
 impl LatencyHistogram {
     /// Allocates the buckets (outside the loop).
     pub fn new() -> Self {
-        LatencyHistogram { histogram: Histogram::new_with_bounds(1, 10_000_000_000, 3).ok() }
+        LatencyHistogram {
+            histogram: Histogram::new_with_bounds(1, 10_000_000_000, 3).ok(),
+        }
     }
 
     /// Records one latency (ns), saturating at the upper bound. Never allocates.

@@ -99,7 +99,9 @@ impl Trace {
         }
         self.after_step = true;
         self.max_error = self.max_error.max(s.position_error_m);
-        if s.position_error_m > SETTLE_POSITION_M || s.orientation_error_rad > SETTLE_ORIENTATION_RAD {
+        if s.position_error_m > SETTLE_POSITION_M
+            || s.orientation_error_rad > SETTLE_ORIENTATION_RAD
+        {
             self.last_unsettled = Some(t);
         }
     }
@@ -108,7 +110,8 @@ impl Trace {
 fn step_target(start: &nalgebra::Isometry3<f64>) -> CartesianTarget {
     CartesianTarget {
         position: start.translation.vector + Vector3::new(0.10, 0.0, 0.0),
-        orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians()) * start.rotation,
+        orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 30f64.to_radians())
+            * start.rotation,
         gains: None,
     }
 }
@@ -122,11 +125,18 @@ pub fn run_arm_scenario(
 ) -> Result<ArmScenarioReport, ScenarioError> {
     let home = JointVector::from(config.robot.home_q);
     let start_pose = model.pose(&home, config.robot.frame);
-    let robot = SimRobot::new(model.clone(), SimRobotOptions::from_config(&config.sim, home));
+    let robot = SimRobot::new(
+        model.clone(),
+        SimRobotOptions::from_config(&config.sim, home),
+    );
     let (mut control, mut link) = ControlLoop::new(config, model, robot)?;
     let total_ticks = (duration_s * 1000.0).round() as u64;
     let step_tick = (STEP_AT_S * 1000.0) as u64;
-    let mut trace = Trace { after_step: false, last_unsettled: None, max_error: 0.0 };
+    let mut trace = Trace {
+        after_step: false,
+        last_unsettled: None,
+        max_error: 0.0,
+    };
     let stop = AtomicBool::new(false);
 
     let stats = match config.sim.pacing {
@@ -166,7 +176,9 @@ pub fn run_arm_scenario(
                 }
                 std::thread::sleep(Duration::from_micros(500));
             }
-            handle.join().map_err(|_| ScenarioError::Thread("control thread panicked".into()))??;
+            handle
+                .join()
+                .map_err(|_| ScenarioError::Thread("control thread panicked".into()))??;
             stop.store(true, Ordering::Relaxed);
             link.stats()
         }
@@ -175,7 +187,11 @@ pub fn run_arm_scenario(
     let settling_time_s = if !trace.after_step {
         None
     } else {
-        let start = if scenario == ArmScenario::Hold { 0.0 } else { STEP_AT_S };
+        let start = if scenario == ArmScenario::Hold {
+            0.0
+        } else {
+            STEP_AT_S
+        };
         match trace.last_unsettled {
             None => Some(0.0),
             Some(t) if t + 0.0015 < stats.time_s => Some(t - start + 0.001),
@@ -191,8 +207,16 @@ pub fn run_arm_scenario(
         settling_time_s,
         ticks: stats.ticks,
         deadline_misses: stats.deadline_misses,
-        latency_us: [stats.latency.p50_us, stats.latency.p99_us, stats.latency.max_us],
-        compute_us: [stats.compute.p50_us, stats.compute.p99_us, stats.compute.max_us],
+        latency_us: [
+            stats.latency.p50_us,
+            stats.latency.p99_us,
+            stats.latency.max_us,
+        ],
+        compute_us: [
+            stats.compute.p50_us,
+            stats.compute.p99_us,
+            stats.compute.max_us,
+        ],
         torque_clamps: stats.safety.torque_clamps.iter().sum(),
         rate_limited: stats.safety.rate_limited.iter().sum(),
         final_mode: format!("{:?}", stats.mode),

@@ -29,7 +29,11 @@ pub struct RobotState {
 impl RobotState {
     /// True when every number in the state is finite.
     pub fn is_finite(&self) -> bool {
-        self.q.iter().chain(self.dq.iter()).chain(self.tau_measured.iter()).all(|v| v.is_finite())
+        self.q
+            .iter()
+            .chain(self.dq.iter())
+            .chain(self.tau_measured.iter())
+            .all(|v| v.is_finite())
     }
 }
 
@@ -49,10 +53,14 @@ pub enum Pacing {
 #[non_exhaustive]
 pub enum DriverError {
     /// The connection to the robot failed or dropped.
-    #[error("robot connection lost: {0}; check the network cable and that FCI is enabled, then restart")]
+    #[error(
+        "robot connection lost: {0}; check the network cable and that FCI is enabled, then restart"
+    )]
     ConnectionLost(String),
     /// The robot stopped itself (a reflex) and says why, e.g. `joint_velocity_violation`.
-    #[error("robot reflex `{reflex}`: the robot stopped itself; clear it in Desk after checking the cause")]
+    #[error(
+        "robot reflex `{reflex}`: the robot stopped itself; clear it in Desk after checking the cause"
+    )]
     Reflex {
         /// The robot's name of the reflex.
         reflex: String,

@@ -27,7 +27,11 @@ pub struct FaultInjector<D> {
 impl<D: RobotDriver> FaultInjector<D> {
     /// Wraps `inner`.
     pub fn new(inner: D, plan: FaultPlan) -> Self {
-        FaultInjector { inner, plan, tick: 0 }
+        FaultInjector {
+            inner,
+            plan,
+            tick: 0,
+        }
     }
     /// The wrapped driver.
     pub fn inner(&self) -> &D {

@@ -35,7 +35,13 @@ pub const PERIOD_S: f64 = 0.001;
 /// arm: `τ_ext = Jᵀ(q) F`). Called once per Runge–Kutta stage; must not allocate.
 pub trait ExternalTorque: Send {
     /// External torque (Nm) at sim time `t` (s) and state `(q, q̇)`.
-    fn torque(&mut self, t: f64, q: &JointVector, dq: &JointVector, model: &PandaModel) -> JointVector;
+    fn torque(
+        &mut self,
+        t: f64,
+        q: &JointVector,
+        dq: &JointVector,
+        model: &PandaModel,
+    ) -> JointVector;
 }
 
 /// Options of the simulated robot.
@@ -106,7 +112,11 @@ impl std::fmt::Debug for SimRobot {
 
 fn noise(std: f64) -> Option<Normal<f64>> {
     // A zero or invalid deviation means no noise (validated in config already).
-    if std > 0.0 { Normal::new(0.0, std).ok() } else { None }
+    if std > 0.0 {
+        Normal::new(0.0, std).ok()
+    } else {
+        None
+    }
 }
 
 impl SimRobot {
@@ -165,7 +175,13 @@ impl SimRobot {
         self.model.kinetic_energy(&self.q, &self.dq) + self.model.potential_energy(&self.q)
     }
 
-    fn acceleration(&mut self, t: f64, q: &JointVector, dq: &JointVector, tau_c: &JointVector) -> JointVector {
+    fn acceleration(
+        &mut self,
+        t: f64,
+        q: &JointVector,
+        dq: &JointVector,
+        tau_c: &JointVector,
+    ) -> JointVector {
         let mut tau = tau_c - self.options.viscous_friction.component_mul(dq);
         if self.options.gravity_compensation {
             tau += self.model.gravity(q);

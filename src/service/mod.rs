@@ -16,10 +16,18 @@ pub fn init_logging(level: &str) {
     let filter = EnvFilter::try_from_default_env()
         .or_else(|_| EnvFilter::try_new(level))
         .unwrap_or_else(|_| EnvFilter::new("info"));
-    let under_systemd = std::env::var_os("JOURNAL_STREAM").is_some() || std::env::var_os("INVOCATION_ID").is_some();
-    let journald = if under_systemd { tracing_journald::layer().ok() } else { None };
+    let under_systemd =
+        std::env::var_os("JOURNAL_STREAM").is_some() || std::env::var_os("INVOCATION_ID").is_some();
+    let journald = if under_systemd {
+        tracing_journald::layer().ok()
+    } else {
+        None
+    };
     let result = match journald {
-        Some(layer) => tracing_subscriber::registry().with(filter).with(layer).try_init(),
+        Some(layer) => tracing_subscriber::registry()
+            .with(filter)
+            .with(layer)
+            .try_init(),
         None => tracing_subscriber::registry()
             .with(filter)
             .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
@@ -38,7 +46,10 @@ pub fn stop_flag() -> std::io::Result<Arc<AtomicBool>> {
 
 /// Tells systemd the service is ready (no-op outside systemd).
 pub fn notify_ready(status: &str) {
-    if let Err(e) = sd_notify::notify(&[sd_notify::NotifyState::Ready, sd_notify::NotifyState::Status(status)]) {
+    if let Err(e) = sd_notify::notify(&[
+        sd_notify::NotifyState::Ready,
+        sd_notify::NotifyState::Status(status),
+    ]) {
         tracing::warn!("sd_notify READY failed: {e}");
     }
 }

@@ -186,7 +186,7 @@ impl CameraModel {
 
     /// Camera-frame point → pixel; `None` when the point is not in front of the camera.
     pub fn project_camera(&self, p: &Vector3<f64>) -> Option<Vector2<f64>> {
-        if !(p.z > 1e-9) {
+        if p.z.is_nan() || p.z <= 1e-9 {
             return None;
         }
         let d = self.distort(&Vector2::new(p.x / p.z, p.y / p.z));
@@ -207,7 +207,7 @@ impl CameraModel {
         p_base: &Vector3<f64>,
     ) -> Option<(Vector2<f64>, Matrix2x3<f64>)> {
         let p = self.to_camera(p_base);
-        if !(p.z > 1e-9) {
+        if p.z.is_nan() || p.z <= 1e-9 {
             return None;
         }
         let iz = 1.0 / p.z;

@@ -62,7 +62,7 @@ pub fn visible_grid(
     margin_px: f64,
 ) -> Vec<Vector3<f64>> {
     let mut out = Vec::new();
-    if !(step > 0.0) {
+    if step.is_nan() || step <= 0.0 {
         return out;
     }
     let n = |a: f64, b: f64| ((b - a) / step).floor() as usize + 1;

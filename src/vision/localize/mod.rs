@@ -213,7 +213,7 @@ impl Localizer {
                     },
                 )?;
                 let limit = self.config.calibrated.max_reprojection_error_px;
-                if !(t.reprojection_error_px <= limit) {
+                if t.reprojection_error_px.is_nan() || t.reprojection_error_px > limit {
                     return Err(LocalizeError::ReprojectionTooLarge {
                         error_px: t.reprojection_error_px,
                         limit_px: limit,

@@ -95,7 +95,7 @@ pub fn localize(
     let a = w_s * k_s;
     let b = v_t * k_t;
     let det = 1.0 - a * b;
-    if !(det.abs() > 1e-6) {
+    if det.is_nan() || det.abs() <= 1e-6 {
         return Err(LocalizeError::Singular { det });
     }
     let d1 = (params.h_m + a * params.d_m) / det;
@@ -108,7 +108,8 @@ pub fn localize(
     let dx = u_t * k_t * d1;
     let dy = v_t * k_t * d1;
     let x_side = u_s * k_s * d2;
-    if !((dx - x_side).abs() <= params.x_tolerance_m) {
+    let x_gap = (dx - x_side).abs();
+    if x_gap.is_nan() || x_gap > params.x_tolerance_m {
         return Err(LocalizeError::InconsistentX {
             x_top: dx,
             x_side,

@@ -100,7 +100,7 @@ fn linear(
     let scale = x[3];
     let p = Vector3::new(x[0], x[1], x[2]);
     // w ≈ 0 relative to the point's size: rays (nearly) parallel, point at infinity.
-    if !(scale.abs() > 1e-9 * p.norm().max(1e-12)) {
+    if scale.is_nan() || scale.abs() <= 1e-9 * p.norm().max(1e-12) {
         return Err(LocalizeError::ParallelRays);
     }
     let p = p / scale;
