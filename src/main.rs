@@ -32,6 +32,8 @@ enum Command {
     Localize(cli::localize::LocalizeArgs),
     /// Round-trip localization errors of both methods in the config's rig (Markdown table).
     LocalizeEval(cli::localize::LocalizeEvalArgs),
+    /// Render the simulated world through the configured cameras (images, labelled data sets).
+    Render(cli::render::RenderArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +45,7 @@ fn main() -> ExitCode {
         Command::Run(args) => cli::run::run(&args),
         Command::Localize(args) => cli::localize::run(&args),
         Command::LocalizeEval(args) => cli::localize::run_eval(&args),
+        Command::Render(args) => cli::render::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,5 +4,6 @@ pub mod check_config;
 pub mod common;
 pub mod localize;
 pub mod model;
+pub mod render;
 pub mod run;
 pub mod sim;

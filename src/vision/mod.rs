@@ -1,15 +1,23 @@
 //! The vision stage: cameras, detectors and two-camera localization (SPEC §1–3).
 //!
 //! - [`camera`]: the calibrated pinhole model with OpenCV distortion (paper B eq. 29).
+//! - [`capture`]: the [`Camera`] trait, the files backend and a reconnecting wrapper;
+//!   [`sim`]: the renderer of the simulated world and its camera backend.
 //! - [`localize`]: paper A's perpendicular method (eqs. 1–13) and calibrated
 //!   two-view triangulation.
 //! - [`config`]: the `[[cameras]]`, `[capture]`, `[localization]` and `[detector]` sections.
 
 pub mod bbox;
 pub mod camera;
+pub mod capture;
 pub mod config;
+pub mod frame;
+pub mod image_io;
 pub mod localize;
+pub mod sim;
 
 pub use bbox::BoundingBox;
 pub use camera::{CameraModel, CameraModelError};
+pub use capture::{Camera, CameraError};
+pub use frame::{ImageFrame, PixelFormat};
 pub use localize::{Localization, LocalizeError, Localizer};

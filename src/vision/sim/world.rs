@@ -1,0 +1,174 @@
+//! The simulated world the renderer draws: a table, an optional conveyor belt and the
+//! objects (paper A's orange and bottle, paper B's bowl). Plain data, base frame, metres.
+//!
+//! The daemon moves the objects (and the belt's `travel`) between frames; the renderer
+//! only reads this struct.
+
+use serde::{Deserialize, Serialize};
+
+/// The object classes of the papers (COCO names: SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ObjectClass {
+    /// A sphere (paper A, approached from the top).
+    Orange,
+    /// A cylinder with a shoulder and a neck (paper A, approached from the side).
+    Bottle,
+    /// A hemispherical shell open at the top (paper B, on the belt).
+    Bowl,
+}
+
+impl ObjectClass {
+    /// All classes, in the order of the sim detector's outputs.
+    pub const ALL: [ObjectClass; 3] = [ObjectClass::Orange, ObjectClass::Bottle, ObjectClass::Bowl];
+
+    /// The class name (COCO's).
+    pub fn name(self) -> &'static str {
+        match self {
+            ObjectClass::Orange => "orange",
+            ObjectClass::Bottle => "bottle",
+            ObjectClass::Bowl => "bowl",
+        }
+    }
+
+    /// Index in [`ObjectClass::ALL`].
+    pub fn index(self) -> usize {
+        match self {
+            ObjectClass::Orange => 0,
+            ObjectClass::Bottle => 1,
+            ObjectClass::Bowl => 2,
+        }
+    }
+
+    /// A typical size `[x, y, z]` (m): orange 8 cm, 0.5 l bottle, soup bowl.
+    pub fn typical_size(self) -> [f64; 3] {
+        match self {
+            ObjectClass::Orange => [0.08, 0.08, 0.08],
+            ObjectClass::Bottle => [0.065, 0.065, 0.21],
+            ObjectClass::Bowl => [0.15, 0.15, 0.065],
+        }
+    }
+
+    /// A typical colour (linear RGB, 0–1).
+    pub fn typical_colour(self) -> [f32; 3] {
+        match self {
+            ObjectClass::Orange => [0.95, 0.45, 0.05],
+            ObjectClass::Bottle => [0.10, 0.55, 0.25],
+            ObjectClass::Bowl => [0.15, 0.30, 0.85],
+        }
+    }
+}
+
+/// One object.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimObject {
+    /// What it is; decides its shape.
+    pub class: ObjectClass,
+    /// Centre of its bounding box in the base frame (m).
+    pub position: [f64; 3],
+    /// Rotation object → base, `[qx, qy, qz, qw]`; the object's z axis is its "up".
+    pub orientation: [f64; 4],
+    /// Extents of the bounding box in the object frame `[x, y, z]` (m). Orange: diameter
+    /// = `size[0]`; bottle and bowl: diameter = `size[0]`, height = `size[2]`.
+    pub size: [f64; 3],
+    /// Base colour (linear RGB, 0–1).
+    pub colour: [f32; 3],
+}
+
+impl SimObject {
+    /// An upright object of typical size and colour standing on a surface at height `z`.
+    pub fn standing(class: ObjectClass, x: f64, y: f64, z: f64) -> Self {
+        let size = class.typical_size();
+        SimObject {
+            class,
+            position: [x, y, z + size[2] / 2.0],
+            orientation: [0.0, 0.0, 0.0, 1.0],
+            size,
+            colour: class.typical_colour(),
+        }
+    }
+}
+
+/// The table top: a horizontal rectangle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Table {
+    /// Centre of the top surface (m, base frame).
+    pub centre: [f64; 2],
+    /// Extent in x and y (m).
+    pub size: [f64; 2],
+    /// Height of the top surface (m).
+    pub height: f64,
+    /// Colour (linear RGB).
+    pub colour: [f32; 3],
+}
+
+/// A conveyor belt on the table: a box whose top surface moves along `direction`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Belt {
+    /// Centre of the belt's top surface (m, base frame).
+    pub centre: [f64; 3],
+    /// Length along the direction of travel (m).
+    pub length: f64,
+    /// Width across it (m).
+    pub width: f64,
+    /// Direction of travel in the base xy plane (rad from +x).
+    pub yaw: f64,
+    /// Distance the belt surface has moved (m); moves the texture.
+    pub travel: f64,
+    /// Colour (linear RGB).
+    pub colour: [f32; 3],
+}
+
+/// Everything the renderer draws.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct World {
+    /// The table.
+    pub table: Table,
+    /// The conveyor belt, if any.
+    pub belt: Option<Belt>,
+    /// The objects.
+    pub objects: Vec<SimObject>,
+    /// Direction towards the light (base frame, normalized by the renderer).
+    pub light_direction: [f64; 3],
+    /// Brightness of the light (1 = nominal).
+    pub light_intensity: f32,
+}
+
+impl Default for World {
+    /// Paper A's table under the top camera, a belt along y at x = 0.45 m, no objects.
+    fn default() -> Self {
+        World {
+            table: Table {
+                centre: [0.6, 0.3],
+                size: [1.0, 1.6],
+                height: 0.0,
+                colour: [0.62, 0.60, 0.56],
+            },
+            belt: Some(Belt {
+                centre: [0.45, 0.3, 0.06],
+                length: 1.4,
+                width: 0.3,
+                yaw: std::f64::consts::FRAC_PI_2,
+                travel: 0.0,
+                colour: [0.10, 0.10, 0.11],
+            }),
+            objects: Vec::new(),
+            light_direction: [0.3, 0.2, 1.0],
+            light_intensity: 1.0,
+        }
+    }
+}
+
+impl World {
+    /// The demo scene: an orange and a bottle on the table, a bowl on the belt.
+    pub fn demo() -> Self {
+        let mut w = World::default();
+        let belt_z = w.belt.as_ref().map_or(0.0, |b| b.centre[2]);
+        w.objects = vec![
+            SimObject::standing(ObjectClass::Orange, 0.70, 0.30, w.table.height),
+            SimObject::standing(ObjectClass::Bottle, 0.78, 0.50, w.table.height),
+            SimObject::standing(ObjectClass::Bowl, 0.45, 0.25, belt_z),
+        ];
+        w
+    }
+}
