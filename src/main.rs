@@ -34,6 +34,8 @@ enum Command {
     LocalizeEval(cli::localize::LocalizeEvalArgs),
     /// Render the simulated world through the configured cameras (images, labelled data sets).
     Render(cli::render::RenderArgs),
+    /// Detect objects in image files with the configured detector (JSON lines).
+    Detect(cli::detect::DetectArgs),
 }
 
 fn main() -> ExitCode {
@@ -46,6 +48,7 @@ fn main() -> ExitCode {
         Command::Localize(args) => cli::localize::run(&args),
         Command::LocalizeEval(args) => cli::localize::run_eval(&args),
         Command::Render(args) => cli::render::run(&args),
+        Command::Detect(args) => cli::detect::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,6 +2,7 @@
 
 pub mod check_config;
 pub mod common;
+pub mod detect;
 pub mod localize;
 pub mod model;
 pub mod render;

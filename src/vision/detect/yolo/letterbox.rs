@@ -1,0 +1,227 @@
+//! Letterbox pre-processing of YOLO exports: scale the image by
+//! `s = min(S/w, S/h)` into an `S × S` canvas, centred, padding grey (114/255), and
+//! write it as a `[1, 3, S, S]` f32 tensor in `[0, 1]` (planar RGB).
+//!
+//! Resampling is bilinear with pixel centres aligned (`x_src = (x_dst + ½)/s − ½`).
+//! Hand-written instead of an image crate: it writes straight into the planar f32
+//! tensor in one pass with precomputed index/weight tables, which is what keeps
+//! pre-processing a small fraction of inference time.
+
+use crate::vision::bbox::BoundingBox;
+
+/// Grey of the padding, as Ultralytics uses.
+pub const PAD_VALUE: f32 = 114.0 / 255.0;
+
+/// How an image maps into the network input: `x_in = x·scale + pad_x`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Letterbox {
+    /// Network input size `S` (px).
+    pub input_size: u32,
+    /// Scale from the image to the input.
+    pub scale: f64,
+    /// Left padding (px of the input).
+    pub pad_x: f64,
+    /// Top padding (px of the input).
+    pub pad_y: f64,
+    /// Original width (px).
+    pub width: u32,
+    /// Original height (px).
+    pub height: u32,
+}
+
+impl Letterbox {
+    /// The mapping of a `width × height` image into an `input_size` square.
+    pub fn new(width: u32, height: u32, input_size: u32) -> Self {
+        let s = f64::from(input_size);
+        let scale = (s / f64::from(width.max(1))).min(s / f64::from(height.max(1)));
+        let new_w = (f64::from(width) * scale).round().min(s);
+        let new_h = (f64::from(height) * scale).round().min(s);
+        Letterbox {
+            input_size,
+            scale,
+            pad_x: ((s - new_w) / 2.0).floor(),
+            pad_y: ((s - new_h) / 2.0).floor(),
+            width,
+            height,
+        }
+    }
+
+    /// Resized width and height inside the canvas (px).
+    pub fn inner_size(&self) -> (usize, usize) {
+        let s = f64::from(self.input_size);
+        (
+            (f64::from(self.width) * self.scale).round().min(s) as usize,
+            (f64::from(self.height) * self.scale).round().min(s) as usize,
+        )
+    }
+
+    /// A box from network-input pixels back to image pixels, clipped to the image.
+    pub fn to_image(&self, b: &BoundingBox) -> BoundingBox {
+        let f = |v: f64, pad: f64| (v - pad) / self.scale;
+        BoundingBox::new(
+            f(b.xmin, self.pad_x),
+            f(b.ymin, self.pad_y),
+            f(b.xmax, self.pad_x),
+            f(b.ymax, self.pad_y),
+        )
+        .clipped(f64::from(self.width), f64::from(self.height))
+    }
+}
+
+/// Source index pairs and weights of one axis.
+#[derive(Debug, Clone, Default)]
+struct Axis {
+    i0: Vec<usize>,
+    i1: Vec<usize>,
+    w1: Vec<f32>,
+}
+
+impl Axis {
+    fn new(src: usize, dst: usize) -> Self {
+        let scale = dst as f64 / src.max(1) as f64;
+        let mut a = Axis::default();
+        for d in 0..dst {
+            let s = ((d as f64 + 0.5) / scale - 0.5).clamp(0.0, (src - 1) as f64);
+            let i0 = s.floor() as usize;
+            let i1 = (i0 + 1).min(src - 1);
+            a.i0.push(i0);
+            a.i1.push(i1);
+            a.w1.push((s - i0 as f64) as f32);
+        }
+        a
+    }
+}
+
+/// Reusable letterbox resampler (tables cached per image size).
+#[derive(Debug, Clone, Default)]
+pub struct Resampler {
+    key: Option<(u32, u32, u32)>,
+    xs: Axis,
+    ys: Axis,
+}
+
+impl Resampler {
+    /// Writes the letterboxed `rgb` (`width × height` RGB8) into `out`
+    /// (`3·S·S` values, planar R, G, B) and returns the mapping.
+    pub fn run(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        input_size: u32,
+        out: &mut Vec<f32>,
+    ) -> Letterbox {
+        let lb = Letterbox::new(width, height, input_size);
+        let s = input_size as usize;
+        let (nw, nh) = lb.inner_size();
+        if self.key != Some((width, height, input_size)) {
+            self.xs = Axis::new(width as usize, nw);
+            self.ys = Axis::new(height as usize, nh);
+            self.key = Some((width, height, input_size));
+        }
+        out.clear();
+        out.resize(3 * s * s, PAD_VALUE);
+        let (px, py) = (lb.pad_x as usize, lb.pad_y as usize);
+        let w = width as usize;
+        let plane = s * s;
+        let k = 1.0 / 255.0;
+        for (oy, ((&y0, &y1), &wy)) in self
+            .ys
+            .i0
+            .iter()
+            .zip(&self.ys.i1)
+            .zip(&self.ys.w1)
+            .enumerate()
+        {
+            let r0 = &rgb[y0 * w * 3..(y0 + 1) * w * 3];
+            let r1 = &rgb[y1 * w * 3..(y1 + 1) * w * 3];
+            let base = (oy + py) * s + px;
+            let (rp, rest) = out.split_at_mut(plane);
+            let (gp, bp) = rest.split_at_mut(plane);
+            let rows = (
+                &mut rp[base..base + nw],
+                &mut gp[base..base + nw],
+                &mut bp[base..base + nw],
+            );
+            for (ox, ((&x0, &x1), &wx)) in self
+                .xs
+                .i0
+                .iter()
+                .zip(&self.xs.i1)
+                .zip(&self.xs.w1)
+                .enumerate()
+            {
+                let (a, b) = (x0 * 3, x1 * 3);
+                let mut v = [0.0f32; 3];
+                for (c, slot) in v.iter_mut().enumerate() {
+                    let top =
+                        f32::from(r0[a + c]) + (f32::from(r0[b + c]) - f32::from(r0[a + c])) * wx;
+                    let bot =
+                        f32::from(r1[a + c]) + (f32::from(r1[b + c]) - f32::from(r1[a + c])) * wx;
+                    *slot = (top + (bot - top) * wy) * k;
+                }
+                rows.0[ox] = v[0];
+                rows.1[ox] = v[1];
+                rows.2[ox] = v[2];
+            }
+        }
+        lb
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mapping_of_a_webcam_frame() {
+        let lb = Letterbox::new(640, 480, 320);
+        assert_eq!(lb.scale, 0.5);
+        assert_eq!((lb.pad_x, lb.pad_y), (0.0, 40.0));
+        assert_eq!(lb.inner_size(), (320, 240));
+        let b = lb.to_image(&BoundingBox::new(10.0, 50.0, 30.0, 90.0));
+        assert_eq!(b, BoundingBox::new(20.0, 20.0, 60.0, 100.0));
+        // Boxes in the padding are clipped away to nothing.
+        assert_eq!(
+            lb.to_image(&BoundingBox::new(0.0, 0.0, 10.0, 20.0)).area(),
+            0.0
+        );
+    }
+
+    #[test]
+    fn resampling_keeps_flat_colours_and_pads_grey() {
+        let rgb: Vec<u8> = std::iter::repeat_n([255u8, 0, 51], 64 * 32)
+            .flatten()
+            .collect();
+        let mut r = Resampler::default();
+        let mut out = Vec::new();
+        let lb = r.run(&rgb, 64, 32, 32, &mut out);
+        assert_eq!(out.len(), 3 * 32 * 32);
+        assert_eq!((lb.pad_x, lb.pad_y), (0.0, 8.0));
+        let at = |c: usize, y: usize, x: usize| out[c * 1024 + y * 32 + x];
+        assert_eq!(at(0, 0, 0), PAD_VALUE);
+        assert!((at(0, 16, 5) - 1.0).abs() < 1e-6);
+        assert!(at(1, 16, 5).abs() < 1e-6);
+        assert!((at(2, 16, 5) - 0.2).abs() < 1e-6);
+        assert_eq!(at(2, 31, 31), PAD_VALUE);
+    }
+
+    #[test]
+    fn halving_averages_two_by_two_blocks() {
+        // 4×2 image, columns 0, 100, 200, 250 in red.
+        let mut rgb = vec![0u8; 4 * 2 * 3];
+        for y in 0..2 {
+            for (x, v) in [0u8, 100, 200, 250].iter().enumerate() {
+                rgb[(y * 4 + x) * 3] = *v;
+            }
+        }
+        let mut r = Resampler::default();
+        let mut out = Vec::new();
+        r.run(&rgb, 4, 2, 2, &mut out);
+        // Row 0 of the canvas is padding (1 row of content, centred at row 0 after floor).
+        let lb = Letterbox::new(4, 2, 2);
+        let row = lb.pad_y as usize;
+        assert!((out[row * 2] * 255.0 - 50.0).abs() < 1e-3);
+        assert!((out[row * 2 + 1] * 255.0 - 225.0).abs() < 1e-3);
+    }
+}
