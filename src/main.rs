@@ -32,6 +32,14 @@ enum Command {
     Dmp(cli::dmp::DmpArgs),
     /// Teach mode: make the arm compliant and record a demonstration.
     Teach(cli::teach::TeachArgs),
+    /// Object position from a top-camera box and a side-camera box (JSON on stdout).
+    Localize(cli::localize::LocalizeArgs),
+    /// Round-trip localization errors of both methods in the config's rig (Markdown table).
+    LocalizeEval(cli::localize::LocalizeEvalArgs),
+    /// Render the simulated world through the configured cameras (images, labelled data sets).
+    Render(cli::render::RenderArgs),
+    /// Detect objects in image files with the configured detector (JSON lines).
+    Detect(cli::detect::DetectArgs),
 }
 
 fn main() -> ExitCode {
@@ -43,6 +51,10 @@ fn main() -> ExitCode {
         Command::Run(args) => cli::run::run(&args),
         Command::Dmp(args) => cli::dmp::run(&args),
         Command::Teach(args) => cli::teach::run(&args),
+        Command::Localize(args) => cli::localize::run(&args),
+        Command::LocalizeEval(args) => cli::localize::run_eval(&args),
+        Command::Render(args) => cli::render::run(&args),
+        Command::Detect(args) => cli::detect::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,8 +2,11 @@
 
 pub mod check_config;
 pub mod common;
+pub mod detect;
 pub mod dmp;
+pub mod localize;
 pub mod model;
+pub mod render;
 pub mod run;
 pub mod sim;
 pub mod teach;

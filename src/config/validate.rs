@@ -214,5 +214,11 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
     if let Err((key, message)) = c.motion.check() {
         problem(key, message)?;
     }
+    crate::vision::config::validate(&c.cameras, &c.capture, &c.localization, &c.detector).map_err(
+        |p| Problem {
+            key: p.key,
+            message: p.message,
+        },
+    )?;
     Ok(())
 }
