@@ -45,12 +45,45 @@ fn log_stats(s: &LoopStats) {
     );
 }
 
+/// Connects to the real robot (reads its state and compares its model with ours; moves
+/// nothing until the control loop's first command).
+#[cfg(feature = "hardware")]
+fn franka_driver(
+    config: &graspd::config::Config,
+    model: &graspd::model::PandaModel,
+    notes: &mut Vec<String>,
+) -> Result<Box<dyn RobotDriver>> {
+    let f = &config.robot.franka;
+    let driver = graspd::robot::franka::FrankaDriver::connect(f, model).with_context(|| {
+        format!(
+            "connecting to the robot (robot.franka.address = {})",
+            f.address
+        )
+    })?;
+    notes.extend(driver.model_disagreements().iter().map(ToString::to_string));
+    Ok(Box::new(driver))
+}
+
+/// Without the `hardware` feature there is no Franka driver.
+#[cfg(not(feature = "hardware"))]
+fn franka_driver(
+    _config: &graspd::config::Config,
+    _model: &graspd::model::PandaModel,
+    _notes: &mut Vec<String>,
+) -> Result<Box<dyn RobotDriver>> {
+    bail!(
+        "robot.backend = \"franka\" needs a build with the `hardware` feature \
+         (cargo build --release --features hardware); this binary has only the sim backend"
+    )
+}
+
 /// Runs the daemon until stopped.
 pub fn run(args: &RunArgs) -> Result<()> {
     let config = load_config(args.config.as_deref())?;
     service::init_logging(&config.service.log_level);
     let model = load_model(&config)?;
     let home = JointVector::from(config.robot.home_q);
+    let mut model_notes: Vec<String> = Vec::new();
     let mut driver: Box<dyn RobotDriver> = match config.robot.backend {
         RobotBackend::Sim => {
             let mut options = SimRobotOptions::from_config(&config.sim, home);
@@ -58,10 +91,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             options.pacing = Pacing::Host;
             Box::new(SimRobot::new(model.clone(), options))
         }
-        RobotBackend::Franka => bail!(
-            "robot.backend = \"franka\" needs a build with the `hardware` feature \
-             (cargo build --release --features hardware); this binary has only the sim backend"
-        ),
+        RobotBackend::Franka => franka_driver(&config, &model, &mut model_notes)?,
     };
     if args.dry_run {
         let state = driver.read_state().context("reading the robot state")?;
@@ -73,6 +103,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 "dq": state.dq.as_slice(),
                 "tau_measured": state.tau_measured.as_slice(),
                 "time_s": state.time.as_secs_f64(),
+                "model_disagreements": model_notes,
             })
         );
         return Ok(());

@@ -19,6 +19,9 @@ pub struct Config {
     pub sim: SimConfig,
     /// Logging and statistics of the daemon.
     pub service: ServiceConfig,
+    /// The hand: sim, Franka Hand or qb SoftHand.
+    #[serde(default)]
+    pub gripper: crate::gripper::GripperConfig,
 }
 
 /// Robot backend.
@@ -45,6 +48,9 @@ pub struct RobotConfig {
     pub frame: Frame,
     /// Start / home posture (rad), also the null-space posture of the controller.
     pub home_q: [f64; 7],
+    /// The real robot's connection and client-side options (`backend = "franka"`).
+    #[serde(default)]
+    pub franka: crate::robot::FrankaConfig,
 }
 
 impl Default for RobotConfig {
@@ -55,6 +61,7 @@ impl Default for RobotConfig {
             frame: Frame::Tcp,
             // Franka's usual "ready" posture.
             home_q: crate::model::PANDA_READY_Q,
+            franka: crate::robot::FrankaConfig::default(),
         }
     }
 }

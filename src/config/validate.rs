@@ -207,5 +207,173 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
     in_range("sim.torque_noise_std", sim.torque_noise_std, 0.0, 5.0)?;
 
     positive("service.stats_interval_s", c.service.stats_interval_s)?;
+    validate_franka(&c.robot.franka)?;
+    validate_gripper(&c.gripper)?;
+    Ok(())
+}
+
+/// `[robot.franka]`: reachable address, filter and tolerances in sane ranges.
+fn validate_franka(f: &crate::robot::FrankaConfig) -> Result<(), Problem> {
+    if f.address.trim().is_empty() || f.address.chars().any(char::is_whitespace) {
+        problem(
+            "robot.franka.address",
+            format!(
+                "is {:?}; give the control box's IP address or host name, e.g. \"172.16.0.2\"",
+                f.address
+            ),
+        )?;
+    }
+    in_range(
+        "robot.franka.lowpass_cutoff_hz",
+        f.lowpass_cutoff_hz,
+        1.0,
+        1000.0,
+    )?;
+    positive("robot.franka.model_mass_tolerance", f.model_mass_tolerance)?;
+    positive(
+        "robot.franka.model_torque_tolerance",
+        f.model_torque_tolerance,
+    )?;
+    positive(
+        "robot.franka.model_jacobian_tolerance",
+        f.model_jacobian_tolerance,
+    )?;
+    if let Some(col) = &f.collision {
+        for i in 0..7 {
+            let (lo, hi) = (col.lower_torque_nm[i], col.upper_torque_nm[i]);
+            in_range(
+                &format!("robot.franka.collision.lower_torque_nm[{i}]"),
+                lo,
+                0.1,
+                100.0,
+            )?;
+            in_range(
+                &format!("robot.franka.collision.upper_torque_nm[{i}]"),
+                hi,
+                0.1,
+                100.0,
+            )?;
+            if lo > hi {
+                problem(
+                    &format!("robot.franka.collision.upper_torque_nm[{i}]"),
+                    format!("is {hi} Nm; must be at least lower_torque_nm[{i}] = {lo} Nm"),
+                )?;
+            }
+        }
+        for i in 0..6 {
+            let (lo, hi) = (col.lower_force[i], col.upper_force[i]);
+            in_range(
+                &format!("robot.franka.collision.lower_force[{i}]"),
+                lo,
+                0.1,
+                200.0,
+            )?;
+            in_range(
+                &format!("robot.franka.collision.upper_force[{i}]"),
+                hi,
+                0.1,
+                200.0,
+            )?;
+            if lo > hi {
+                problem(
+                    &format!("robot.franka.collision.upper_force[{i}]"),
+                    format!("is {hi}; must be at least lower_force[{i}] = {lo}"),
+                )?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `[gripper]`: times, Franka Hand limits, qb SoftHand serial settings.
+fn validate_gripper(g: &crate::gripper::GripperConfig) -> Result<(), Problem> {
+    in_range("gripper.closing_time_s", g.closing_time_s, 0.01, 10.0)?;
+    in_range("gripper.opening_time_s", g.opening_time_s, 0.01, 10.0)?;
+    let h = &g.franka;
+    if let Some(a) = &h.address
+        && (a.trim().is_empty() || a.chars().any(char::is_whitespace))
+    {
+        problem(
+            "gripper.franka.address",
+            format!(
+                "is {a:?}; give the robot's IP address, or remove the key to use robot.franka.address"
+            ),
+        )?;
+    }
+    in_range("gripper.franka.speed_mps", h.speed_mps, 0.001, 0.1)?;
+    in_range("gripper.franka.force_n", h.force_n, 1.0, 70.0)?;
+    in_range("gripper.franka.grasp_width_m", h.grasp_width_m, 0.0, 0.08)?;
+    in_range(
+        "gripper.franka.epsilon_inner_m",
+        h.epsilon_inner_m,
+        0.0,
+        0.08,
+    )?;
+    in_range(
+        "gripper.franka.epsilon_outer_m",
+        h.epsilon_outer_m,
+        0.0,
+        0.08,
+    )?;
+    let q = &g.qb_softhand;
+    if q.port.trim().is_empty() {
+        problem(
+            "gripper.qb_softhand.port",
+            "is empty; give the serial device, e.g. \"/dev/ttyUSB0\"".into(),
+        )?;
+    }
+    if !(9600..=4_000_000).contains(&q.baud_rate) {
+        problem(
+            "gripper.qb_softhand.baud_rate",
+            format!(
+                "is {}; qbrobotics' devices use 2000000 or 460800",
+                q.baud_rate
+            ),
+        )?;
+    }
+    if q.device_id == 0 || q.device_id == 255 {
+        problem(
+            "gripper.qb_softhand.device_id",
+            format!(
+                "is {}; allowed 1 to 254 (0 is the broadcast id)",
+                q.device_id
+            ),
+        )?;
+    }
+    if let Some(limit) = q.current_limit_ma
+        && !(1..=3000).contains(&limit)
+    {
+        problem(
+            "gripper.qb_softhand.current_limit_ma",
+            format!("is {limit} mA; allowed 1 to 3000 mA (check the hand's datasheet)"),
+        )?;
+    }
+    if q.open_position == q.close_position {
+        problem(
+            "gripper.qb_softhand.close_position",
+            format!(
+                "is {}, the same as open_position; the two must differ",
+                q.close_position
+            ),
+        )?;
+    }
+    if !(1..=5000).contains(&q.reply_timeout_ms) {
+        problem(
+            "gripper.qb_softhand.reply_timeout_ms",
+            format!("is {}; allowed 1 to 5000 ms", q.reply_timeout_ms),
+        )?;
+    }
+    if q.holding_current_ma <= 0 {
+        problem(
+            "gripper.qb_softhand.holding_current_ma",
+            format!("is {} mA; must be > 0", q.holding_current_ma),
+        )?;
+    }
+    if q.moving_threshold < 0 {
+        problem(
+            "gripper.qb_softhand.moving_threshold",
+            format!("is {}; must be >= 0 ticks", q.moving_threshold),
+        )?;
+    }
     Ok(())
 }

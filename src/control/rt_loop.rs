@@ -459,6 +459,8 @@ impl DriverError {
             DriverError::Reflex { .. } => "reflex",
             DriverError::NonFiniteState { .. } => "non_finite_state",
             DriverError::CommandRejected(_) => "command_rejected",
+            DriverError::MotionAborted { .. } => "motion_aborted",
+            DriverError::Protocol(_) => "protocol",
             DriverError::Injected { .. } => "injected",
         }
     }

@@ -23,7 +23,9 @@ pub struct GripperState {
 #[non_exhaustive]
 pub enum GripperError {
     /// The hand cannot be reached (serial port, network).
-    #[error("gripper {name} not reachable: {message}; check its cable/power and the configured port")]
+    #[error(
+        "gripper {name} not reachable: {message}; check its cable/power and the configured port"
+    )]
     Unreachable {
         /// Gripper name.
         name: String,

@@ -1,7 +1,15 @@
 //! Grippers: the [`Gripper`] trait (driver.rs) and its backends — the simulated
-//! hand (sim, with the daemon issue), the Franka Hand and the qb SoftHand (feature
-//! `hardware`).
+//! hand (sim, with the daemon issue), the Franka Hand ([`franka_hand`]) and the qb SoftHand
+//! ([`qb_softhand`], speaking [`qb_protocol`]), both feature `hardware`. The `[gripper]`
+//! config section ([`GripperConfig`]) and the pure qb packet codec exist in every build.
 
+mod config;
 mod driver;
+#[cfg(feature = "hardware")]
+pub mod franka_hand;
+pub mod qb_protocol;
+#[cfg(feature = "hardware")]
+pub mod qb_softhand;
 
+pub use config::{FrankaHandConfig, GripperBackend, GripperConfig, QbSoftHandConfig};
 pub use driver::{Gripper, GripperError, GripperState};

@@ -74,6 +74,16 @@ pub enum DriverError {
     /// The command was refused by the driver (not finite, wrong mode …).
     #[error("driver refused the command: {0}")]
     CommandRejected(&'static str),
+    /// The robot ended the motion for a reason other than a reflex (user stop, emergency
+    /// stop, a rejected command, preemption …); the robot's own words are kept.
+    #[error("robot aborted the motion: {reason}; check the user stop and Desk, then restart")]
+    MotionAborted {
+        /// What the robot (or its client library) said.
+        reason: String,
+    },
+    /// The robot sent something the client could not decode.
+    #[error("robot protocol error: {0}; check that robot.franka.version matches the robot")]
+    Protocol(String),
     /// An error injected by a test wrapper.
     #[error("injected driver fault at tick {tick}")]
     Injected {

@@ -1,11 +1,17 @@
 //! The robot: a driver trait mirroring the Franka Control Interface's torque
 //! control ([`driver`]), and its backends: the rigid-body simulation ([`sim`]),
-//! the real Panda (feature `hardware`, later), and fault-injecting wrappers used
-//! by tests ([`fault`]).
+//! the real Panda through franka-rs (`franka`, feature `hardware`; its config section
+//! [`franka_config`] exists in every build), the start-up comparison of the robot's model
+//! with ours ([`model_check`]), and fault-injecting wrappers used by tests ([`fault`]).
 
 pub mod driver;
 pub mod fault;
+#[cfg(feature = "hardware")]
+pub mod franka;
+pub mod franka_config;
+pub mod model_check;
 pub mod sim;
 
 pub use driver::{DriverError, Pacing, RobotDriver, RobotState};
+pub use franka_config::{CollisionThresholds, FciVersionChoice, FrankaConfig, FrankaRealtime};
 pub use sim::{ExternalTorque, SimRobot, SimRobotOptions};
