@@ -1,0 +1,557 @@
+//! The Franka driver against a loopback fake of the FCI parts it uses: TCP `Connect`
+//! (answering the v10 probe with "incompatible, I am version 5", so the client negotiates
+//! down to v5 as with a real Panda), `SetCollisionBehavior`, `Move`, `StopMove`, and the
+//! 1 kHz UDP state/command exchange of FCI v5, encoded with franka-rs's own packed wire
+//! structs. The fake integrates a damped double integrator per joint from the torques it
+//! receives and streams the state back.
+//!
+//! The real [`FrankaDriver`] runs inside the real [`ControlLoop`] with its safety layer for
+//! 2.5 s of torque control; a reflex and a dropped connection must each end the loop with a
+//! typed error, in the rest/stopped state, with no further commands reaching the robot.
+#![cfg(feature = "hardware")]
+
+use std::io::{ErrorKind, Read, Write};
+use std::net::{SocketAddr, TcpListener, TcpStream, UdpSocket};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use franka::wire::robot::v5;
+use franka::wire::{HeaderLayout, f64s_to_f64, f64s_to_wire};
+use graspd::config::{Config, RobotBackend};
+use graspd::control::{
+    CartesianTarget, ControlCommand, ControlLoop, LoopEnd, LoopMode, RestReason,
+};
+use graspd::model::{Frame, JointVector, PANDA_READY_Q, PandaModel};
+use graspd::robot::franka::{FrankaConnectError, FrankaDriver};
+use graspd::robot::{CollisionThresholds, DriverError, FrankaRealtime};
+use zerocopy::little_endian::U64;
+use zerocopy::{FromBytes, IntoBytes};
+
+const CMD_CONNECT: u32 = 0;
+const CMD_MOVE: u32 = 1;
+const CMD_STOP_MOVE: u32 = 2;
+const CMD_SET_COLLISION: u32 = 4;
+// FCI v5 Move::Status values.
+const MOVE_MOTION_STARTED: u8 = 1;
+const MOVE_PREEMPTED: u8 = 2;
+const MOVE_REFLEX_ABORTED: u8 = 6;
+// v5 wire modes.
+const MG_IDLE: u8 = 0;
+const MG_JOINT_VELOCITY: u8 = 2;
+const CTRL_EXTERNAL: u8 = 2;
+const CTRL_OTHER: u8 = 3;
+const MODE_IDLE: u8 = 1;
+const MODE_MOVE: u8 = 2;
+const MODE_REFLEX: u8 = 4;
+/// Index of `joint_velocity_violation` in the robot's error list.
+const JOINT_VELOCITY_VIOLATION: usize = 3;
+
+/// What the fake does during a motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Event {
+    None,
+    /// After this many ms of motion: reflex `joint_velocity_violation`.
+    ReflexAfter(u64),
+    /// After this many ms of motion: close TCP and stop streaming.
+    DropAfter(u64),
+}
+
+#[derive(Default)]
+struct Record {
+    /// Versions announced in `Connect` requests, in order.
+    connect_versions: Vec<u16>,
+    /// Torques of the robot commands received during the motion, in order.
+    torques: Vec<[f64; 7]>,
+    /// Commands received after the event fired.
+    after_event: u64,
+}
+
+struct Shared {
+    server_version: u16,
+    event: Event,
+    stop: AtomicBool,
+    moves: AtomicU32,
+    stop_moves: AtomicU32,
+    collision_sets: AtomicU32,
+    event_fired: AtomicBool,
+    states_sent: AtomicU64,
+    record: Mutex<Record>,
+}
+
+struct FakeFci {
+    addr: String,
+    shared: Arc<Shared>,
+}
+
+impl FakeFci {
+    fn start(server_version: u16, event: Event) -> FakeFci {
+        let listener = TcpListener::bind("127.0.0.1:0").expect("bind tcp");
+        let addr = listener.local_addr().expect("addr").to_string();
+        let shared = Arc::new(Shared {
+            server_version,
+            event,
+            stop: AtomicBool::new(false),
+            moves: AtomicU32::new(0),
+            stop_moves: AtomicU32::new(0),
+            collision_sets: AtomicU32::new(0),
+            event_fired: AtomicBool::new(false),
+            states_sent: AtomicU64::new(0),
+            record: Mutex::new(Record::default()),
+        });
+        let s = Arc::clone(&shared);
+        std::thread::spawn(move || {
+            for stream in listener.incoming() {
+                if s.stop.load(Ordering::Relaxed) {
+                    return;
+                }
+                if let Ok(stream) = stream {
+                    serve_connection(&s, stream);
+                }
+            }
+        });
+        FakeFci { addr, shared }
+    }
+
+    fn record(&self) -> std::sync::MutexGuard<'_, Record> {
+        self.shared.record.lock().expect("record")
+    }
+}
+
+impl Drop for FakeFci {
+    fn drop(&mut self) {
+        self.shared.stop.store(true, Ordering::Relaxed);
+        // Wake the accept loop so it sees the flag.
+        let _ = TcpStream::connect(&self.addr);
+    }
+}
+
+/// One client session: TCP requests, 1 kHz states, robot commands, the plant.
+struct Session {
+    tcp: TcpStream,
+    inbox: Vec<u8>,
+    udp: UdpSocket,
+    client: Option<SocketAddr>,
+    move_id: Option<u32>,
+    motion_ms: u64,
+    message_id: u64,
+    q: [f64; 7],
+    dq: [f64; 7],
+    tau_d: [f64; 7],
+    modes: (u8, u8, u8),
+    reflex: bool,
+}
+
+fn respond(tcp: &mut TcpStream, command: u32, command_id: u32, payload: &[u8]) {
+    let mut msg = HeaderLayout::Robot.encode_header(command, command_id, payload.len());
+    msg.extend_from_slice(payload);
+    let _ = tcp.write_all(&msg);
+}
+
+fn serve_connection(shared: &Shared, tcp: TcpStream) {
+    if tcp.set_nonblocking(true).is_err() {
+        return;
+    }
+    let Ok(udp) = UdpSocket::bind("127.0.0.1:0") else {
+        return;
+    };
+    if udp.set_nonblocking(true).is_err() {
+        return;
+    }
+    let mut s = Session {
+        tcp,
+        inbox: Vec::new(),
+        udp,
+        client: None,
+        move_id: None,
+        motion_ms: 0,
+        message_id: 1,
+        q: PANDA_READY_Q,
+        dq: [0.0; 7],
+        tau_d: [0.0; 7],
+        modes: (MG_IDLE, CTRL_OTHER, MODE_IDLE),
+        reflex: false,
+    };
+    let period = Duration::from_millis(1);
+    let mut next = Instant::now();
+    while !shared.stop.load(Ordering::Relaxed) {
+        if !read_requests(shared, &mut s) {
+            return;
+        }
+        receive_commands(shared, &mut s);
+        if s.client.is_some() {
+            if !motion_event(shared, &mut s) {
+                return;
+            }
+            step_and_send(shared, &mut s);
+        }
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        } else {
+            next = now;
+        }
+    }
+}
+
+/// Handles every complete TCP request; false when the client closed the connection.
+fn read_requests(shared: &Shared, s: &mut Session) -> bool {
+    let mut buf = [0u8; 4096];
+    loop {
+        match s.tcp.read(&mut buf) {
+            Ok(0) => return false,
+            Ok(n) => s.inbox.extend_from_slice(&buf[..n]),
+            Err(e) if e.kind() == ErrorKind::WouldBlock => break,
+            Err(_) => return false,
+        }
+    }
+    while let Some((command, command_id, size)) = HeaderLayout::Robot.decode_header(&s.inbox) {
+        let size = size as usize;
+        if s.inbox.len() < size {
+            break;
+        }
+        let payload: Vec<u8> = s.inbox[12..size].to_vec();
+        s.inbox.drain(..size);
+        match command {
+            CMD_CONNECT => {
+                let version = u16::from_le_bytes([payload[0], payload[1]]);
+                let udp_port = u16::from_le_bytes([payload[2], payload[3]]);
+                shared
+                    .record
+                    .lock()
+                    .expect("record")
+                    .connect_versions
+                    .push(version);
+                let ours = shared.server_version;
+                let status = u8::from(version != ours);
+                let mut answer = vec![status];
+                answer.extend_from_slice(&ours.to_le_bytes());
+                respond(&mut s.tcp, command, command_id, &answer);
+                if status == 0 {
+                    s.client = Some(SocketAddr::from(([127, 0, 0, 1], udp_port)));
+                }
+            }
+            CMD_SET_COLLISION => {
+                shared.collision_sets.fetch_add(1, Ordering::Relaxed);
+                respond(&mut s.tcp, command, command_id, &[0]);
+            }
+            CMD_MOVE => {
+                shared.moves.fetch_add(1, Ordering::Relaxed);
+                respond(&mut s.tcp, command, command_id, &[MOVE_MOTION_STARTED]);
+                s.move_id = Some(command_id);
+                s.motion_ms = 0;
+                s.modes = (MG_JOINT_VELOCITY, CTRL_EXTERNAL, MODE_MOVE);
+            }
+            CMD_STOP_MOVE => {
+                shared.stop_moves.fetch_add(1, Ordering::Relaxed);
+                respond(&mut s.tcp, command, command_id, &[0]);
+                if let Some(id) = s.move_id.take() {
+                    respond(&mut s.tcp, CMD_MOVE, id, &[MOVE_PREEMPTED]);
+                }
+                s.modes = (MG_IDLE, CTRL_OTHER, MODE_IDLE);
+            }
+            _ => respond(&mut s.tcp, command, command_id, &[0]),
+        }
+    }
+    true
+}
+
+/// Drains the robot commands the client sent and applies the newest torque.
+fn receive_commands(shared: &Shared, s: &mut Session) {
+    let mut buf = [0u8; 1024];
+    while let Ok((n, _)) = s.udp.recv_from(&mut buf) {
+        let Ok(cmd) = v5::RobotCommand::read_from_bytes(&buf[..n]) else {
+            continue;
+        };
+        let tau = f64s_to_f64(&cmd.control.tau_J_d);
+        let mut r = shared.record.lock().expect("record");
+        if shared.event_fired.load(Ordering::Relaxed) {
+            r.after_event += 1;
+        } else if s.modes.1 == CTRL_EXTERNAL {
+            r.torques.push(tau);
+            s.tau_d = tau;
+        }
+    }
+}
+
+/// Fires the scheduled event; false when the connection is to be dropped.
+fn motion_event(shared: &Shared, s: &mut Session) -> bool {
+    let Some(id) = s.move_id else { return true };
+    s.motion_ms += 1;
+    match shared.event {
+        Event::ReflexAfter(ms) if s.motion_ms == ms => {
+            shared.event_fired.store(true, Ordering::Relaxed);
+            s.reflex = true;
+            s.modes = (MG_IDLE, CTRL_OTHER, MODE_REFLEX);
+            s.move_id = None;
+            respond(&mut s.tcp, CMD_MOVE, id, &[MOVE_REFLEX_ABORTED]);
+        }
+        Event::DropAfter(ms) if s.motion_ms == ms => {
+            shared.event_fired.store(true, Ordering::Relaxed);
+            let _ = s.tcp.shutdown(std::net::Shutdown::Both);
+            // Keep counting stray commands for a while, sending nothing.
+            let until = Instant::now() + Duration::from_millis(300);
+            while Instant::now() < until {
+                receive_commands(shared, s);
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            return false;
+        }
+        _ => {}
+    }
+    true
+}
+
+/// One millisecond of a damped double integrator per joint, then the state datagram.
+fn step_and_send(shared: &Shared, s: &mut Session) {
+    const DT: f64 = 0.001;
+    for i in 0..7 {
+        let ddq = (s.tau_d[i] - 4.0 * s.dq[i]) / 0.5;
+        s.dq[i] += ddq * DT;
+        s.q[i] += s.dq[i] * DT;
+    }
+    let mut state = v5::RobotState::default();
+    state.message_id = U64::new(s.message_id);
+    s.message_id += 1;
+    state.q = f64s_to_wire(&s.q);
+    state.q_d = f64s_to_wire(&s.q);
+    state.dq = f64s_to_wire(&s.dq);
+    state.tau_J = f64s_to_wire(&s.tau_d);
+    state.tau_J_d = f64s_to_wire(&s.tau_d);
+    state.motion_generator_mode = s.modes.0;
+    state.controller_mode = s.modes.1;
+    state.robot_mode = s.modes.2;
+    if s.reflex {
+        state.reflex_reason[JOINT_VELOCITY_VIOLATION] = 1;
+        state.errors[JOINT_VELOCITY_VIOLATION] = 1;
+    }
+    if let Some(client) = s.client
+        && s.udp.send_to(state.as_bytes(), client).is_ok()
+    {
+        shared.states_sent.fetch_add(1, Ordering::Relaxed);
+    }
+}
+
+fn config(addr: &str) -> Config {
+    let mut c = Config::default();
+    c.robot.backend = RobotBackend::Franka;
+    c.robot.franka.address = addr.to_string();
+    c.robot.franka.realtime = FrankaRealtime::Ignore;
+    c.robot.franka.collision = Some(CollisionThresholds::default());
+    // A protocol test on a shared CI machine: timing is not under test here.
+    c.control.realtime.miss_threshold_us = 100_000;
+    c.control.safety.max_consecutive_misses = 1_000_000;
+    c
+}
+
+fn model() -> PandaModel {
+    PandaModel::embedded().expect("embedded model")
+}
+
+#[test]
+fn negotiates_v5_and_runs_torque_control_through_the_safety_layer() {
+    let fake = FakeFci::start(5, Event::None);
+    let cfg = config(&fake.addr);
+    let driver = FrankaDriver::connect(&cfg.robot.franka, &model()).expect("connects");
+    assert_eq!(driver.fci_version(), franka::FciVersion::V5);
+    assert_eq!(
+        fake.record().connect_versions,
+        [10, 5],
+        "v10 probe, then v5"
+    );
+    assert_eq!(fake.shared.collision_sets.load(Ordering::Relaxed), 1);
+    assert_eq!(
+        fake.shared.moves.load(Ordering::Relaxed),
+        0,
+        "connect moves nothing"
+    );
+
+    let (mut control, mut link) = ControlLoop::new(&cfg, model(), driver).expect("loop");
+    // A target 3 cm above the start: the impedance law commands real torques.
+    let start = model().pose(&JointVector::from(PANDA_READY_Q), Frame::Tcp);
+    link.send(ControlCommand::Track(CartesianTarget {
+        position: start.translation.vector + nalgebra::Vector3::new(0.0, 0.0, 0.03),
+        orientation: start.rotation,
+        gains: None,
+    }));
+    let stop = AtomicBool::new(false);
+    let t = Instant::now();
+    let end = control.run(&stop, Some(2500));
+    let wall = t.elapsed();
+    assert_eq!(end, LoopEnd::TickLimit);
+    let stats = link.stats();
+    assert_eq!(stats.ticks, 2500);
+    assert_eq!(stats.driver_errors, 0);
+    assert_eq!(stats.mode, LoopMode::Tracking);
+    // Robot-paced: 2500 packets take about 2.5 s.
+    assert!(wall >= Duration::from_millis(2000), "{wall:?}");
+    assert_eq!(fake.shared.moves.load(Ordering::Relaxed), 1);
+    drop(control);
+    assert_eq!(
+        fake.shared.stop_moves.load(Ordering::Relaxed),
+        1,
+        "dropping the driver stops the motion"
+    );
+
+    let r = fake.record();
+    // One command per tick; the last tick's command was still queued when the loop ended.
+    assert!(
+        (2490..=2500).contains(&r.torques.len()),
+        "{} commands",
+        r.torques.len()
+    );
+    let max_tau = r
+        .torques
+        .iter()
+        .flat_map(|t| t.iter())
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(max_tau > 0.05, "the controller commanded torque: {max_tau}");
+    assert!(max_tau <= 87.0);
+    // Rate limit: 1000 Nm/s = 1 Nm per 1 ms packet, on every joint.
+    for w in r.torques.windows(2) {
+        for i in 0..7 {
+            assert!(
+                (w[1][i] - w[0][i]).abs() <= 1.0 + 1e-9,
+                "joint {i}: {} -> {}",
+                w[0][i],
+                w[1][i]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_reflex_ends_the_loop_with_the_robots_reflex_name_and_nothing_more_is_sent() {
+    let fake = FakeFci::start(5, Event::ReflexAfter(400));
+    let cfg = config(&fake.addr);
+    let driver = FrankaDriver::connect(&cfg.robot.franka, &model()).expect("connects");
+    let (mut control, mut link) = ControlLoop::new(&cfg, model(), driver).expect("loop");
+    let stop = AtomicBool::new(false);
+    let end = control.run(&stop, Some(5000));
+    assert_eq!(
+        end,
+        LoopEnd::DriverFailed(DriverError::Reflex {
+            reflex: "joint_velocity_violation".into()
+        })
+    );
+    let stats = link.stats();
+    assert_eq!(stats.mode, LoopMode::Stopped);
+    assert_eq!(stats.rest_reason, Some(RestReason::Driver("reflex")));
+    assert!(
+        stats.ticks < 1000,
+        "ended right after the reflex: {}",
+        stats.ticks
+    );
+    drop(control);
+    // Let any stray datagram arrive before counting.
+    std::thread::sleep(Duration::from_millis(50));
+    let r = fake.record();
+    assert!(
+        r.torques.len() >= 350,
+        "{} commands before",
+        r.torques.len()
+    );
+    assert!(
+        r.after_event <= 1,
+        "{} commands after the reflex",
+        r.after_event
+    );
+    assert_eq!(
+        fake.shared.stop_moves.load(Ordering::Relaxed),
+        0,
+        "the robot already ended the motion"
+    );
+}
+
+#[test]
+fn a_dropped_connection_ends_the_loop_with_connection_lost() {
+    let fake = FakeFci::start(5, Event::DropAfter(400));
+    let cfg = config(&fake.addr);
+    let driver = FrankaDriver::connect(&cfg.robot.franka, &model()).expect("connects");
+    let (mut control, mut link) = ControlLoop::new(&cfg, model(), driver).expect("loop");
+    let stop = AtomicBool::new(false);
+    let t = Instant::now();
+    let end = control.run(&stop, Some(10_000));
+    assert!(
+        matches!(&end, LoopEnd::DriverFailed(DriverError::ConnectionLost(_))),
+        "{end:?}"
+    );
+    // The driver notices within libfranka's 1 s UDP timeout at worst.
+    assert!(t.elapsed() < Duration::from_secs(4), "{:?}", t.elapsed());
+    let stats = link.stats();
+    assert_eq!(stats.mode, LoopMode::Stopped);
+    assert_eq!(
+        stats.rest_reason,
+        Some(RestReason::Driver("connection_lost"))
+    );
+    drop(control);
+    std::thread::sleep(Duration::from_millis(350));
+    let r = fake.record();
+    assert!(
+        r.after_event <= 1,
+        "{} commands after the drop",
+        r.after_event
+    );
+}
+
+#[test]
+fn an_unsupported_robot_version_names_the_robot_system() {
+    let fake = FakeFci::start(7, Event::None);
+    let cfg = config(&fake.addr);
+    let e = FrankaDriver::connect(&cfg.robot.franka, &model()).expect_err("version 7");
+    match &e {
+        FrankaConnectError::IncompatibleVersion { server_version, .. } => {
+            assert_eq!(*server_version, 7)
+        }
+        other => panic!("expected a version error, got {other:?}"),
+    }
+    let text = e.to_string();
+    assert!(text.contains("Franka Research 3"), "{text}");
+    assert!(text.contains("update"), "{text}");
+}
+
+#[test]
+fn graspd_run_dry_run_connects_reads_and_moves_nothing() {
+    let fake = FakeFci::start(5, Event::None);
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("franka.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[robot]\nbackend = \"franka\"\n[robot.franka]\naddress = \"{}\"\nrealtime = \"ignore\"\n",
+            fake.addr
+        ),
+    )
+    .expect("write config");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["run", "--dry-run", "--config"])
+        .arg(&file)
+        .output()
+        .expect("run graspd");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let driver = v["driver"].as_str().expect("driver name");
+    assert!(driver.contains("FCI v5"), "{driver}");
+    let q: Vec<f64> = v["q"]
+        .as_array()
+        .expect("q")
+        .iter()
+        .filter_map(serde_json::Value::as_f64)
+        .collect();
+    assert_eq!(q.len(), 7);
+    for (a, b) in q.iter().zip(PANDA_READY_Q) {
+        assert!((a - b).abs() < 1e-9, "{q:?}");
+    }
+    assert!(v["model_disagreements"].is_array());
+    assert_eq!(
+        fake.shared.moves.load(Ordering::Relaxed),
+        0,
+        "dry run moved"
+    );
+    assert!(fake.record().torques.is_empty());
+}
