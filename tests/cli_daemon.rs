@@ -123,6 +123,7 @@ fn required_realtime_that_cannot_be_had_refuses_to_start() {
 }
 
 #[test]
+#[cfg(not(feature = "hardware"))] // with it, tests/franka_fake.rs covers the franka backend
 fn franka_backend_without_hardware_feature_says_how_to_build() {
     let mut file = tempfile::Builder::new()
         .suffix(".toml")

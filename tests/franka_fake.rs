@@ -555,3 +555,32 @@ fn graspd_run_dry_run_connects_reads_and_moves_nothing() {
     );
     assert!(fake.record().torques.is_empty());
 }
+
+#[test]
+fn graspd_run_with_no_robot_says_what_to_check() {
+    let port = TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("franka.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "[robot]\nbackend = \"franka\"\n[robot.franka]\naddress = \"127.0.0.1:{port}\"\nrealtime = \"ignore\"\n"
+        ),
+    )
+    .expect("write config");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["run", "--config"])
+        .arg(&file)
+        .output()
+        .expect("run graspd");
+    assert!(!out.status.success());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("cannot reach the robot at 127.0.0.1:"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("FCI is activated in Desk"), "{stderr}");
+}

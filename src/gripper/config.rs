@@ -18,6 +18,7 @@ pub enum GripperBackend {
     /// The Franka Hand, through the robot's gripper server (port 1338).
     Franka,
     /// qbrobotics' SoftHand over its RS-485/USB serial link.
+    #[serde(rename = "qb_softhand")]
     QbSoftHand,
 }
 

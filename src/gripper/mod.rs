@@ -1,6 +1,6 @@
 //! Grippers: the [`Gripper`] trait (driver.rs) and its backends — the simulated
-//! hand (sim, with the daemon issue), the Franka Hand ([`franka_hand`]) and the qb SoftHand
-//! ([`qb_softhand`], speaking [`qb_protocol`]), both feature `hardware`. The `[gripper]`
+//! hand (sim, with the daemon issue), the Franka Hand (`franka_hand`) and the qb SoftHand
+//! (`qb_softhand`, speaking [`qb_protocol`]), both feature `hardware`. The `[gripper]`
 //! config section ([`GripperConfig`]) and the pure qb packet codec exist in every build.
 
 mod config;
