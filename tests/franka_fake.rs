@@ -311,17 +311,19 @@ fn step_and_send(shared: &Shared, s: &mut Session) {
         s.dq[i] += ddq * DT;
         s.q[i] += s.dq[i] * DT;
     }
-    let mut state = v5::RobotState::default();
-    state.message_id = U64::new(s.message_id);
+    let mut state = v5::RobotState {
+        message_id: U64::new(s.message_id),
+        q: f64s_to_wire(&s.q),
+        q_d: f64s_to_wire(&s.q),
+        dq: f64s_to_wire(&s.dq),
+        tau_J: f64s_to_wire(&s.tau_d),
+        tau_J_d: f64s_to_wire(&s.tau_d),
+        motion_generator_mode: s.modes.0,
+        controller_mode: s.modes.1,
+        robot_mode: s.modes.2,
+        ..v5::RobotState::default()
+    };
     s.message_id += 1;
-    state.q = f64s_to_wire(&s.q);
-    state.q_d = f64s_to_wire(&s.q);
-    state.dq = f64s_to_wire(&s.dq);
-    state.tau_J = f64s_to_wire(&s.tau_d);
-    state.tau_J_d = f64s_to_wire(&s.tau_d);
-    state.motion_generator_mode = s.modes.0;
-    state.controller_mode = s.modes.1;
-    state.robot_mode = s.modes.2;
     if s.reflex {
         state.reflex_reason[JOINT_VELOCITY_VIOLATION] = 1;
         state.errors[JOINT_VELOCITY_VIOLATION] = 1;
@@ -410,13 +412,8 @@ fn negotiates_v5_and_runs_torque_control_through_the_safety_layer() {
     assert!(max_tau <= 87.0);
     // Rate limit: 1000 Nm/s = 1 Nm per 1 ms packet, on every joint.
     for w in r.torques.windows(2) {
-        for i in 0..7 {
-            assert!(
-                (w[1][i] - w[0][i]).abs() <= 1.0 + 1e-9,
-                "joint {i}: {} -> {}",
-                w[0][i],
-                w[1][i]
-            );
+        for (i, (a, b)) in w[0].iter().zip(&w[1]).enumerate() {
+            assert!((b - a).abs() <= 1.0 + 1e-9, "joint {i}: {a} -> {b}");
         }
     }
 }
