@@ -33,6 +33,9 @@ pub struct Config {
     pub localization: LocalizationConfig,
     /// Object detection.
     pub detector: DetectorConfig,
+    /// The hand: sim, Franka Hand or qb SoftHand.
+    #[serde(default)]
+    pub gripper: crate::gripper::GripperConfig,
 }
 
 /// Robot backend.
@@ -59,6 +62,9 @@ pub struct RobotConfig {
     pub frame: Frame,
     /// Start / home posture (rad), also the null-space posture of the controller.
     pub home_q: [f64; 7],
+    /// The real robot's connection and client-side options (`backend = "franka"`).
+    #[serde(default)]
+    pub franka: crate::robot::FrankaConfig,
 }
 
 impl Default for RobotConfig {
@@ -69,6 +75,7 @@ impl Default for RobotConfig {
             frame: Frame::Tcp,
             // Franka's usual "ready" posture.
             home_q: crate::model::PANDA_READY_Q,
+            franka: crate::robot::FrankaConfig::default(),
         }
     }
 }

@@ -16,16 +16,14 @@ use std::time::Duration;
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::config::GripperConfig;
 use super::driver::{Gripper, GripperError, GripperState};
 
-/// `[gripper.sim]`: the simulated hand.
+/// `[gripper.sim]`: the simulated hand's capture model (its timing is
+/// `gripper.closing_time_s` / `gripper.opening_time_s`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimGripperConfig {
-    /// Time from `close()` to closed (s).
-    pub closing_time_s: f64,
-    /// Time from `open()` to open (s).
-    pub opening_time_s: f64,
     /// Half-extents of the capture box in the TCP frame `[x, y, z]` (m); z is along the approach.
     pub capture_half_extents: [f64; 3],
     /// Largest angle between the TCP approach axis and the required approach (deg).
@@ -35,9 +33,6 @@ pub struct SimGripperConfig {
 impl Default for SimGripperConfig {
     fn default() -> Self {
         SimGripperConfig {
-            // qb SoftHand: about 0.5 s to close on an object (paper A's hand).
-            closing_time_s: 0.5,
-            opening_time_s: 0.5,
             capture_half_extents: [0.02, 0.02, 0.025],
             orientation_tolerance_deg: 15.0,
         }
@@ -48,18 +43,6 @@ impl SimGripperConfig {
     /// Checks the values: `(key, message)` of the first bad one.
     pub fn check(&self) -> Result<(), (&'static str, String)> {
         let ok = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
-        if !ok(self.closing_time_s, 0.0, 10.0) {
-            return Err((
-                "gripper.sim.closing_time_s",
-                format!("is {}; allowed 0 to 10 s", self.closing_time_s),
-            ));
-        }
-        if !ok(self.opening_time_s, 0.0, 10.0) {
-            return Err((
-                "gripper.sim.opening_time_s",
-                format!("is {}; allowed 0 to 10 s", self.opening_time_s),
-            ));
-        }
         if self.capture_half_extents.iter().any(|&c| !ok(c, 1e-4, 0.2)) {
             return Err((
                 "gripper.sim.capture_half_extents",
@@ -106,6 +89,8 @@ enum Motion {
 #[derive(Debug, Clone)]
 pub struct SimGripper {
     config: SimGripperConfig,
+    closing_time_s: f64,
+    opening_time_s: f64,
     opening: f64,
     motion: Option<Motion>,
     holding: bool,
@@ -113,10 +98,12 @@ pub struct SimGripper {
 }
 
 impl SimGripper {
-    /// An open hand.
-    pub fn new(config: SimGripperConfig) -> Self {
+    /// An open hand with the `[gripper]` section's timing and capture model.
+    pub fn new(gripper: &GripperConfig) -> Self {
         SimGripper {
-            config,
+            config: gripper.sim.clone(),
+            closing_time_s: gripper.closing_time_s,
+            opening_time_s: gripper.opening_time_s,
             opening: 1.0,
             motion: None,
             holding: false,
@@ -131,8 +118,8 @@ impl SimGripper {
         self.just_closed = false;
         match self.motion {
             Some(Motion::Closing) => {
-                let rate = if self.config.closing_time_s > 0.0 {
-                    dt / self.config.closing_time_s
+                let rate = if self.closing_time_s > 0.0 {
+                    dt / self.closing_time_s
                 } else {
                     1.0
                 };
@@ -143,8 +130,8 @@ impl SimGripper {
                 }
             }
             Some(Motion::Opening) => {
-                let rate = if self.config.opening_time_s > 0.0 {
-                    dt / self.config.opening_time_s
+                let rate = if self.opening_time_s > 0.0 {
+                    dt / self.opening_time_s
                 } else {
                     1.0
                 };
@@ -192,10 +179,10 @@ impl Gripper for SimGripper {
         })
     }
     fn closing_time(&self) -> Duration {
-        Duration::from_secs_f64(self.config.closing_time_s)
+        Duration::from_secs_f64(self.closing_time_s)
     }
     fn opening_time(&self) -> Duration {
-        Duration::from_secs_f64(self.config.opening_time_s)
+        Duration::from_secs_f64(self.opening_time_s)
     }
 }
 
@@ -214,7 +201,11 @@ mod tests {
 
     #[test]
     fn closing_takes_the_configured_time() {
-        let mut g = SimGripper::new(SimGripperConfig::default());
+        let config = GripperConfig {
+            closing_time_s: 0.5,
+            ..GripperConfig::default()
+        };
+        let mut g = SimGripper::new(&config);
         g.close().expect("close");
         let mut t: f64 = 0.0;
         while !g.advance(0.001) {
@@ -257,9 +248,12 @@ mod tests {
     #[test]
     fn bad_config_is_named() {
         let c = SimGripperConfig {
-            closing_time_s: -1.0,
+            orientation_tolerance_deg: -1.0,
             ..SimGripperConfig::default()
         };
-        assert_eq!(c.check().unwrap_err().0, "gripper.sim.closing_time_s");
+        assert_eq!(
+            c.check().unwrap_err().0,
+            "gripper.sim.orientation_tolerance_deg"
+        );
     }
 }
