@@ -19,6 +19,9 @@ pub struct Config {
     pub sim: SimConfig,
     /// Logging and statistics of the daemon.
     pub service: ServiceConfig,
+    /// Tracking and prediction of moving objects (paper B §4).
+    #[serde(default)]
+    pub tracking: crate::estimate::TrackingConfig,
 }
 
 /// Robot backend.

@@ -207,5 +207,10 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
     in_range("sim.torque_noise_std", sim.torque_noise_std, 0.0, 5.0)?;
 
     positive("service.stats_interval_s", c.service.stats_interval_s)?;
+
+    c.tracking.validate().map_err(|p| Problem {
+        key: p.key,
+        message: p.message,
+    })?;
     Ok(())
 }

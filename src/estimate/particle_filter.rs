@@ -1,0 +1,740 @@
+//! The particle filter of paper B §4 (Algorithm 1), one axis.
+//!
+//! State per particle `x = [s, v, a]` (m, m/s, m/s²). Per frame, with `dt` the actual time
+//! since the previous frame (s):
+//!
+//! 1. **State update** (eqs. 13–15, 19): `x_i ← F(dt) x_i + q_i`,
+//!    `F(dt) = [[1, dt, dt²/2], [0, 1, dt], [0, 0, 1]]`, `q_i ~ N(0, diag(q1, q2, q3) · dt/T)`
+//!    with `T = frame_period_s` the frame period the variances are given for.
+//! 2. **Weight update** (eqs. 22–23): `w_i ← w_i · p(z | x_i)`, `d_i = z - H x_i`, `H = [1, 0, 0]`,
+//!    with the paper's Gaussian `p ∝ exp(-d²/(2R))` (R a variance, m²; the paper's `R²` is read
+//!    as R, SPEC §4) or a heavy-tailed alternative ([`Likelihood`]). Weights are kept as
+//!    logarithms and shifted by their maximum before `exp`, so they cannot all underflow;
+//!    should they collapse anyway (a NaN state), the filter re-initializes around `z`.
+//! 3. **Normalization** (eq. 24): `w_i ← w_i / Σ w_j`.
+//! 4. **State output** (eq. 26): `x_out = Σ w_i x_i`, taken before resampling (lower variance).
+//! 5. **Resampling** (eq. 25) when `ESS = 1/Σ w_i² < ess_threshold · N`: multinomial (the
+//!    paper's: N uniform draws, each located in the cumulative weights `c_i = c_{i-1} + w_i` by
+//!    binary search, O(N log N)) or systematic (one uniform offset `u_0 ∈ [0, 1/N)`, pointers
+//!    `u_0 + j/N`, one pass, O(N), lower variance; the default).
+//! 6. **Prediction** (eqs. 27–28): `x_pre = H F(Δt) x_out`, which equals the paper's
+//!    `H F(dt)^m x_out` with `m = Δt/dt` for this model.
+//!
+//! **Marginalized variant** (`pf_variant = "marginalized"`, Rao-Blackwellization: Schön,
+//! Gustafsson, Nordlund 2005). Only the position is sampled; given a particle's position
+//! history, (v, a) is Gaussian with a mean `m_i` per particle and a covariance `P` that is the
+//! same for all particles, so it is tracked exactly by a Kalman filter instead of by samples.
+//! Step 1 becomes, with `A_n = [dt, dt²/2]`, `A_l = [[1, dt], [0, 1]]`:
+//! `S = A_n P A_nᵀ + q1`, `K = P A_nᵀ / S`, `e_i ~ N(0, S)`, `s_i ← s_i + A_n m_i + e_i`,
+//! `m_i ← A_l (m_i + K e_i)`, `P ← A_l (P - K A_n P) A_lᵀ + diag(q2, q3)`; steps 2–6 are
+//! unchanged (the likelihood depends on `s` only; `x_out` uses the means `m_i`). It draws one
+//! normal number per particle instead of three and its velocity estimate has no sampling
+//! noise of its own: the bootstrap filter's velocity and acceleration live in a few hundred
+//! ancestors' copies (the process noise rebuilds their spread slowly), which costs it
+//! millimetres in 1 s predictions (see the README's benchmark).
+//!
+//! Initialization (Algorithm 1): particles at the first detection, `s_i ~ N(z, R)`, and,
+//! where the paper is silent, `v_i ~ N(0, init_velocity_std²)`, `a_i ~ N(0, init_acceleration_std²)`;
+//! weights `1/N`.
+//!
+//! All buffers are allocated in [`ParticleFilter::new`]; an update allocates nothing (the
+//! test `tests/tracking_alloc.rs` counts). Random numbers come from one `SmallRng` per axis
+//! seeded from the configuration: the same seed gives the same bits.
+
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::StandardNormal;
+
+use super::tracker::{AxisFilter, AxisState, AxisTracker};
+use super::{Likelihood, PfVariant, Resampling, TrackingConfig};
+
+/// Parameters of the particle filter, read from [`TrackingConfig`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PfParams {
+    /// Particle count N.
+    pub particles: usize,
+    /// Sample velocity and acceleration (the paper's bootstrap filter) or marginalize them.
+    pub variant: PfVariant,
+    /// Process noise variances per nominal frame: q1 (m²), q2 ((m/s)²), q3 ((m/s²)²).
+    pub q: [f64; 3],
+    /// Nominal frame period T (s) the variances are given for.
+    pub frame_period_s: f64,
+    /// Initial velocity standard deviation (m/s).
+    pub init_velocity_std: f64,
+    /// Initial acceleration standard deviation (m/s²).
+    pub init_acceleration_std: f64,
+    /// Resampling scheme.
+    pub resampling: Resampling,
+    /// Resample when ESS < this · N.
+    pub ess_threshold: f64,
+    /// Measurement likelihood.
+    pub likelihood: Likelihood,
+    /// ν of the Student-t likelihood.
+    pub student_t_dof: f64,
+    /// ε of the mixture likelihood.
+    pub outlier_probability: f64,
+    /// Width (m) of the mixture's uniform outlier density.
+    pub outlier_range_m: f64,
+}
+
+impl PfParams {
+    /// The parameters of a configuration.
+    pub fn from_config(c: &TrackingConfig) -> Self {
+        PfParams {
+            particles: c.particles.max(1),
+            variant: c.pf_variant,
+            q: [c.q1, c.q2, c.q3],
+            frame_period_s: c.frame_period_s,
+            init_velocity_std: c.init_velocity_std,
+            init_acceleration_std: c.init_acceleration_std,
+            resampling: c.resampling,
+            ess_threshold: c.ess_threshold,
+            likelihood: c.likelihood,
+            student_t_dof: c.student_t_dof,
+            outlier_probability: c.outlier_probability,
+            outlier_range_m: c.outlier_range_m,
+        }
+    }
+}
+
+/// The particle filter of one axis (see the module doc).
+#[derive(Debug, Clone)]
+pub struct ParticleFilter {
+    p: PfParams,
+    rng: SmallRng,
+    s: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    /// Resampling targets, swapped with `s`, `v`, `a`.
+    s2: Vec<f64>,
+    v2: Vec<f64>,
+    a2: Vec<f64>,
+    /// Log-weights, shifted so that their maximum is 0.
+    logw: Vec<f64>,
+    /// Normalized weights of the last update.
+    w: Vec<f64>,
+    /// Cumulative weights (multinomial) and resampling indices.
+    cdf: Vec<f64>,
+    draws: Vec<f64>,
+    idx: Vec<usize>,
+    /// All weights equal (after initialization or resampling).
+    uniform: bool,
+    /// Marginalized variant: the covariance `[P_vv, P_va, P_aa]` of (v, a) given a particle's
+    /// position history, the same for every particle.
+    lin_cov: [f64; 3],
+    t: f64,
+    est: AxisState,
+    ess: f64,
+    resamples: u64,
+}
+
+impl ParticleFilter {
+    /// Allocates every buffer for `params.particles` particles.
+    pub fn new(params: PfParams, seed: u64) -> Self {
+        let n = params.particles.max(1);
+        let buf = || vec![0.0; n];
+        ParticleFilter {
+            p: PfParams {
+                particles: n,
+                ..params
+            },
+            rng: SmallRng::seed_from_u64(seed),
+            s: buf(),
+            v: buf(),
+            a: buf(),
+            s2: buf(),
+            v2: buf(),
+            a2: buf(),
+            logw: buf(),
+            w: vec![1.0 / n as f64; n],
+            cdf: if params.resampling == Resampling::Multinomial {
+                buf()
+            } else {
+                Vec::new()
+            },
+            draws: if params.resampling == Resampling::Multinomial {
+                buf()
+            } else {
+                Vec::new()
+            },
+            idx: vec![0; n],
+            uniform: true,
+            lin_cov: [0.0; 3],
+            t: 0.0,
+            est: AxisState::default(),
+            ess: n as f64,
+            resamples: 0,
+        }
+    }
+
+    /// The marginalized variant's shared covariance `[P_vv, P_va, P_aa]` of (v, a).
+    pub fn linear_covariance(&self) -> [f64; 3] {
+        self.lin_cov
+    }
+
+    /// Particle positions, velocities and accelerations (the marginalized variant: the
+    /// particles' conditional means of velocity and acceleration).
+    pub fn particles(&self) -> (&[f64], &[f64], &[f64]) {
+        (&self.s, &self.v, &self.a)
+    }
+
+    /// Normalized weights of the last update (equal after resampling).
+    pub fn weights(&self) -> &[f64] {
+        &self.w
+    }
+
+    /// Effective sample size `1/Σw²` of the last update, before resampling.
+    pub fn ess(&self) -> f64 {
+        self.ess
+    }
+
+    /// Resampling steps done.
+    pub fn resamples(&self) -> u64 {
+        self.resamples
+    }
+
+    fn normal(&mut self) -> f64 {
+        self.rng.sample(StandardNormal)
+    }
+
+    /// `x_i ← F(dt) x_i + noise` (eq. 19).
+    fn propagate(&mut self, dt: f64) {
+        match self.p.variant {
+            PfVariant::Bootstrap => self.propagate_bootstrap(dt),
+            PfVariant::Marginalized => self.propagate_marginalized(dt),
+        }
+    }
+
+    fn propagate_bootstrap(&mut self, dt: f64) {
+        let scale = (dt / self.p.frame_period_s).max(0.0);
+        let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
+        let half_dt2 = 0.5 * dt * dt;
+        let rng = &mut self.rng;
+        for ((s, v), a) in self
+            .s
+            .iter_mut()
+            .zip(self.v.iter_mut())
+            .zip(self.a.iter_mut())
+        {
+            let n1: f64 = rng.sample(StandardNormal);
+            let n2: f64 = rng.sample(StandardNormal);
+            let n3: f64 = rng.sample(StandardNormal);
+            *s += *v * dt + *a * half_dt2 + sd1 * n1;
+            *v += *a * dt + sd2 * n2;
+            *a += sd3 * n3;
+        }
+    }
+
+    /// Marginalized step (module doc): `v`, `a` hold each particle's conditional mean `m_i`.
+    fn propagate_marginalized(&mut self, dt: f64) {
+        let scale = (dt / self.p.frame_period_s).max(0.0);
+        let [q1, q2, q3] = self.p.q.map(|q| q * scale);
+        let [p00, p01, p11] = self.lin_cov;
+        let an = [dt, 0.5 * dt * dt];
+        // P A_nᵀ, S = A_n P A_nᵀ + q1, K = P A_nᵀ / S
+        let pa = [p00 * an[0] + p01 * an[1], p01 * an[0] + p11 * an[1]];
+        let s_var = an[0] * pa[0] + an[1] * pa[1] + q1;
+        let (k, sd) = if s_var > 1e-300 {
+            ([pa[0] / s_var, pa[1] / s_var], s_var.sqrt())
+        } else {
+            ([0.0, 0.0], 0.0)
+        };
+        // P ← P - K (A_n P), then P ← A_l P A_lᵀ + diag(q2, q3), A_l = [[1, dt], [0, 1]]
+        let (c00, c01, c11) = (p00 - k[0] * pa[0], p01 - k[0] * pa[1], p11 - k[1] * pa[1]);
+        self.lin_cov = [
+            c00 + 2.0 * dt * c01 + dt * dt * c11 + q2,
+            c01 + dt * c11,
+            c11 + q3,
+        ];
+        let rng = &mut self.rng;
+        for ((s, v), a) in self
+            .s
+            .iter_mut()
+            .zip(self.v.iter_mut())
+            .zip(self.a.iter_mut())
+        {
+            let n: f64 = rng.sample(StandardNormal);
+            let e = sd * n;
+            *s += an[0] * *v + an[1] * *a + e;
+            let va = *a + k[1] * e;
+            *v += k[0] * e + dt * va;
+            *a = va;
+        }
+    }
+
+    /// Adds `ln p(z | x_i)` to the log-weights (eqs. 22–23), shifts them to a maximum of 0,
+    /// writes the normalized weights. Returns `false` when they collapsed.
+    fn weigh(&mut self, z: f64, r: f64) -> bool {
+        let uniform = self.uniform;
+        match self.p.likelihood {
+            Likelihood::Gaussian => {
+                let c = -0.5 / r;
+                for (lw, &s) in self.logw.iter_mut().zip(&self.s) {
+                    let d = z - s;
+                    let l = c * d * d;
+                    *lw = if uniform { l } else { *lw + l };
+                }
+            }
+            Likelihood::StudentT => {
+                let nu = self.p.student_t_dof;
+                let k = -0.5 * (nu + 1.0);
+                let c = 1.0 / (nu * r);
+                for (lw, &s) in self.logw.iter_mut().zip(&self.s) {
+                    let d = z - s;
+                    let l = k * (d * d * c).ln_1p();
+                    *lw = if uniform { l } else { *lw + l };
+                }
+            }
+            Likelihood::Mixture => {
+                let eps = self.p.outlier_probability;
+                let ln_gauss0 = (1.0 - eps).ln() - 0.5 * (2.0 * std::f64::consts::PI * r).ln();
+                let ln_outlier = if eps > 0.0 {
+                    (eps / self.p.outlier_range_m).ln()
+                } else {
+                    f64::NEG_INFINITY
+                };
+                let c = -0.5 / r;
+                for (lw, &s) in self.logw.iter_mut().zip(&self.s) {
+                    let d = z - s;
+                    let g = ln_gauss0 + c * d * d;
+                    // ln(e^g + e^o) without overflow or underflow.
+                    let (hi, lo) = if g > ln_outlier {
+                        (g, ln_outlier)
+                    } else {
+                        (ln_outlier, g)
+                    };
+                    let l = hi + (lo - hi).exp().ln_1p();
+                    *lw = if uniform { l } else { *lw + l };
+                }
+            }
+        }
+        let max = self.logw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
+            return false;
+        }
+        let mut sum = 0.0;
+        for (lw, w) in self.logw.iter_mut().zip(self.w.iter_mut()) {
+            *lw -= max;
+            *w = lw.exp();
+            sum += *w;
+        }
+        if !(sum.is_finite() && sum > 0.0) {
+            return false;
+        }
+        let inv = 1.0 / sum;
+        let mut sum_sq = 0.0;
+        for w in self.w.iter_mut() {
+            *w *= inv;
+            sum_sq += *w * *w;
+        }
+        self.ess = 1.0 / sum_sq;
+        true
+    }
+
+    /// Weighted mean of the particles (eq. 26).
+    fn weighted_mean(&self) -> AxisState {
+        let mut m = AxisState::default();
+        for (((&w, &s), &v), &a) in self.w.iter().zip(&self.s).zip(&self.v).zip(&self.a) {
+            m.s += w * s;
+            m.v += w * v;
+            m.a += w * a;
+        }
+        m
+    }
+
+    fn resample(&mut self) {
+        let n = self.p.particles;
+        match self.p.resampling {
+            Resampling::Systematic => {
+                let u0: f64 = self.rng.random::<f64>() / n as f64;
+                systematic_indices(&self.w, u0, &mut self.idx);
+            }
+            Resampling::Multinomial => {
+                let mut c = 0.0;
+                for (ci, &w) in self.cdf.iter_mut().zip(&self.w) {
+                    c += w;
+                    *ci = c;
+                }
+                for d in self.draws.iter_mut() {
+                    *d = self.rng.random::<f64>();
+                }
+                multinomial_indices(&self.cdf, &self.draws, &mut self.idx);
+            }
+        }
+        for (j, &i) in self.idx.iter().enumerate() {
+            self.s2[j] = self.s[i];
+            self.v2[j] = self.v[i];
+            self.a2[j] = self.a[i];
+        }
+        std::mem::swap(&mut self.s, &mut self.s2);
+        std::mem::swap(&mut self.v, &mut self.v2);
+        std::mem::swap(&mut self.a, &mut self.a2);
+        let w0 = 1.0 / n as f64;
+        self.w.fill(w0);
+        self.logw.fill(0.0);
+        self.uniform = true;
+        self.resamples += 1;
+    }
+}
+
+/// The `i`-th point of the R2 sequence in [0, 1)³ (Roberts 2018: additive recurrence with
+/// powers of 1/φ₃, φ₃ = 1.2207440846… the real root of x⁴ = x + 1), shifted by `shift` mod 1,
+/// kept inside (0, 1).
+pub fn r2_point(i: usize, shift: [f64; 3]) -> [f64; 3] {
+    const G: f64 = 1.220_744_084_605_759_5;
+    const ALPHA: [f64; 3] = [1.0 / G, 1.0 / (G * G), 1.0 / (G * G * G)];
+    let k = i as f64 + 1.0;
+    let mut u = [0.0; 3];
+    for d in 0..3 {
+        let x = (shift[d] + k * ALPHA[d]).fract();
+        u[d] = x.clamp(1e-12, 1.0 - 1e-12);
+    }
+    u
+}
+
+/// The standard normal quantile Φ⁻¹(p), 0 < p < 1: Acklam's rational approximation
+/// (relative error < 1.2e-9), written out here because neither `rand_distr` nor `nalgebra`
+/// offers it.
+pub fn inverse_normal_cdf(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    const P_LOW: f64 = 0.02425;
+    let p = p.clamp(1e-300, 1.0 - 1e-16);
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    if p < P_LOW {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p <= 1.0 - P_LOW {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    }
+}
+
+/// Shifts `x` so that its mean is exactly `mean`.
+fn recentre(x: &mut [f64], mean: f64) {
+    if x.is_empty() {
+        return;
+    }
+    let shift = mean - x.iter().sum::<f64>() / x.len() as f64;
+    x.iter_mut().for_each(|v| *v += shift);
+}
+
+/// Systematic resampling: for pointers `u_j = u0 + j/N` (`u0 ∈ [0, 1/N)`) the index `i` with
+/// `c_{i-1} ≤ u_j < c_i` in the cumulative weights (the first `i` with `c_i > u_j`, as
+/// [`multinomial_indices`] finds it). `weights` must sum to 1 (normalized);
+/// a rounding shortfall at the end maps to the last particle. Writes `out.len()` indices.
+pub fn systematic_indices(weights: &[f64], u0: f64, out: &mut [usize]) {
+    let n_out = out.len();
+    if weights.is_empty() || n_out == 0 {
+        return;
+    }
+    let last = weights.len() - 1;
+    let step = 1.0 / n_out as f64;
+    let mut i = 0;
+    let mut c = weights[0];
+    for (j, o) in out.iter_mut().enumerate() {
+        let u = u0 + j as f64 * step;
+        while u >= c && i < last {
+            i += 1;
+            c += weights[i];
+        }
+        *o = i;
+    }
+}
+
+/// Multinomial resampling as paper B does it: each draw `u ∈ [0, 1)` is located by binary
+/// search in the cumulative weights `cdf` (non-decreasing, last ≈ 1): the first `i` with
+/// `cdf[i] > u`, the last particle when rounding leaves `u` beyond the end.
+pub fn multinomial_indices(cdf: &[f64], draws: &[f64], out: &mut [usize]) {
+    if cdf.is_empty() {
+        return;
+    }
+    let last = cdf.len() - 1;
+    for (o, &u) in out.iter_mut().zip(draws) {
+        *o = cdf.partition_point(|&c| c <= u).min(last);
+    }
+}
+
+impl AxisFilter for ParticleFilter {
+    fn init(&mut self, t: f64, z: f64, r: f64) {
+        let sd = r.sqrt();
+        let (sv, sa) = (self.p.init_velocity_std, self.p.init_acceleration_std);
+        // Randomized quasi-Monte Carlo: the R2 low-discrepancy sequence in the unit cube with
+        // one random shift per initialization (Cranley–Patterson), mapped through the inverse
+        // normal CDF. The measurements shrink the prior by ~15× in velocity and ~25× in
+        // acceleration within 2 s, so only the few hundred initial particles near the truth
+        // carry the posterior; a random sample of the prior leaves their weighted mean off
+        // by millimetres per second, an evenly spread one by far less (tested).
+        let shift: [f64; 3] = [self.rng.random(), self.rng.random(), self.rng.random()];
+        for i in 0..self.p.particles {
+            let u = r2_point(i, shift);
+            self.s[i] = z + sd * inverse_normal_cdf(u[0]);
+            self.v[i] = sv * inverse_normal_cdf(u[1]);
+            self.a[i] = sa * inverse_normal_cdf(u[2]);
+        }
+        recentre(&mut self.s, z);
+        recentre(&mut self.v, 0.0);
+        recentre(&mut self.a, 0.0);
+        if self.p.variant == PfVariant::Marginalized {
+            // Every particle starts with the prior mean (0, 0) and the shared prior covariance.
+            self.v.fill(0.0);
+            self.a.fill(0.0);
+            self.lin_cov = [sv * sv, 0.0, sa * sa];
+        }
+        let w0 = 1.0 / self.p.particles as f64;
+        self.w.fill(w0);
+        self.logw.fill(0.0);
+        self.uniform = true;
+        self.ess = self.p.particles as f64;
+        self.t = t;
+        self.est = AxisState {
+            s: z,
+            v: 0.0,
+            a: 0.0,
+        };
+    }
+
+    fn update(&mut self, t: f64, z: f64, r: f64) -> bool {
+        let dt = t - self.t;
+        self.propagate(dt);
+        if !self.weigh(z, r) {
+            self.init(t, z, r);
+            return false;
+        }
+        self.est = self.weighted_mean();
+        self.t = t;
+        let n = self.p.particles as f64;
+        if self.p.ess_threshold >= 1.0 || self.ess < self.p.ess_threshold * n {
+            self.resample();
+        } else {
+            self.uniform = false;
+        }
+        true
+    }
+
+    fn estimate(&self) -> (f64, AxisState) {
+        (self.t, self.est)
+    }
+}
+
+/// The particle filter on x, y, z, seeded from `config.seed` (one stream per axis).
+pub fn tracker(config: &TrackingConfig) -> AxisTracker<ParticleFilter> {
+    let p = PfParams::from_config(config);
+    let axis_seed = |axis: u64| config.seed ^ axis.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    AxisTracker::new(
+        "pf",
+        [
+            ParticleFilter::new(p, axis_seed(1)),
+            ParticleFilter::new(p, axis_seed(2)),
+            ParticleFilter::new(p, axis_seed(3)),
+        ],
+        config,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimate::tracker::{Observation, Tracker};
+
+    fn counts(idx: &[usize], n: usize) -> Vec<usize> {
+        let mut c = vec![0; n];
+        for &i in idx {
+            c[i] += 1;
+        }
+        c
+    }
+
+    #[test]
+    fn systematic_gives_exact_multiplicities_on_fixed_weights() {
+        let w = [0.5, 0.25, 0.125, 0.0, 0.125];
+        for u0 in [0.0, 0.03, 0.0624, 0.1249] {
+            let mut idx = [0usize; 8];
+            systematic_indices(&w, u0, &mut idx);
+            assert_eq!(counts(&idx, 5), vec![4, 2, 1, 0, 1], "u0 = {u0}");
+            assert!(idx.windows(2).all(|p| p[0] <= p[1]));
+        }
+    }
+
+    #[test]
+    fn multinomial_binary_search_finds_the_right_particles() {
+        // cdf of weights [0.5, 0.25, 0.125, 0.125]
+        let cdf = [0.5, 0.75, 0.875, 1.0];
+        let draws = [0.0, 0.49, 0.5, 0.6, 0.76, 0.8, 0.9, 0.999_999, 1.0];
+        let mut idx = [9usize; 9];
+        multinomial_indices(&cdf, &draws, &mut idx);
+        assert_eq!(idx, [0, 0, 1, 1, 2, 2, 3, 3, 3]);
+    }
+
+    #[test]
+    fn multinomial_multiplicities_match_weights_statistically() {
+        let w = [0.1, 0.2, 0.3, 0.4];
+        let mut cdf = [0.0; 4];
+        let mut c = 0.0;
+        for (ci, wi) in cdf.iter_mut().zip(w) {
+            c += wi;
+            *ci = c;
+        }
+        let n = 40_000;
+        let mut rng = SmallRng::seed_from_u64(7);
+        let draws: Vec<f64> = (0..n).map(|_| rng.random::<f64>()).collect();
+        let mut idx = vec![0; n];
+        multinomial_indices(&cdf, &draws, &mut idx);
+        let got = counts(&idx, 4);
+        assert_eq!(got.iter().sum::<usize>(), n);
+        for (g, wi) in got.iter().zip(w) {
+            let expect = wi * n as f64;
+            let sigma = (n as f64 * wi * (1.0 - wi)).sqrt();
+            assert!((*g as f64 - expect).abs() < 5.0 * sigma, "{got:?}");
+        }
+    }
+
+    fn params(n: usize, resampling: Resampling) -> PfParams {
+        PfParams {
+            particles: n,
+            resampling,
+            ..PfParams::from_config(&TrackingConfig::default())
+        }
+    }
+
+    #[test]
+    fn resampling_keeps_the_count_and_the_particles() {
+        for scheme in [Resampling::Systematic, Resampling::Multinomial] {
+            let mut pf = ParticleFilter::new(params(1000, scheme), 3);
+            pf.init(0.0, 0.1, 1e-4);
+            pf.update(0.033, 0.101, 1e-4);
+            let (s, v, a) = pf.particles();
+            assert_eq!((s.len(), v.len(), a.len()), (1000, 1000, 1000));
+            assert!(pf.weights().iter().all(|&w| w == 1e-3));
+            assert_eq!(pf.resamples(), 1);
+        }
+    }
+
+    #[test]
+    fn ess_threshold_skips_resampling_while_weights_are_even() {
+        let mut p = params(2000, Resampling::Systematic);
+        p.ess_threshold = 0.01;
+        let mut pf = ParticleFilter::new(p, 5);
+        pf.init(0.0, 0.0, 1e-4);
+        pf.update(0.033, 0.0, 1e-4);
+        assert_eq!(pf.resamples(), 0);
+        assert!(pf.ess() > 20.0 && pf.ess() < 2000.0);
+        let sum: f64 = pf.weights().iter().sum();
+        assert!((sum - 1.0).abs() < 1e-12);
+        // A far measurement makes the weights uneven: resampled.
+        for k in 2..40 {
+            pf.update(0.033 * k as f64, 0.05, 1e-6);
+        }
+        assert!(pf.resamples() > 0);
+    }
+
+    #[test]
+    fn far_measurement_does_not_underflow_to_nan() {
+        for lik in [
+            Likelihood::Gaussian,
+            Likelihood::StudentT,
+            Likelihood::Mixture,
+        ] {
+            let mut p = params(500, Resampling::Systematic);
+            p.likelihood = lik;
+            let mut pf = ParticleFilter::new(p, 1);
+            pf.init(0.0, 0.0, 1e-4);
+            // 1 km away with R = 1e-8: every Gaussian likelihood underflows in linear form.
+            assert!(pf.update(0.033, 1000.0, 1e-8));
+            let (_, x) = pf.estimate();
+            assert!(
+                x.s.is_finite() && x.v.is_finite() && x.a.is_finite(),
+                "{lik:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn collapsed_weights_reinitialize_at_the_measurement() {
+        let mut pf = ParticleFilter::new(params(100, Resampling::Systematic), 1);
+        pf.init(0.0, 0.0, 1e-4);
+        pf.s[3] = f64::NAN;
+        pf.s.iter_mut().for_each(|s| *s = f64::NAN);
+        assert!(!pf.update(0.033, 0.2, 1e-4));
+        let (t, x) = pf.estimate();
+        assert_eq!((t, x.s), (0.033, 0.2));
+        assert!(pf.particles().0.iter().all(|s| s.is_finite()));
+    }
+
+    #[test]
+    fn same_seed_same_bits() {
+        let run = |seed| {
+            let c = TrackingConfig {
+                particles: 256,
+                seed,
+                ..Default::default()
+            };
+            let mut tr = tracker(&c);
+            for k in 0..30 {
+                let t = k as f64 / 30.0;
+                let _ = tr.update(t, &Observation::at(0.1 + 0.05 * t, 0.2, 0.0));
+            }
+            tr.predict(2.0).map(|e| e.position)
+        };
+        assert_eq!(run(9), run(9));
+        assert_ne!(run(9), run(10));
+    }
+
+    #[test]
+    fn tail_likelihoods_ignore_an_outlier_more_than_gaussian() {
+        // After settling on a still target, one 10 cm wrong detection.
+        let shift = |lik| {
+            let c = TrackingConfig {
+                particles: 4096,
+                likelihood: lik,
+                ..Default::default()
+            };
+            let mut tr = tracker(&c);
+            let mut t = 0.0;
+            for _ in 0..90 {
+                tr.update(t, &Observation::at(0.3, 0.0, 0.0)).unwrap();
+                t += 1.0 / 30.0;
+            }
+            tr.update(t, &Observation::at(0.4, 0.0, 0.0)).unwrap();
+            (tr.estimate().unwrap().position.x - 0.3).abs()
+        };
+        let g = shift(Likelihood::Gaussian);
+        let st = shift(Likelihood::StudentT);
+        let mx = shift(Likelihood::Mixture);
+        assert!(st < 0.5 * g, "student-t {st} vs gaussian {g}");
+        assert!(mx < 0.5 * g, "mixture {mx} vs gaussian {g}");
+    }
+}
