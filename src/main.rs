@@ -24,6 +24,10 @@ enum Command {
     CheckConfig(cli::check_config::CheckConfigArgs),
     /// Evaluate the Panda model at a joint configuration (JSON on stdout).
     Model(cli::model::ModelArgs),
+    /// Replay a track CSV through a filter, or compare every filter (paper B Table 2).
+    Track(cli::track::TrackArgs),
+    /// Write a simulated conveyor-belt track CSV (t,x,y,true_x,true_y).
+    TrackGen(cli::track_gen::TrackGenArgs),
 }
 
 fn main() -> ExitCode {
@@ -31,6 +35,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::CheckConfig(args) => cli::check_config::run(&args),
         Command::Model(args) => cli::model::run(&args),
+        Command::Track(args) => cli::track::run(&args),
+        Command::TrackGen(args) => cli::track_gen::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

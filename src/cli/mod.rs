@@ -2,3 +2,6 @@
 
 pub mod check_config;
 pub mod model;
+pub mod track;
+pub mod track_gen;
+mod track_plot;

@@ -193,10 +193,6 @@ impl ParticleFilter {
         self.resamples
     }
 
-    fn normal(&mut self) -> f64 {
-        self.rng.sample(StandardNormal)
-    }
-
     /// `x_i ← F(dt) x_i + noise` (eq. 19).
     fn propagate(&mut self, dt: f64) {
         match self.p.variant {
