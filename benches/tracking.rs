@@ -13,13 +13,18 @@ use graspd::estimate::{
 
 const FPS: f64 = 30.0;
 
-/// A belt track with 3 mm noise, deterministic.
+/// A bounded back-and-forth track (criterion runs millions of frames) with ±3 mm noise,
+/// deterministic.
 fn measurement(k: u64) -> (f64, f64, f64) {
     let t = k as f64 / FPS;
     let wobble = |s: u64| {
         ((s.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> 40) as f64 / 16_777_216.0 - 0.5) * 0.006
     };
-    (t, 0.1 + 0.06 * t + wobble(2 * k), 0.4 + wobble(2 * k + 1))
+    (
+        t,
+        0.3 + 0.2 * (0.3 * t).sin() + wobble(2 * k),
+        0.4 + 0.02 * (0.1 * t).cos() + wobble(2 * k + 1),
+    )
 }
 
 fn two_axes(c: &mut Criterion, name: &str, config: TrackingConfig) {
@@ -90,6 +95,11 @@ fn bench(c: &mut Criterion) {
             black_box(tracker.predict(t + 1.0))
         })
     });
+    assert_eq!(
+        tracker.stats().rejected(),
+        0,
+        "the bench must feed valid frames"
+    );
     let mut kf = build_tracker(FilterKind::Kf, &default);
     let mut k = 0;
     c.bench_function("kf_tracker_frame_xyz", |b| {
@@ -100,6 +110,7 @@ fn bench(c: &mut Criterion) {
             black_box(kf.predict(t + 1.0))
         })
     });
+    assert_eq!(kf.stats().rejected(), 0, "the bench must feed valid frames");
 }
 
 criterion_group!(benches, bench);

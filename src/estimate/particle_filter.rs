@@ -8,9 +8,15 @@
 //!    with `T = frame_period_s` the frame period the variances are given for.
 //! 2. **Weight update** (eqs. 22–23): `w_i ← w_i · p(z | x_i)`, `d_i = z - H x_i`, `H = [1, 0, 0]`,
 //!    with the paper's Gaussian `p ∝ exp(-d²/(2R))` (R a variance, m²; the paper's `R²` is read
-//!    as R, SPEC §4) or a heavy-tailed alternative ([`Likelihood`]). Weights are kept as
-//!    logarithms and shifted by their maximum before `exp`, so they cannot all underflow;
-//!    should they collapse anyway (a NaN state), the filter re-initializes around `z`.
+//!    as R, SPEC §4) or a heavy-tailed alternative ([`Likelihood`]). Steps 1–2 and the sums of
+//!    steps 3–4 are one pass over the particles. Should every weight underflow (a measurement
+//!    tens of σ from every particle: `exp(-d²/2R)` is 0 below e^-745), the weights are computed
+//!    again as logarithms `ln w_i + ln p(z | x_i)` shifted by their maximum before `exp`, which
+//!    cannot all underflow; should they be unusable even then (a NaN state), the filter
+//!    re-initializes around `z` instead of producing NaN. **Divergence**: when no particle is
+//!    within `divergence_gate_sigma · √R` of the measurement for `divergence_frames` frames in
+//!    a row, the cloud has lost the target (a single wrong detection does not do that; a
+//!    degenerate cloud heading the wrong way does) and the filter re-initializes at `z`.
 //! 3. **Normalization** (eq. 24): `w_i ← w_i / Σ w_j`.
 //! 4. **State output** (eq. 26): `x_out = Σ w_i x_i`, taken before resampling (lower variance).
 //! 5. **Resampling** (eq. 25) when `ESS = 1/Σ w_i² < ess_threshold · N`: multinomial (the
@@ -75,6 +81,10 @@ pub struct PfParams {
     pub outlier_probability: f64,
     /// Width (m) of the mixture's uniform outlier density.
     pub outlier_range_m: f64,
+    /// Divergence gate in measurement standard deviations.
+    pub divergence_gate_sigma: f64,
+    /// Consecutive frames beyond the gate that make the filter re-initialize.
+    pub divergence_frames: u32,
 }
 
 impl PfParams {
@@ -93,6 +103,8 @@ impl PfParams {
             student_t_dof: c.student_t_dof,
             outlier_probability: c.outlier_probability,
             outlier_range_m: c.outlier_range_m,
+            divergence_gate_sigma: c.divergence_gate_sigma,
+            divergence_frames: c.divergence_frames,
         }
     }
 }
@@ -109,15 +121,15 @@ pub struct ParticleFilter {
     s2: Vec<f64>,
     v2: Vec<f64>,
     a2: Vec<f64>,
-    /// Log-weights, shifted so that their maximum is 0.
-    logw: Vec<f64>,
-    /// Normalized weights of the last update.
+    /// Weights of the last update, normalized (meaningless while `uniform`).
     w: Vec<f64>,
+    /// The new, unnormalized weights being computed.
+    wn: Vec<f64>,
     /// Cumulative weights (multinomial) and resampling indices.
     cdf: Vec<f64>,
     draws: Vec<f64>,
     idx: Vec<usize>,
-    /// All weights equal (after initialization or resampling).
+    /// All weights equal, 1/N (after initialization or resampling).
     uniform: bool,
     /// Marginalized variant: the covariance `[P_vv, P_va, P_aa]` of (v, a) given a particle's
     /// position history, the same for every particle.
@@ -126,6 +138,107 @@ pub struct ParticleFilter {
     est: AxisState,
     ess: f64,
     resamples: u64,
+    log_domain_passes: u64,
+    /// Consecutive frames with no particle within the divergence gate.
+    far_frames: u32,
+}
+
+/// Sums over the particles of one weighting pass.
+#[derive(Debug, Clone, Copy)]
+struct Sums {
+    w: f64,
+    w2: f64,
+    ws: f64,
+    wv: f64,
+    wa: f64,
+    /// Smallest squared distance `(z - s_i)²` (m²).
+    d2_min: f64,
+}
+
+impl Default for Sums {
+    fn default() -> Self {
+        Sums {
+            w: 0.0,
+            w2: 0.0,
+            ws: 0.0,
+            wv: 0.0,
+            wa: 0.0,
+            d2_min: f64::INFINITY,
+        }
+    }
+}
+
+impl Sums {
+    #[inline(always)]
+    fn add(&mut self, w: f64, s: f64, v: f64, a: f64) {
+        self.w += w;
+        self.w2 += w * w;
+        self.ws += w * s;
+        self.wv += w * v;
+        self.wa += w * a;
+    }
+
+    /// Usable for normalization: positive, finite, not so small that 1/Σw overflows.
+    fn usable(&self) -> bool {
+        self.w.is_finite() && self.w > 1e-290 && self.ws.is_finite()
+    }
+}
+
+/// The likelihood `p(z | s)` up to a constant factor, as a function of `d² = (z - s)²`: in
+/// linear form in the fast pass (no shift: it can underflow) and as a logarithm.
+#[derive(Debug, Clone, Copy)]
+enum Lik {
+    /// `exp(c d²)`, c = -1/(2R)
+    Gaussian { c: f64 },
+    /// `(1 + d²/(νR))^-k`, k = (ν+1)/2 an integer (no transcendental function)
+    StudentTInt { c: f64, k: i32 },
+    /// `(1 + d²/(νR))^-k`
+    StudentT { c: f64, k: f64 },
+    /// `exp(c d²) + b` with `b = ε/W · sqrt(2πR)/(1-ε)` (the Gaussian's factor divided out)
+    Mixture { c: f64, b: f64 },
+}
+
+impl Lik {
+    fn new(p: &PfParams, r: f64) -> Lik {
+        let c = -0.5 / r;
+        match p.likelihood {
+            Likelihood::Gaussian => Lik::Gaussian { c },
+            Likelihood::StudentT => {
+                let nu = p.student_t_dof;
+                let k = 0.5 * (nu + 1.0);
+                let c = 1.0 / (nu * r);
+                if k.fract() == 0.0 && (1.0..=8.0).contains(&k) {
+                    Lik::StudentTInt { c, k: k as i32 }
+                } else {
+                    Lik::StudentT { c, k }
+                }
+            }
+            Likelihood::Mixture => {
+                let eps = p.outlier_probability;
+                if eps > 0.0 {
+                    let b = eps / p.outlier_range_m * (2.0 * std::f64::consts::PI * r).sqrt()
+                        / (1.0 - eps);
+                    Lik::Mixture { c, b }
+                } else {
+                    Lik::Gaussian { c }
+                }
+            }
+        }
+    }
+
+    fn ln(&self, d2: f64) -> f64 {
+        match *self {
+            Lik::Gaussian { c } => c * d2,
+            Lik::StudentTInt { c, k } => -f64::from(k) * (c * d2).ln_1p(),
+            Lik::StudentT { c, k } => -k * (c * d2).ln_1p(),
+            Lik::Mixture { c, b } => {
+                // ln(e^g + b) without overflow or underflow
+                let (g, lb) = (c * d2, b.ln());
+                let (hi, lo) = if g > lb { (g, lb) } else { (lb, g) };
+                hi + (lo - hi).exp().ln_1p()
+            }
+        }
+    }
 }
 
 impl ParticleFilter {
@@ -133,6 +246,7 @@ impl ParticleFilter {
     pub fn new(params: PfParams, seed: u64) -> Self {
         let n = params.particles.max(1);
         let buf = || vec![0.0; n];
+        let multinomial = params.resampling == Resampling::Multinomial;
         ParticleFilter {
             p: PfParams {
                 particles: n,
@@ -145,18 +259,10 @@ impl ParticleFilter {
             s2: buf(),
             v2: buf(),
             a2: buf(),
-            logw: buf(),
-            w: vec![1.0 / n as f64; n],
-            cdf: if params.resampling == Resampling::Multinomial {
-                buf()
-            } else {
-                Vec::new()
-            },
-            draws: if params.resampling == Resampling::Multinomial {
-                buf()
-            } else {
-                Vec::new()
-            },
+            w: buf(),
+            wn: buf(),
+            cdf: if multinomial { buf() } else { Vec::new() },
+            draws: if multinomial { buf() } else { Vec::new() },
             idx: vec![0; n],
             uniform: true,
             lin_cov: [0.0; 3],
@@ -164,6 +270,8 @@ impl ParticleFilter {
             est: AxisState::default(),
             ess: n as f64,
             resamples: 0,
+            log_domain_passes: 0,
+            far_frames: 0,
         }
     }
 
@@ -178,9 +286,10 @@ impl ParticleFilter {
         (&self.s, &self.v, &self.a)
     }
 
-    /// Normalized weights of the last update (equal after resampling).
-    pub fn weights(&self) -> &[f64] {
-        &self.w
+    /// Normalized weights of the last update; `None` when they are all `1/N` (after
+    /// initialization or resampling).
+    pub fn weights(&self) -> Option<&[f64]> {
+        (!self.uniform).then_some(&self.w[..])
     }
 
     /// Effective sample size `1/Σw²` of the last update, before resampling.
@@ -193,37 +302,85 @@ impl ParticleFilter {
         self.resamples
     }
 
-    /// `x_i ← F(dt) x_i + noise` (eq. 19).
-    fn propagate(&mut self, dt: f64) {
-        match self.p.variant {
-            PfVariant::Bootstrap => self.propagate_bootstrap(dt),
-            PfVariant::Marginalized => self.propagate_marginalized(dt),
+    /// Updates whose weights underflowed in the fast pass and were recomputed as
+    /// logarithms shifted by their maximum.
+    pub fn log_domain_passes(&self) -> u64 {
+        self.log_domain_passes
+    }
+
+    /// One pass: `x_i ← F(dt) x_i + noise` (eq. 19) and the new weight `w_i · p(z | x_i)`
+    /// (eqs. 22–23) into `wn`, without shift (fast; may underflow, checked by the caller).
+    fn propagate_and_weigh(&mut self, dt: f64, z: f64, lik: Lik) -> Sums {
+        // One monomorphized loop per likelihood: no per-particle dispatch.
+        match lik {
+            Lik::Gaussian { c } => self.pass(dt, z, move |d2| (c * d2).exp()),
+            Lik::StudentTInt { c, k: 2 } => self.pass(dt, z, move |d2| {
+                let x = 1.0 + c * d2;
+                1.0 / (x * x)
+            }),
+            Lik::StudentTInt { c, k } => self.pass(dt, z, move |d2| (1.0 + c * d2).powi(-k)),
+            Lik::StudentT { c, k } => self.pass(dt, z, move |d2| (-k * (c * d2).ln_1p()).exp()),
+            Lik::Mixture { c, b } => self.pass(dt, z, move |d2| (c * d2).exp() + b),
         }
     }
 
-    fn propagate_bootstrap(&mut self, dt: f64) {
+    #[inline(always)]
+    fn pass(&mut self, dt: f64, z: f64, lik: impl Fn(f64) -> f64) -> Sums {
+        let uniform = self.uniform;
         let scale = (dt / self.p.frame_period_s).max(0.0);
-        let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
-        let half_dt2 = 0.5 * dt * dt;
+        let mut sums = Sums::default();
+        let marginal =
+            (self.p.variant == PfVariant::Marginalized).then(|| self.marginal_step(dt, scale));
         let rng = &mut self.rng;
-        for ((s, v), a) in self
+        let iter = self
             .s
             .iter_mut()
             .zip(self.v.iter_mut())
             .zip(self.a.iter_mut())
-        {
-            let n1: f64 = rng.sample(StandardNormal);
-            let n2: f64 = rng.sample(StandardNormal);
-            let n3: f64 = rng.sample(StandardNormal);
-            *s += *v * dt + *a * half_dt2 + sd1 * n1;
-            *v += *a * dt + sd2 * n2;
-            *a += sd3 * n3;
+            .zip(self.wn.iter_mut().zip(&self.w));
+        match marginal {
+            None => {
+                let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
+                let half_dt2 = 0.5 * dt * dt;
+                for (((s, v), a), (wn, &w)) in iter {
+                    let n1: f64 = rng.sample(StandardNormal);
+                    let n2: f64 = rng.sample(StandardNormal);
+                    let n3: f64 = rng.sample(StandardNormal);
+                    *s += *v * dt + *a * half_dt2 + sd1 * n1;
+                    *v += *a * dt + sd2 * n2;
+                    *a += sd3 * n3;
+                    let d = z - *s;
+                    let d2 = d * d;
+                    sums.d2_min = sums.d2_min.min(d2);
+                    let l = lik(d2);
+                    *wn = if uniform { l } else { l * w };
+                    sums.add(*wn, *s, *v, *a);
+                }
+            }
+            Some((an, k, sd)) => {
+                for (((s, v), a), (wn, &w)) in iter {
+                    let n: f64 = rng.sample(StandardNormal);
+                    let e = sd * n;
+                    *s += an[0] * *v + an[1] * *a + e;
+                    let va = *a + k[1] * e;
+                    *v += k[0] * e + dt * va;
+                    *a = va;
+                    let d = z - *s;
+                    let d2 = d * d;
+                    sums.d2_min = sums.d2_min.min(d2);
+                    let l = lik(d2);
+                    *wn = if uniform { l } else { l * w };
+                    sums.add(*wn, *s, *v, *a);
+                }
+            }
         }
+        sums
     }
 
-    /// Marginalized step (module doc): `v`, `a` hold each particle's conditional mean `m_i`.
-    fn propagate_marginalized(&mut self, dt: f64) {
-        let scale = (dt / self.p.frame_period_s).max(0.0);
+    /// The marginalized variant's shared quantities for a step of `dt` (module doc):
+    /// `A_n`, the gain `K` and the standard deviation `√S` of the position innovation;
+    /// updates the shared covariance `P`.
+    fn marginal_step(&mut self, dt: f64, scale: f64) -> ([f64; 2], [f64; 2], f64) {
         let [q1, q2, q3] = self.p.q.map(|q| q * scale);
         let [p00, p01, p11] = self.lin_cov;
         let an = [dt, 0.5 * dt * dt];
@@ -242,108 +399,42 @@ impl ParticleFilter {
             c01 + dt * c11,
             c11 + q3,
         ];
-        let rng = &mut self.rng;
-        for ((s, v), a) in self
-            .s
-            .iter_mut()
-            .zip(self.v.iter_mut())
-            .zip(self.a.iter_mut())
-        {
-            let n: f64 = rng.sample(StandardNormal);
-            let e = sd * n;
-            *s += an[0] * *v + an[1] * *a + e;
-            let va = *a + k[1] * e;
-            *v += k[0] * e + dt * va;
-            *a = va;
-        }
+        (an, k, sd)
     }
 
-    /// Adds `ln p(z | x_i)` to the log-weights (eqs. 22–23), shifts them to a maximum of 0,
-    /// writes the normalized weights. Returns `false` when they collapsed.
-    fn weigh(&mut self, z: f64, r: f64) -> bool {
+    /// The weights again, as `ln w_i + ln p(z | x_i)` shifted by their maximum before `exp`:
+    /// they cannot all underflow (the particles are already propagated).
+    fn weigh_log_domain(&mut self, z: f64, lik: Lik) -> Sums {
+        self.log_domain_passes += 1;
         let uniform = self.uniform;
-        match self.p.likelihood {
-            Likelihood::Gaussian => {
-                let c = -0.5 / r;
-                for (lw, &s) in self.logw.iter_mut().zip(&self.s) {
-                    let d = z - s;
-                    let l = c * d * d;
-                    *lw = if uniform { l } else { *lw + l };
-                }
-            }
-            Likelihood::StudentT => {
-                let nu = self.p.student_t_dof;
-                let k = -0.5 * (nu + 1.0);
-                let c = 1.0 / (nu * r);
-                for (lw, &s) in self.logw.iter_mut().zip(&self.s) {
-                    let d = z - s;
-                    let l = k * (d * d * c).ln_1p();
-                    *lw = if uniform { l } else { *lw + l };
-                }
-            }
-            Likelihood::Mixture => {
-                let eps = self.p.outlier_probability;
-                let ln_gauss0 = (1.0 - eps).ln() - 0.5 * (2.0 * std::f64::consts::PI * r).ln();
-                let ln_outlier = if eps > 0.0 {
-                    (eps / self.p.outlier_range_m).ln()
-                } else {
-                    f64::NEG_INFINITY
-                };
-                let c = -0.5 / r;
-                for (lw, &s) in self.logw.iter_mut().zip(&self.s) {
-                    let d = z - s;
-                    let g = ln_gauss0 + c * d * d;
-                    // ln(e^g + e^o) without overflow or underflow.
-                    let (hi, lo) = if g > ln_outlier {
-                        (g, ln_outlier)
-                    } else {
-                        (ln_outlier, g)
-                    };
-                    let l = hi + (lo - hi).exp().ln_1p();
-                    *lw = if uniform { l } else { *lw + l };
-                }
-            }
+        let mut max = f64::NEG_INFINITY;
+        let mut d2_min = f64::INFINITY;
+        for ((wn, &w), &s) in self.wn.iter_mut().zip(&self.w).zip(&self.s) {
+            let d = z - s;
+            d2_min = d2_min.min(d * d);
+            let prior = if uniform { 0.0 } else { w.ln() };
+            *wn = prior + lik.ln(d * d);
+            max = max.max(*wn);
         }
-        let max = self.logw.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut sums = Sums {
+            d2_min,
+            ..Sums::default()
+        };
         if !max.is_finite() {
-            return false;
+            return sums;
         }
-        let mut sum = 0.0;
-        for (lw, w) in self.logw.iter_mut().zip(self.w.iter_mut()) {
-            *lw -= max;
-            *w = lw.exp();
-            sum += *w;
+        for (((wn, &s), &v), &a) in self.wn.iter_mut().zip(&self.s).zip(&self.v).zip(&self.a) {
+            *wn = (*wn - max).exp();
+            sums.add(*wn, s, v, a);
         }
-        if !(sum.is_finite() && sum > 0.0) {
-            return false;
-        }
-        let inv = 1.0 / sum;
-        let mut sum_sq = 0.0;
-        for w in self.w.iter_mut() {
-            *w *= inv;
-            sum_sq += *w * *w;
-        }
-        self.ess = 1.0 / sum_sq;
-        true
+        sums
     }
 
-    /// Weighted mean of the particles (eq. 26).
-    fn weighted_mean(&self) -> AxisState {
-        let mut m = AxisState::default();
-        for (((&w, &s), &v), &a) in self.w.iter().zip(&self.s).zip(&self.v).zip(&self.a) {
-            m.s += w * s;
-            m.v += w * v;
-            m.a += w * a;
-        }
-        m
-    }
-
-    fn resample(&mut self) {
-        let n = self.p.particles;
+    fn resample(&mut self, total: f64) {
         match self.p.resampling {
             Resampling::Systematic => {
-                let u0: f64 = self.rng.random::<f64>() / n as f64;
-                systematic_indices(&self.w, u0, &mut self.idx);
+                let u0: f64 = self.rng.random::<f64>();
+                systematic_indices(&self.w, total, u0, &mut self.idx);
             }
             Resampling::Multinomial => {
                 let mut c = 0.0;
@@ -352,24 +443,65 @@ impl ParticleFilter {
                     *ci = c;
                 }
                 for d in self.draws.iter_mut() {
-                    *d = self.rng.random::<f64>();
+                    *d = self.rng.random::<f64>() * c;
                 }
                 multinomial_indices(&self.cdf, &self.draws, &mut self.idx);
             }
         }
-        for (j, &i) in self.idx.iter().enumerate() {
-            self.s2[j] = self.s[i];
-            self.v2[j] = self.v[i];
-            self.a2[j] = self.a[i];
+        let (s, v, a) = (&self.s[..], &self.v[..], &self.a[..]);
+        for (((&i, s2), v2), a2) in self
+            .idx
+            .iter()
+            .zip(self.s2.iter_mut())
+            .zip(self.v2.iter_mut())
+            .zip(self.a2.iter_mut())
+        {
+            // The indices come from the resampling functions: always < N.
+            *s2 = s[i];
+            *v2 = v[i];
+            *a2 = a[i];
         }
         std::mem::swap(&mut self.s, &mut self.s2);
         std::mem::swap(&mut self.v, &mut self.v2);
         std::mem::swap(&mut self.a, &mut self.a2);
-        let w0 = 1.0 / n as f64;
-        self.w.fill(w0);
-        self.logw.fill(0.0);
         self.uniform = true;
         self.resamples += 1;
+    }
+}
+
+/// Systematic resampling of `out.len()` particles: pointers `u_j = (u0 + j) · total/N`
+/// (`u0 ∈ [0, 1)`, `total = Σ weights`) and for each the index `i` with
+/// `c_{i-1} ≤ u_j < c_i` in the cumulative weights (the first `i` with `c_i > u_j`, as
+/// [`multinomial_indices`] finds it); a rounding shortfall at the end maps to the last particle.
+pub fn systematic_indices(weights: &[f64], total: f64, u0: f64, out: &mut [usize]) {
+    let n_out = out.len();
+    if weights.is_empty() || n_out == 0 {
+        return;
+    }
+    let last = weights.len() - 1;
+    let step = total / n_out as f64;
+    let mut i = 0;
+    let mut c = weights[0];
+    for (j, o) in out.iter_mut().enumerate() {
+        let u = (u0 + j as f64) * step;
+        while u >= c && i < last {
+            i += 1;
+            c += weights[i];
+        }
+        *o = i;
+    }
+}
+
+/// Multinomial resampling as paper B does it: each draw `u ∈ [0, c_N)` is located by binary
+/// search in the cumulative weights `cdf` (non-decreasing): the first `i` with `cdf[i] > u`,
+/// the last particle when rounding leaves `u` beyond the end.
+pub fn multinomial_indices(cdf: &[f64], draws: &[f64], out: &mut [usize]) {
+    if cdf.is_empty() {
+        return;
+    }
+    let last = cdf.len() - 1;
+    for (o, &u) in out.iter_mut().zip(draws) {
+        *o = cdf.partition_point(|&c| c <= u).min(last);
     }
 }
 
@@ -448,42 +580,6 @@ fn recentre(x: &mut [f64], mean: f64) {
     x.iter_mut().for_each(|v| *v += shift);
 }
 
-/// Systematic resampling: for pointers `u_j = u0 + j/N` (`u0 ∈ [0, 1/N)`) the index `i` with
-/// `c_{i-1} ≤ u_j < c_i` in the cumulative weights (the first `i` with `c_i > u_j`, as
-/// [`multinomial_indices`] finds it). `weights` must sum to 1 (normalized);
-/// a rounding shortfall at the end maps to the last particle. Writes `out.len()` indices.
-pub fn systematic_indices(weights: &[f64], u0: f64, out: &mut [usize]) {
-    let n_out = out.len();
-    if weights.is_empty() || n_out == 0 {
-        return;
-    }
-    let last = weights.len() - 1;
-    let step = 1.0 / n_out as f64;
-    let mut i = 0;
-    let mut c = weights[0];
-    for (j, o) in out.iter_mut().enumerate() {
-        let u = u0 + j as f64 * step;
-        while u >= c && i < last {
-            i += 1;
-            c += weights[i];
-        }
-        *o = i;
-    }
-}
-
-/// Multinomial resampling as paper B does it: each draw `u ∈ [0, 1)` is located by binary
-/// search in the cumulative weights `cdf` (non-decreasing, last ≈ 1): the first `i` with
-/// `cdf[i] > u`, the last particle when rounding leaves `u` beyond the end.
-pub fn multinomial_indices(cdf: &[f64], draws: &[f64], out: &mut [usize]) {
-    if cdf.is_empty() {
-        return;
-    }
-    let last = cdf.len() - 1;
-    for (o, &u) in out.iter_mut().zip(draws) {
-        *o = cdf.partition_point(|&c| c <= u).min(last);
-    }
-}
-
 impl AxisFilter for ParticleFilter {
     fn init(&mut self, t: f64, z: f64, r: f64) {
         let sd = r.sqrt();
@@ -510,11 +606,9 @@ impl AxisFilter for ParticleFilter {
             self.a.fill(0.0);
             self.lin_cov = [sv * sv, 0.0, sa * sa];
         }
-        let w0 = 1.0 / self.p.particles as f64;
-        self.w.fill(w0);
-        self.logw.fill(0.0);
         self.uniform = true;
         self.ess = self.p.particles as f64;
+        self.far_frames = 0;
         self.t = t;
         self.est = AxisState {
             s: z,
@@ -525,17 +619,39 @@ impl AxisFilter for ParticleFilter {
 
     fn update(&mut self, t: f64, z: f64, r: f64) -> bool {
         let dt = t - self.t;
-        self.propagate(dt);
-        if !self.weigh(z, r) {
+        let lik = Lik::new(&self.p, r);
+        let mut sums = self.propagate_and_weigh(dt, z, lik);
+        if !sums.usable() {
+            sums = self.weigh_log_domain(z, lik);
+        }
+        if !sums.usable() {
             self.init(t, z, r);
             return false;
         }
-        self.est = self.weighted_mean();
+        let gate = self.p.divergence_gate_sigma;
+        if sums.d2_min > gate * gate * r {
+            self.far_frames += 1;
+            if self.far_frames >= self.p.divergence_frames {
+                self.init(t, z, r);
+                return false;
+            }
+        } else {
+            self.far_frames = 0;
+        }
+        std::mem::swap(&mut self.w, &mut self.wn);
+        let inv = 1.0 / sums.w;
+        self.est = AxisState {
+            s: sums.ws * inv,
+            v: sums.wv * inv,
+            a: sums.wa * inv,
+        };
+        self.ess = sums.w * sums.w / sums.w2;
         self.t = t;
         let n = self.p.particles as f64;
         if self.p.ess_threshold >= 1.0 || self.ess < self.p.ess_threshold * n {
-            self.resample();
+            self.resample(sums.w);
         } else {
+            self.w.iter_mut().for_each(|w| *w *= inv);
             self.uniform = false;
         }
         true
@@ -577,11 +693,27 @@ mod tests {
     #[test]
     fn systematic_gives_exact_multiplicities_on_fixed_weights() {
         let w = [0.5, 0.25, 0.125, 0.0, 0.125];
-        for u0 in [0.0, 0.03, 0.0624, 0.1249] {
+        for u0 in [0.0, 0.24, 0.5, 0.999] {
             let mut idx = [0usize; 8];
-            systematic_indices(&w, u0, &mut idx);
+            systematic_indices(&w, 1.0, u0, &mut idx);
             assert_eq!(counts(&idx, 5), vec![4, 2, 1, 0, 1], "u0 = {u0}");
             assert!(idx.windows(2).all(|p| p[0] <= p[1]));
+            // Unnormalized weights, the same result.
+            let w3 = w.map(|x| 3.0 * x);
+            let mut idx3 = [0usize; 8];
+            systematic_indices(&w3, 3.0, u0, &mut idx3);
+            assert_eq!(idx, idx3);
+        }
+        // 1000 draws from 3 weights: each count is floor or ceil of N·w.
+        let w = [0.1234, 0.5, 0.3766];
+        let mut idx = vec![0usize; 1000];
+        systematic_indices(&w, 1.0, 0.37, &mut idx);
+        for (c, wi) in counts(&idx, 3).iter().zip(w) {
+            let e = wi * 1000.0;
+            assert!(
+                *c as f64 >= e.floor() && *c as f64 <= e.ceil(),
+                "{c} vs {e}"
+            );
         }
     }
 
@@ -634,7 +766,7 @@ mod tests {
             pf.update(0.033, 0.101, 1e-4);
             let (s, v, a) = pf.particles();
             assert_eq!((s.len(), v.len(), a.len()), (1000, 1000, 1000));
-            assert!(pf.weights().iter().all(|&w| w == 1e-3));
+            assert!(pf.weights().is_none(), "all 1/N after resampling");
             assert_eq!(pf.resamples(), 1);
         }
     }
@@ -648,13 +780,32 @@ mod tests {
         pf.update(0.033, 0.0, 1e-4);
         assert_eq!(pf.resamples(), 0);
         assert!(pf.ess() > 20.0 && pf.ess() < 2000.0);
-        let sum: f64 = pf.weights().iter().sum();
+        let sum: f64 = pf.weights().expect("uneven weights").iter().sum();
         assert!((sum - 1.0).abs() < 1e-12);
         // A far measurement makes the weights uneven: resampled.
         for k in 2..40 {
             pf.update(0.033 * k as f64, 0.05, 1e-6);
         }
         assert!(pf.resamples() > 0);
+    }
+
+    #[test]
+    fn underflowing_weights_are_recomputed_in_the_log_domain() {
+        for variant in [PfVariant::Marginalized, PfVariant::Bootstrap] {
+            let mut p = params(500, Resampling::Systematic);
+            p.variant = variant;
+            p.likelihood = Likelihood::Gaussian;
+            let mut pf = ParticleFilter::new(p, 1);
+            pf.init(0.0, 0.0, 1e-4);
+            assert!(pf.update(0.033, 0.001, 1e-4));
+            assert_eq!(pf.log_domain_passes(), 0);
+            // 1 m away with R = 1e-6: exp(-d²/2R) = exp(-5e5) = 0 for every particle.
+            assert!(pf.update(0.066, 1.0, 1e-6));
+            assert_eq!(pf.log_domain_passes(), 1);
+            let (_, x) = pf.estimate();
+            // The particles nearest the measurement carry the estimate towards it.
+            assert!(x.s > 0.01 && x.s.is_finite(), "{variant:?} {}", x.s);
+        }
     }
 
     #[test]
@@ -682,7 +833,6 @@ mod tests {
     fn collapsed_weights_reinitialize_at_the_measurement() {
         let mut pf = ParticleFilter::new(params(100, Resampling::Systematic), 1);
         pf.init(0.0, 0.0, 1e-4);
-        pf.s[3] = f64::NAN;
         pf.s.iter_mut().for_each(|s| *s = f64::NAN);
         assert!(!pf.update(0.033, 0.2, 1e-4));
         let (t, x) = pf.estimate();
@@ -710,6 +860,33 @@ mod tests {
     }
 
     #[test]
+    fn a_cloud_that_lost_the_target_reinitializes() {
+        let c = TrackingConfig {
+            particles: 2048,
+            ..Default::default()
+        };
+        let mut tr = tracker(&c);
+        let mut t = 0.0;
+        for _ in 0..60 {
+            tr.update(t, &Observation::at(0.3, 0.2, 0.0)).unwrap();
+            t += 1.0 / 30.0;
+        }
+        // One wrong detection 10 cm off: no reset.
+        tr.update(t, &Observation::at(0.4, 0.2, 0.0)).unwrap();
+        t += 1.0 / 30.0;
+        assert_eq!(tr.stats().filter_resets, 0);
+        // The object is moved 30 cm: after `divergence_frames` frames the x filter restarts there.
+        for _ in 0..c.divergence_frames {
+            tr.update(t, &Observation::at(0.6, 0.2, 0.0)).unwrap();
+            t += 1.0 / 30.0;
+        }
+        assert_eq!(tr.stats().filter_resets, 1, "only the x axis diverged");
+        let e = tr.estimate().unwrap();
+        assert!((e.position.x - 0.6).abs() < 1e-3, "{}", e.position.x);
+        assert!((e.position.y - 0.2).abs() < 0.01);
+    }
+
+    #[test]
     fn tail_likelihoods_ignore_an_outlier_more_than_gaussian() {
         // After settling on a still target, one 10 cm wrong detection.
         let shift = |lik| {
@@ -728,6 +905,7 @@ mod tests {
             (tr.estimate().unwrap().position.x - 0.3).abs()
         };
         let g = shift(Likelihood::Gaussian);
+        // (one wrong detection is not a divergence: see the next test)
         let st = shift(Likelihood::StudentT);
         let mx = shift(Likelihood::Mixture);
         assert!(st < 0.5 * g, "student-t {st} vs gaussian {g}");

@@ -128,9 +128,10 @@ pub struct TrackerStats {
     pub missed: u64,
     /// Initializations, the first included.
     pub initializations: u64,
-    /// Times the particle weights collapsed (all zero or non-finite) and the particle
-    /// filter re-initialized around the measurement instead of producing NaN.
-    pub weight_collapses: u64,
+    /// Times an axis filter re-initialized at the measurement in the middle of a track: the
+    /// particle weights collapsed (all zero or non-finite), or the particle cloud diverged
+    /// (no particle near the measurements for several frames).
+    pub filter_resets: u64,
 }
 
 impl TrackerStats {
@@ -189,7 +190,7 @@ pub trait AxisFilter: Send {
     /// Starts at measurement `z` (m) with variance `r` (m²) at time `t`.
     fn init(&mut self, t: f64, z: f64, r: f64);
     /// Predicts from the last time to `t` (> last) and corrects with `z`, variance `r`.
-    /// Returns `false` when the filter had to re-initialize at `z` (particle weight collapse).
+    /// Returns `false` when the filter had to re-initialize at `z` (collapse or divergence).
     fn update(&mut self, t: f64, z: f64, r: f64) -> bool;
     /// The estimate at the last update, with its time.
     fn estimate(&self) -> (f64, AxisState);
@@ -306,7 +307,7 @@ impl<A: AxisFilter> Tracker for AxisTracker<A> {
         } else {
             for (axis, f) in self.axes.iter_mut().enumerate() {
                 if !f.update(t, z.position[axis], r[axis]) {
-                    self.stats.weight_collapses += 1;
+                    self.stats.filter_resets += 1;
                 }
             }
             Update::Corrected

@@ -88,6 +88,11 @@ pub struct TrackingConfig {
     pub outlier_probability: f64,
     /// Width (m) over which a wrong detection is uniformly spread, for the mixture likelihood.
     pub outlier_range_m: f64,
+    /// Particle filter divergence gate, in measurement standard deviations √R: see the next key.
+    pub divergence_gate_sigma: f64,
+    /// When no particle comes within the gate for this many consecutive frames, the particle
+    /// filter has lost the target and re-initializes at the measurement.
+    pub divergence_frames: u32,
     /// Without an accepted detection for this long (s) the target is lost; the next
     /// detection re-initializes the filter.
     pub loss_time_s: f64,
@@ -130,6 +135,8 @@ impl Default for TrackingConfig {
             student_t_dof: 3.0,
             outlier_probability: 0.05,
             outlier_range_m: 0.5,
+            divergence_gate_sigma: 5.0,
+            divergence_frames: 5,
             loss_time_s: 1.0,
             seed: 1,
             horizon_s: 1.0,
@@ -213,6 +220,10 @@ impl TrackingConfig {
             )?;
         }
         positive("outlier_range_m", self.outlier_range_m)?;
+        positive("divergence_gate_sigma", self.divergence_gate_sigma)?;
+        if self.divergence_frames == 0 {
+            bad("divergence_frames", "is 0; must be at least 1".into())?;
+        }
         positive("loss_time_s", self.loss_time_s)?;
         non_negative("horizon_s", self.horizon_s)?;
         if !(1..=MAX_WINDOW).contains(&self.window) {
