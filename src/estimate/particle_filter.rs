@@ -263,7 +263,7 @@ impl ParticleFilter {
             wn: buf(),
             cdf: if multinomial { buf() } else { Vec::new() },
             draws: if multinomial { buf() } else { Vec::new() },
-            idx: vec![0; n],
+            idx: if multinomial { vec![0; n] } else { Vec::new() },
             uniform: true,
             lin_cov: [0.0; 3],
             t: 0.0,
@@ -431,10 +431,18 @@ impl ParticleFilter {
     }
 
     fn resample(&mut self, total: f64) {
+        let (s, v, a) = (&self.s[..], &self.v[..], &self.a[..]);
+        let (s2, v2, a2) = (&mut self.s2[..], &mut self.v2[..], &mut self.a2[..]);
         match self.p.resampling {
             Resampling::Systematic => {
+                // Search and copy in one pass (no index buffer).
                 let u0: f64 = self.rng.random::<f64>();
-                systematic_indices(&self.w, total, u0, &mut self.idx);
+                let n = s2.len();
+                systematic_for_each(&self.w, total, u0, n, |j, i| {
+                    s2[j] = s[i];
+                    v2[j] = v[i];
+                    a2[j] = a[i];
+                });
             }
             Resampling::Multinomial => {
                 let mut c = 0.0;
@@ -446,20 +454,19 @@ impl ParticleFilter {
                     *d = self.rng.random::<f64>() * c;
                 }
                 multinomial_indices(&self.cdf, &self.draws, &mut self.idx);
+                for (((&i, s2), v2), a2) in self
+                    .idx
+                    .iter()
+                    .zip(s2.iter_mut())
+                    .zip(v2.iter_mut())
+                    .zip(a2.iter_mut())
+                {
+                    // The indices come from the search: always < N.
+                    *s2 = s[i];
+                    *v2 = v[i];
+                    *a2 = a[i];
+                }
             }
-        }
-        let (s, v, a) = (&self.s[..], &self.v[..], &self.a[..]);
-        for (((&i, s2), v2), a2) in self
-            .idx
-            .iter()
-            .zip(self.s2.iter_mut())
-            .zip(self.v2.iter_mut())
-            .zip(self.a2.iter_mut())
-        {
-            // The indices come from the resampling functions: always < N.
-            *s2 = s[i];
-            *v2 = v[i];
-            *a2 = a[i];
         }
         std::mem::swap(&mut self.s, &mut self.s2);
         std::mem::swap(&mut self.v, &mut self.v2);
@@ -474,21 +481,33 @@ impl ParticleFilter {
 /// `c_{i-1} ≤ u_j < c_i` in the cumulative weights (the first `i` with `c_i > u_j`, as
 /// [`multinomial_indices`] finds it); a rounding shortfall at the end maps to the last particle.
 pub fn systematic_indices(weights: &[f64], total: f64, u0: f64, out: &mut [usize]) {
-    let n_out = out.len();
-    if weights.is_empty() || n_out == 0 {
+    let n = out.len();
+    systematic_for_each(weights, total, u0, n, |j, i| out[j] = i);
+}
+
+/// [`systematic_indices`] calling `pick(j, i)` for the `n` pointers in order.
+#[inline(always)]
+fn systematic_for_each(
+    weights: &[f64],
+    total: f64,
+    u0: f64,
+    n: usize,
+    mut pick: impl FnMut(usize, usize),
+) {
+    if weights.is_empty() || n == 0 {
         return;
     }
     let last = weights.len() - 1;
-    let step = total / n_out as f64;
+    let step = total / n as f64;
     let mut i = 0;
     let mut c = weights[0];
-    for (j, o) in out.iter_mut().enumerate() {
+    for j in 0..n {
         let u = (u0 + j as f64) * step;
         while u >= c && i < last {
             i += 1;
             c += weights[i];
         }
-        *o = i;
+        pick(j, i);
     }
 }
 
@@ -714,6 +733,28 @@ mod tests {
                 *c as f64 >= e.floor() && *c as f64 <= e.ceil(),
                 "{c} vs {e}"
             );
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn systematic_counts_are_floor_or_ceil_of_n_w(
+            raw in proptest::collection::vec(0.0f64..1.0, 1..40),
+            n in 1usize..300,
+            u0 in 0.0f64..1.0,
+        ) {
+            let total: f64 = raw.iter().sum();
+            proptest::prop_assume!(total > 1e-6);
+            let mut idx = vec![usize::MAX; n];
+            systematic_indices(&raw, total, u0, &mut idx);
+            let c = counts(&idx, raw.len());
+            proptest::prop_assert_eq!(c.iter().sum::<usize>(), n);
+            for (ci, wi) in c.iter().zip(&raw) {
+                let e = wi / total * n as f64;
+                // floor/ceil of N·w, with room for rounding when N·w is an integer
+                proptest::prop_assert!(*ci as f64 >= (e - 1e-9).floor(), "count {} vs N·w {}", ci, e);
+                proptest::prop_assert!(*ci as f64 <= (e + 1e-9).ceil(), "count {} vs N·w {}", ci, e);
+            }
         }
     }
 

@@ -430,6 +430,24 @@ mod tests {
         );
     }
 
+    proptest::proptest! {
+        #[test]
+        fn arbitrary_text_never_panics(text in "[tx,y0-9.\\-eNaninf \n\r]{0,200}") {
+            let _ = parse_track(&text, "p.csv");
+        }
+
+        #[test]
+        fn valid_tracks_round_trip(rows in proptest::collection::vec((-10.0f64..10.0, -10.0f64..10.0), 1..50)) {
+            let table: Vec<[f64; 3]> =
+                rows.iter().enumerate().map(|(k, &(x, y))| [k as f64 * 0.1, x, y]).collect();
+            let t = parse_track(&format_csv(["t", "x", "y"], &table), "r.csv").unwrap();
+            proptest::prop_assert_eq!(t.rows.len(), table.len());
+            for (r, e) in t.rows.iter().zip(&table) {
+                proptest::prop_assert_eq!([r.t, r.x, r.y], *e);
+            }
+        }
+    }
+
     #[test]
     fn written_numbers_read_back_exactly() {
         let rows = [[0.1, 1.0 / 3.0, -2e-7], [0.2, 0.5, 1e-3]];
