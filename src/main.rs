@@ -40,6 +40,10 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Detect objects in image files with the configured detector (JSON lines).
     Detect(cli::detect::DetectArgs),
+    /// Replay a track CSV through a filter, or compare every filter (paper B Table 2).
+    Track(cli::track::TrackArgs),
+    /// Write a simulated conveyor-belt track CSV (t,x,y,true_x,true_y).
+    TrackGen(cli::track_gen::TrackGenArgs),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +59,8 @@ fn main() -> ExitCode {
         Command::LocalizeEval(args) => cli::localize::run_eval(&args),
         Command::Render(args) => cli::render::run(&args),
         Command::Detect(args) => cli::detect::run(&args),
+        Command::Track(args) => cli::track::run(&args),
+        Command::TrackGen(args) => cli::track_gen::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

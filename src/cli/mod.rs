@@ -10,3 +10,6 @@ pub mod render;
 pub mod run;
 pub mod sim;
 pub mod teach;
+pub mod track;
+pub mod track_gen;
+mod track_plot;

@@ -36,6 +36,9 @@ pub struct Config {
     /// The hand: sim, Franka Hand or qb SoftHand.
     #[serde(default)]
     pub gripper: crate::gripper::GripperConfig,
+    /// Tracking and prediction of moving objects (paper B §4).
+    #[serde(default)]
+    pub tracking: crate::estimate::TrackingConfig,
 }
 
 /// Robot backend.

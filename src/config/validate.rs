@@ -222,6 +222,10 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
     )?;
     validate_franka(&c.robot.franka)?;
     validate_gripper(&c.gripper)?;
+    c.tracking.validate().map_err(|p| Problem {
+        key: p.key,
+        message: p.message,
+    })?;
     Ok(())
 }
 
