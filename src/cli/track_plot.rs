@@ -46,6 +46,26 @@ fn range(values: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+fn robust_range(measurements: &[(f64, f64)], lines: &[Line]) -> (f64, f64) {
+    let (lo, hi) = if let Some(truth) = lines.iter().find(|l| l.label == "truth") {
+        range(truth.points.iter().map(|p| p.1))
+    } else {
+        let mut v: Vec<f64> = measurements
+            .iter()
+            .map(|p| p.1)
+            .filter(|v| v.is_finite())
+            .collect();
+        if v.is_empty() {
+            return (0.0, 1.0);
+        }
+        v.sort_by(f64::total_cmp);
+        let at = |f: f64| v[((v.len() - 1) as f64 * f).round() as usize];
+        (at(0.02), at(0.98))
+    };
+    let pad = ((hi - lo) * 0.3).max(0.02);
+    (lo - pad, hi + pad)
+}
+
 fn panel(
     area: &DrawingArea<SVGBackend, Shift>,
     title: &str,
@@ -60,8 +80,9 @@ fn panel(
             .map(|p| p.0)
             .chain(lines.iter().flat_map(|l| l.points.iter().map(|p| p.0))),
     );
-    // The y range follows the lines (a wrong detection far off would squash them).
-    let (y0, y1) = range(lines.iter().flat_map(|l| l.points.iter().map(|p| p.1)));
+    // The y range follows the track itself (the truth, else the middle 96 % of the
+    // measurements): a wrong detection or a start-up transient would squash the plot.
+    let (y0, y1) = robust_range(measurements, lines);
     let mut chart = ChartBuilder::on(area)
         .caption(title, ("sans-serif", 18))
         .margin(8)
