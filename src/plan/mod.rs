@@ -2,7 +2,9 @@
 //! targets through its wait-free handoff.
 //!
 //! - [`arm_scenario`]: the arm-only scenarios of `graspd sim --scenario hold|step|follow`.
+//! - [`task`]: the planner contract ([`task::TaskPlanner`], its inputs and actions).
 //! - [`stream`]: streaming a precomputed trajectory to the loop as pose + twist points.
 
 pub mod arm_scenario;
 pub mod stream;
+pub mod task;

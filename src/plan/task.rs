@@ -1,0 +1,86 @@
+//! The contract between the task planner and the rest of the daemon.
+//!
+//! A planner is a state machine stepped by its caller: the batch simulation steps it
+//! every 1 ms tick on the virtual clock (deterministic), `graspd run`'s planner thread
+//! steps it at its own rate against the real loop. Each step it gets the newest
+//! [`PlannerInput`] (robot time, the loop's published state, the hand's state, the
+//! newest object track) and pushes [`PlannerAction`]s (commands for the 1 kHz loop's
+//! handoff, hand commands) into a caller-owned buffer.
+
+use nalgebra::Vector3;
+
+use crate::control::{ControlCommand, LoopStats};
+use crate::gripper::GripperState;
+use crate::vision::sim::ObjectClass;
+
+/// The newest estimate of the object to pick, from the estimation stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectTrack {
+    /// What it is.
+    pub class: ObjectClass,
+    /// Time the estimate is for (s, robot clock; a camera capture time).
+    pub t: f64,
+    /// Position (m, base frame).
+    pub position: Vector3<f64>,
+    /// Velocity (m/s, base frame); zero for a static object.
+    pub velocity: Vector3<f64>,
+    /// Acceleration (m/s², base frame) of the tracker's model.
+    pub acceleration: Vector3<f64>,
+}
+
+impl ObjectTrack {
+    /// The constant-acceleration prediction at time `t_future` (the tracker's model,
+    /// `x + v τ + a τ²/2` with `τ = t_future − t`).
+    pub fn predict(&self, t_future: f64) -> Vector3<f64> {
+        let tau = t_future - self.t;
+        self.position + self.velocity * tau + self.acceleration * (0.5 * tau * tau)
+    }
+
+    /// Age of the estimate at `now` (s).
+    pub fn age(&self, now: f64) -> f64 {
+        now - self.t
+    }
+}
+
+/// What a planner sees at one step.
+#[derive(Debug, Clone, Copy)]
+pub struct PlannerInput {
+    /// Robot time (s).
+    pub now_s: f64,
+    /// The loop's newest published state (pose, mode, errors).
+    pub loop_stats: LoopStats,
+    /// The hand's state.
+    pub gripper: GripperState,
+    /// The newest object track, if any object is seen.
+    pub object: Option<ObjectTrack>,
+}
+
+/// What a planner asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlannerAction {
+    /// Send this to the 1 kHz loop.
+    Control(ControlCommand),
+    /// Start opening the hand.
+    OpenGripper,
+    /// Start closing the hand.
+    CloseGripper,
+}
+
+/// Where a task stands.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TaskStatus {
+    /// Waiting for an object to be seen.
+    Waiting,
+    /// Executing a named step.
+    Running(&'static str),
+    /// The object was placed.
+    Done,
+    /// The task gave up and retreated; why.
+    Aborted(String),
+}
+
+/// A pick-and-place planner.
+pub trait TaskPlanner: Send {
+    /// One step: reads `input`, pushes actions into `actions` (cleared by the caller).
+    fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus;
+}
