@@ -1,18 +1,24 @@
 //! `graspd run --config FILE`: the daemon, as the systemd service runs it.
 //!
-//! Starts the 1 kHz loop on its own real-time thread, tells systemd READY, pets the
-//! watchdog while the loop ticks, logs loop statistics periodically, and on
-//! SIGTERM/SIGINT brings the arm to rest before exiting 0.
+//! Starts the pipeline ([`graspd::pipeline::Pipeline`]: capture per camera, inference,
+//! estimation, planner, and the 1 kHz loop on its own real-time thread) on the configured
+//! backends, tells systemd READY, pets the watchdog while the loop ticks, logs a status
+//! line every `service.stats_interval_s` (loop statistics, frame and detection rate per
+//! camera, tracker state, task step), and on SIGTERM/SIGINT (or after `--duration`) stops
+//! the planner, brings the arm to rest and exits 0.
 
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use graspd::config::RobotBackend;
-use graspd::control::realtime::setup_current_thread;
-use graspd::control::{ControlLoop, LoopEnd, LoopMode, LoopStats};
+use graspd::control::{LoopEnd, LoopMode, LoopStats};
 use graspd::model::JointVector;
+use graspd::pipeline::config::PlannerKind;
+use graspd::pipeline::planner::IdlePlanner;
+use graspd::pipeline::{Pipeline, PipelineSnapshot, backends};
+use graspd::plan::task::TaskPlanner;
 use graspd::robot::{Pacing, RobotDriver, SimRobot, SimRobotOptions};
 use graspd::service;
 
@@ -109,49 +115,31 @@ pub fn run(args: &RunArgs) -> Result<()> {
         return Ok(());
     }
     let stop = service::stop_flag().context("installing the SIGTERM handler")?;
-    let (mut control, mut link) = ControlLoop::new(&config, model, driver)?;
-    let rt = config.control.realtime.clone();
-    let loop_stop = Arc::clone(&stop);
-    let (report_tx, report_rx) = crossbeam_channel::bounded(1);
-    let handle = std::thread::Builder::new()
-        .name("graspd-control".into())
-        .spawn(move || {
-            let setup = setup_current_thread(&rt);
-            let ok = setup.is_ok();
-            let _ = report_tx.send(setup);
-            if ok {
-                Some(control.run(&loop_stop, None))
-            } else {
-                None
-            }
-        })
-        .context("starting the control thread")?;
-    match report_rx.recv_timeout(Duration::from_secs(5)) {
-        Ok(Ok(report)) => {
-            for w in &report.warnings {
-                tracing::warn!(
-                    "{w}; continuing without it (control.realtime.require_realtime = false)"
-                );
-            }
-        }
-        Ok(Err(e)) => {
-            let _ = handle.join();
-            return Err(e.into());
-        }
-        Err(_) => bail!("the control thread did not start within 5 s"),
+    let planner: Box<dyn TaskPlanner> = match config.pipeline.planner {
+        PlannerKind::Idle => Box::new(IdlePlanner),
+    };
+    let (parts, notes) = backends::parts_from_config(&config, model, driver, planner)?;
+    for note in &notes {
+        tracing::warn!("{note}");
     }
-    service::notify_ready("control loop running");
-    tracing::info!("graspd running; SIGTERM brings the arm to rest and exits");
+    let mut pipeline = Pipeline::start(&config, parts)?;
+    service::notify_ready("pipeline running");
+    tracing::info!(
+        planner = ?config.pipeline.planner,
+        "graspd running; SIGTERM brings the arm to rest and exits"
+    );
 
     let started = Instant::now();
     let watchdog = service::watchdog_period();
     let mut last_pet = Instant::now();
     let mut last_log = Instant::now();
     let mut last_ticks = 0;
+    let mut previous: Option<PipelineSnapshot> = Some(pipeline.snapshot());
+    let mut failure: Option<String> = None;
     let log_every = Duration::from_secs_f64(config.service.stats_interval_s);
-    while !handle.is_finished() {
+    while !pipeline.is_control_finished() {
         std::thread::sleep(Duration::from_millis(10));
-        let s = link.stats();
+        let s = pipeline.loop_stats();
         if let Some(period) = watchdog
             && last_pet.elapsed() >= period
             && s.ticks > last_ticks
@@ -161,23 +149,40 @@ pub fn run(args: &RunArgs) -> Result<()> {
             last_ticks = s.ticks;
         }
         if last_log.elapsed() >= log_every {
-            log_stats(&s);
+            let snapshot = pipeline.snapshot();
+            tracing::info!("status: {}", snapshot.status_line(previous.as_ref()));
+            previous = Some(snapshot);
             last_log = Instant::now();
+        }
+        if stop.load(Ordering::Relaxed) {
+            pipeline.request_stop("SIGTERM");
         }
         if args
             .duration
             .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
         {
-            stop.store(true, std::sync::atomic::Ordering::Relaxed);
+            pipeline.request_stop("--duration elapsed");
+        }
+        if failure.is_none()
+            && let Some(stage) = pipeline.ended_stage()
+        {
+            tracing::error!("the {stage} thread ended unexpectedly; bringing the arm to rest");
+            failure = Some(stage);
+            pipeline.request_stop("a stage thread ended");
         }
     }
     service::notify_stopping();
-    let end = handle
-        .join()
-        .map_err(|_| anyhow::anyhow!("the control thread panicked"))?;
-    let s = link.stats();
+    let end = pipeline.finish();
+    let s = end.loop_stats;
+    tracing::info!("status: {}", end.snapshot.status_line(previous.as_ref()));
     log_stats(&s);
-    match end {
+    if !end.panicked.is_empty() {
+        bail!("stage threads panicked: {}", end.panicked.join(", "));
+    }
+    if let Some(stage) = failure {
+        bail!("the {stage} thread ended unexpectedly (the arm was brought to rest)");
+    }
+    match end.loop_end {
         Some(LoopEnd::StoppedAtRest) => {
             tracing::info!(
                 reason = ?s.rest_reason,
@@ -187,6 +192,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
             Ok(())
         }
         Some(other) => bail!("control loop ended: {other:?}"),
-        None => bail!("control thread failed to start"),
+        None => bail!("the control thread panicked"),
     }
 }

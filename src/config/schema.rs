@@ -39,6 +39,12 @@ pub struct Config {
     /// Tracking and prediction of moving objects (paper B §4).
     #[serde(default)]
     pub tracking: crate::estimate::TrackingConfig,
+    /// Placement (core, SCHED_FIFO priority) of the pipeline's stage threads.
+    #[serde(default)]
+    pub threads: crate::pipeline::ThreadsConfig,
+    /// Rates, queues and time limits of the daemon's pipeline.
+    #[serde(default)]
+    pub pipeline: crate::pipeline::PipelineConfig,
 }
 
 /// Robot backend.

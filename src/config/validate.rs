@@ -226,6 +226,12 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
         key: p.key,
         message: p.message,
     })?;
+    crate::pipeline::config::validate_threads(&c.threads)
+        .and_then(|()| crate::pipeline::config::validate_pipeline(&c.pipeline))
+        .map_err(|p| Problem {
+            key: p.key,
+            message: p.message,
+        })?;
     Ok(())
 }
 

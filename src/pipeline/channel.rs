@@ -135,6 +135,33 @@ impl<T> DropOldestReceiver<T> {
     }
 }
 
+/// Waits up to `timeout` for an item from any of `receivers` (the first ready one):
+/// `Ok(Some((index, item)))`, `Ok(None)` on timeout, `Err` when a channel has lost all
+/// its senders (a producer thread ended).
+pub fn recv_any<T>(
+    receivers: &[DropOldestReceiver<T>],
+    timeout: Duration,
+) -> Result<Option<(usize, T)>, Disconnected> {
+    if receivers.is_empty() {
+        std::thread::sleep(timeout);
+        return Ok(None);
+    }
+    let mut select = crossbeam_channel::Select::new();
+    for r in receivers {
+        select.recv(&r.rx);
+    }
+    match select.select_timeout(timeout) {
+        Ok(op) => {
+            let index = op.index();
+            match op.recv(&receivers[index].rx) {
+                Ok(v) => Ok(Some((index, v))),
+                Err(_) => Err(Disconnected),
+            }
+        }
+        Err(_) => Ok(None),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -188,5 +215,20 @@ mod tests {
         let (tx2, rx2) = drop_oldest::<u8>(1);
         drop(tx2);
         assert_eq!(rx2.try_recv(), Err(Disconnected));
+    }
+
+    #[test]
+    fn recv_any_takes_from_whichever_has_an_item() {
+        let (tx0, rx0) = drop_oldest::<u8>(2);
+        let (tx1, rx1) = drop_oldest::<u8>(2);
+        let rxs = [rx0, rx1];
+        assert_eq!(recv_any(&rxs, Duration::from_millis(5)), Ok(None));
+        tx1.send(7).expect("connected");
+        assert_eq!(recv_any(&rxs, Duration::from_millis(5)), Ok(Some((1, 7))));
+        tx0.send(3).expect("connected");
+        assert_eq!(recv_any(&rxs, Duration::from_millis(5)), Ok(Some((0, 3))));
+        drop(tx0);
+        assert_eq!(recv_any(&rxs, Duration::from_millis(5)), Err(Disconnected));
+        drop(tx1);
     }
 }

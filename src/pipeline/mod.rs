@@ -1,5 +1,40 @@
-//! The daemon's process shape: threads per pipeline stage and the channels between them.
+//! The daemon's process shape (SPEC §5, §7; issue 6 points 1, 6 and 7): one thread per
+//! stage, bounded drop-oldest channels between the vision stages, wait-free handoffs to
+//! the planner and the 1 kHz loop, and the fault handling around them.
 //!
-//! - [`channel`]: bounded drop-oldest channels for frames and detections.
+//! ```text
+//!  capture[top]  ─┐  frames (drop-oldest)
+//!  capture[side] ─┴────────────────────► inference ── detections (drop-oldest) ──► estimation
+//!                                         detect + pair + localize                 tracker per class
+//!                                                                                      │ ObjectTrack
+//!                                                                                      ▼ (handoff)
+//!  sim world ◄── loop stats ─────────────────────────────────────────────────────── planner ──► gripper
+//!   (snapshots → sim cameras)                                                          │ ControlCommand
+//!                                                                                      ▼ (handoff)
+//!                                                                          control (1 kHz, SCHED_FIFO)
+//! ```
+//!
+//! - [`config`]: `[threads]` (core and priority per stage) and `[pipeline]` (rates, queues,
+//!   time limits); [`threads`]: starting a placed stage thread.
+//! - [`channel`]: drop-oldest channels; [`clock`]: host ↔ robot clock mapping.
+//! - [`capture`], [`inference`], [`estimation`], [`planner`]: the stage bodies.
+//! - [`sim_world`]: the shared simulated world (snapshots for the sim cameras, the sim hand).
+//! - [`status`]: counters, events and the status line; [`runner`]: [`Pipeline`], which
+//!   starts and stops it all; [`backends`]: the parts from the configuration.
 
+pub mod backends;
+pub mod capture;
 pub mod channel;
+pub mod clock;
+pub mod config;
+pub mod estimation;
+pub mod inference;
+pub mod planner;
+pub mod runner;
+pub mod sim_world;
+pub mod status;
+pub mod threads;
+
+pub use config::{PipelineConfig, ThreadPlacement, ThreadsConfig};
+pub use runner::{Pipeline, PipelineEnd, PipelineError, PipelineParts, SimWorldParts, VisionParts};
+pub use status::{EventKind, PipelineEvent, PipelineSnapshot};

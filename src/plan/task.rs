@@ -56,6 +56,8 @@ pub struct PlannerInput {
 }
 
 /// What a planner asks for.
+// Actions go into a reused, caller-owned Vec: boxing the large variant would allocate per command.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PlannerAction {
     /// Send this to the 1 kHz loop.

@@ -1,0 +1,468 @@
+//! The planner thread: steps the [`TaskPlanner`] at `pipeline.planner_rate_hz`, sends its
+//! actions (commands to the 1 kHz loop through [`LoopLink`], hand commands to the gripper
+//! it owns), and guards the arm against stale estimates and loop faults.
+//!
+//! Each step: read the loop's newest state → update the host → robot clock map
+//! ([`super::clock`]) → read the newest track (host time) and express it in robot time →
+//! [`StaleGuard`] → [`TaskPlanner::step`] → filter the actions → send them.
+//!
+//! **Stale estimates.** A track whose age `now − t` exceeds `pipeline.stale_after_s` is
+//! not handed to the planner (`object = None`). On the step the estimate goes stale the
+//! guard sends `Track(current pose)`: the loop's set-point stops where the arm is instead
+//! of still pulling it toward where the object was. While stale (and the hand holds
+//! nothing), a `Track` or `Follow` command whose position is closer to the stale object
+//! position `p_o` than the arm is, `|p_cmd − p_o| < |p_arm − p_o| − 5 mm`, is dropped and
+//! counted: nothing moves toward a stale target, while retreating stays possible.
+//!
+//! **Loop faults.** When the loop went to rest for a fault (safety violation, driver
+//! error, deadline misses) the reason is reported once and the planner is no longer
+//! stepped: the loop holds the arm at rest and ignores tracking commands after a fault.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+
+use super::clock::RobotClock;
+use super::status::{EventKind, Shared, Throttle};
+use crate::control::clock;
+use crate::control::handoff::HandoffReader;
+use crate::control::{CartesianTarget, ControlCommand, LoopLink, LoopMode, LoopStats, RestReason};
+use crate::gripper::{Gripper, GripperState};
+use crate::plan::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
+
+/// Margin (m) by which a command must not approach a stale target.
+pub const APPROACH_MARGIN_M: f64 = 0.005;
+
+/// What the guard noticed at a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GuardChange {
+    /// Nothing new.
+    None,
+    /// The estimate went stale (or was lost) at this step: the last fresh track and its age.
+    BecameStale {
+        /// The last fresh track (robot time).
+        last: ObjectTrack,
+        /// Its age now (s).
+        age_s: f64,
+    },
+    /// A fresh estimate arrived after a stale one.
+    BecameFresh,
+}
+
+/// The stale-estimate guard (pure; see the module doc).
+#[derive(Debug, Clone, Copy)]
+pub struct StaleGuard {
+    stale_after_s: f64,
+    last_fresh: Option<ObjectTrack>,
+    stale: bool,
+}
+
+impl StaleGuard {
+    /// Tracks older than `stale_after_s` are stale.
+    pub fn new(stale_after_s: f64) -> Self {
+        StaleGuard {
+            stale_after_s,
+            last_fresh: None,
+            stale: false,
+        }
+    }
+
+    /// Whether the target is stale now.
+    pub fn is_stale(&self) -> bool {
+        self.stale
+    }
+
+    /// The object to hand to the planner for `track` at robot time `now_s`, and what changed.
+    pub fn observe(
+        &mut self,
+        track: Option<ObjectTrack>,
+        now_s: f64,
+    ) -> (Option<ObjectTrack>, GuardChange) {
+        let fresh = track.filter(|t| {
+            let age = t.age(now_s);
+            age.is_finite() && age <= self.stale_after_s && t.position.iter().all(|v| v.is_finite())
+        });
+        match (fresh, self.stale) {
+            (Some(t), true) => {
+                self.stale = false;
+                self.last_fresh = Some(t);
+                (Some(t), GuardChange::BecameFresh)
+            }
+            (Some(t), false) => {
+                self.last_fresh = Some(t);
+                (Some(t), GuardChange::None)
+            }
+            (None, false) => match self.last_fresh {
+                Some(last) => {
+                    self.stale = true;
+                    (
+                        None,
+                        GuardChange::BecameStale {
+                            last,
+                            age_s: last.age(now_s),
+                        },
+                    )
+                }
+                None => (None, GuardChange::None),
+            },
+            (None, true) => (None, GuardChange::None),
+        }
+    }
+
+    /// Whether `action` may be sent with the arm at `arm` and the hand `holding`.
+    pub fn allows(&self, action: &PlannerAction, arm: &Vector3<f64>, holding: bool) -> bool {
+        let (true, false, Some(last)) = (self.stale, holding, self.last_fresh) else {
+            return true;
+        };
+        let target = match action {
+            PlannerAction::Control(ControlCommand::Track(t)) => t.position,
+            PlannerAction::Control(ControlCommand::Follow(p)) => p.target.position,
+            _ => return true,
+        };
+        let p = last.position;
+        (target - p).norm() >= (arm - p).norm() - APPROACH_MARGIN_M
+    }
+}
+
+/// The pose the loop reports, as a target that keeps the arm where it is.
+pub fn hold_here(stats: &LoopStats) -> CartesianTarget {
+    let [x, y, z, w] = stats.orientation;
+    CartesianTarget {
+        position: Vector3::from(stats.position),
+        orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        gains: None,
+    }
+}
+
+/// Why the loop's rest is a fault, if it is one.
+pub fn fault_reason(stats: &LoopStats) -> Option<String> {
+    match stats.rest_reason? {
+        RestReason::Safety(v) => Some(format!("safety: {v}")),
+        RestReason::Driver(kind) => Some(format!(
+            "driver error `{kind}` ({} so far)",
+            stats.driver_errors
+        )),
+        RestReason::StopRequested | RestReason::Commanded => None,
+    }
+}
+
+fn status_text(s: &TaskStatus) -> String {
+    match s {
+        TaskStatus::Waiting => "waiting".into(),
+        TaskStatus::Running(step) => format!("step `{step}`"),
+        TaskStatus::Done => "done".into(),
+        TaskStatus::Aborted(why) => format!("aborted ({why})"),
+    }
+}
+
+/// What the planner thread owns.
+pub struct PlannerStage {
+    /// The task planner.
+    pub planner: Box<dyn TaskPlanner>,
+    /// The loop's command and statistics ends.
+    pub link: LoopLink,
+    /// The hand.
+    pub gripper: Box<dyn Gripper>,
+    /// The newest track from the estimation thread (host time).
+    pub tracks: HandoffReader<Option<ObjectTrack>>,
+    /// Steps per second.
+    pub rate_hz: f64,
+    /// `pipeline.stale_after_s`.
+    pub stale_after_s: f64,
+}
+
+/// What the planner thread hands back when it stops.
+pub struct PlannerEnd {
+    /// The loop's ends (the pipeline reads the loop's last statistics through it).
+    pub link: LoopLink,
+    /// The hand.
+    pub gripper: Box<dyn Gripper>,
+    /// The planner.
+    pub planner: Box<dyn TaskPlanner>,
+}
+
+impl PlannerStage {
+    /// Runs until `stop` is set.
+    pub fn run(mut self, shared: Arc<Shared>, stop: Arc<AtomicBool>) -> PlannerEnd {
+        let period_ns = (1e9 / self.rate_hz.clamp(1.0, 1000.0)) as u64;
+        let mut next = clock::now_ns();
+        let mut robot_clock = RobotClock::new();
+        let mut guard = StaleGuard::new(self.stale_after_s);
+        let mut actions: Vec<PlannerAction> = Vec::with_capacity(16);
+        let mut gripper_state = GripperState {
+            opening: 1.0,
+            moving: false,
+            holding: false,
+        };
+        let mut gripper_throttle = Throttle::new(1.0);
+        let mut last_status = TaskStatus::Waiting;
+        let mut status_since = clock::now_ns() as f64 * 1e-9;
+        let mut paused = false;
+        let mut blocked_reported = false;
+        while !stop.load(Ordering::Relaxed) {
+            next += period_ns;
+            let now_ns = clock::now_ns();
+            if next < now_ns {
+                next = now_ns; // overran: do not try to catch up
+            }
+            clock::sleep_until_ns(next, 0);
+            let host = clock::now_ns() as f64 * 1e-9;
+            let stats = self.link.stats();
+            shared.set_loop_stats(stats);
+            if stats.ticks == 0 {
+                continue; // the loop has not ticked yet
+            }
+            robot_clock.observe(host, stats.time_s);
+            let offset = robot_clock.offset().unwrap_or(0.0);
+            let now = host - offset;
+
+            if !paused && let Some(why) = fault_reason(&stats) {
+                paused = true;
+                shared.event(
+                    "control",
+                    EventKind::LoopFault,
+                    format!(
+                        "the control loop brought the arm to rest: {why}; it holds the arm there \
+                         and the planner is no longer stepped (restart graspd after checking the cause)"
+                    ),
+                );
+                shared.update_planner(|p| p.paused = Some(why));
+            }
+            if paused {
+                continue;
+            }
+
+            match self.gripper.state() {
+                Ok(s) => gripper_state = s,
+                Err(e) => {
+                    if gripper_throttle.allow(host).is_some() {
+                        shared.event(
+                            "planner",
+                            EventKind::GripperError,
+                            format!("reading the gripper: {e}"),
+                        );
+                    }
+                }
+            }
+
+            let track = self.tracks.read().map(|mut t| {
+                t.t -= offset;
+                t
+            });
+            let (object, change) = guard.observe(track, now);
+            match change {
+                GuardChange::BecameStale { last, age_s } => {
+                    if stats.mode == LoopMode::Tracking {
+                        self.link.send(ControlCommand::Track(hold_here(&stats)));
+                    }
+                    blocked_reported = false;
+                    shared.event(
+                        "planner",
+                        EventKind::EstimateStale,
+                        format!(
+                            "estimate of the {} is stale (age {age_s:.2} s > {:.2} s): the planner gets no object, \
+                             the arm is held where it is and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
+                            last.class.name(),
+                            self.stale_after_s,
+                            last.position.x,
+                            last.position.y,
+                            last.position.z
+                        ),
+                    );
+                    shared.update_planner(|p| p.object_stale = true);
+                }
+                GuardChange::BecameFresh => {
+                    shared.event(
+                        "planner",
+                        EventKind::EstimateFresh,
+                        "fresh estimate again".into(),
+                    );
+                    shared.update_planner(|p| p.object_stale = false);
+                }
+                GuardChange::None => {}
+            }
+
+            let input = PlannerInput {
+                now_s: now,
+                loop_stats: stats,
+                gripper: gripper_state,
+                object,
+            };
+            actions.clear();
+            let status = self.planner.step(&input, &mut actions);
+            shared.planner_steps.fetch_add(1, Ordering::Relaxed);
+            let arm = Vector3::from(stats.position);
+            for action in &actions {
+                if !guard.allows(action, &arm, gripper_state.holding) {
+                    shared.blocked_commands.fetch_add(1, Ordering::Relaxed);
+                    if !blocked_reported {
+                        blocked_reported = true;
+                        shared.event(
+                            "planner",
+                            EventKind::CommandBlocked,
+                            "dropped a planner command that moves the arm toward the stale target"
+                                .into(),
+                        );
+                    }
+                    continue;
+                }
+                let result = match action {
+                    PlannerAction::Control(c) => {
+                        self.link.send(*c);
+                        Ok(())
+                    }
+                    PlannerAction::OpenGripper => self.gripper.open(),
+                    PlannerAction::CloseGripper => self.gripper.close(),
+                };
+                if let Err(e) = result {
+                    shared.event(
+                        "planner",
+                        EventKind::GripperError,
+                        format!("gripper command {action:?} failed: {e}"),
+                    );
+                }
+            }
+            if status != last_status {
+                shared.event(
+                    "planner",
+                    EventKind::TaskStep,
+                    format!(
+                        "task: {} → {} (after {:.2} s)",
+                        status_text(&last_status),
+                        status_text(&status),
+                        host - status_since
+                    ),
+                );
+                status_since = host;
+                last_status = status.clone();
+                shared.update_planner(|p| p.status = status);
+            }
+        }
+        PlannerEnd {
+            link: self.link,
+            gripper: self.gripper,
+            planner: self.planner,
+        }
+    }
+}
+
+/// A planner that does nothing: the arm holds where it is (`pipeline.planner = "idle"`).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct IdlePlanner;
+
+impl TaskPlanner for IdlePlanner {
+    fn step(&mut self, _input: &PlannerInput, _actions: &mut Vec<PlannerAction>) -> TaskStatus {
+        TaskStatus::Waiting
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vision::sim::ObjectClass;
+
+    fn track(t: f64, p: [f64; 3]) -> ObjectTrack {
+        ObjectTrack {
+            class: ObjectClass::Orange,
+            t,
+            position: Vector3::from(p),
+            velocity: Vector3::zeros(),
+            acceleration: Vector3::zeros(),
+        }
+    }
+
+    fn track_cmd(p: [f64; 3]) -> PlannerAction {
+        PlannerAction::Control(ControlCommand::Track(CartesianTarget {
+            position: Vector3::from(p),
+            orientation: UnitQuaternion::identity(),
+            gains: None,
+        }))
+    }
+
+    #[test]
+    fn hands_over_fresh_tracks_and_withholds_stale_ones() {
+        let mut g = StaleGuard::new(0.5);
+        assert_eq!(g.observe(None, 0.0), (None, GuardChange::None));
+        let t = track(1.0, [0.7, 0.3, 0.04]);
+        assert_eq!(g.observe(Some(t), 1.2), (Some(t), GuardChange::None));
+        // The same track ages past the limit.
+        let (obj, change) = g.observe(Some(t), 1.6);
+        assert_eq!(obj, None);
+        assert!(
+            matches!(change, GuardChange::BecameStale { age_s, .. } if (age_s - 0.6).abs() < 1e-9)
+        );
+        assert!(g.is_stale());
+        assert_eq!(g.observe(None, 1.7), (None, GuardChange::None));
+        let t2 = track(1.65, [0.7, 0.3, 0.04]);
+        assert_eq!(
+            g.observe(Some(t2), 1.7),
+            (Some(t2), GuardChange::BecameFresh)
+        );
+        // A lost track (None) after a fresh one is stale too.
+        assert!(matches!(
+            g.observe(None, 1.8).1,
+            GuardChange::BecameStale { .. }
+        ));
+        // Non-finite positions are never handed over.
+        let mut g = StaleGuard::new(0.5);
+        assert_eq!(
+            g.observe(Some(track(1.0, [f64::NAN, 0.0, 0.0])), 1.0).0,
+            None
+        );
+    }
+
+    #[test]
+    fn blocks_only_commands_toward_the_stale_target() {
+        let mut g = StaleGuard::new(0.5);
+        let object = [0.7, 0.3, 0.04];
+        g.observe(Some(track(0.0, object)), 0.1);
+        let arm = Vector3::new(0.4, 0.0, 0.5);
+        let toward = track_cmd([0.55, 0.15, 0.3]);
+        let away = track_cmd([0.3, -0.1, 0.6]);
+        assert!(g.allows(&toward, &arm, false), "fresh: anything goes");
+        g.observe(None, 1.0);
+        assert!(!g.allows(&toward, &arm, false));
+        assert!(g.allows(&away, &arm, false));
+        assert!(g.allows(&toward, &arm, true), "carrying the object");
+        assert!(g.allows(&PlannerAction::CloseGripper, &arm, false));
+        assert!(g.allows(&PlannerAction::Control(ControlCommand::Rest), &arm, false));
+        // Staying put is allowed (within the margin).
+        assert!(g.allows(&track_cmd([0.4, 0.0, 0.5]), &arm, false));
+    }
+
+    #[test]
+    fn fault_reasons_name_the_cause() {
+        let mut s = LoopStats::default();
+        assert_eq!(fault_reason(&s), None);
+        s.rest_reason = Some(RestReason::StopRequested);
+        assert_eq!(fault_reason(&s), None);
+        s.rest_reason = Some(RestReason::Driver("injected"));
+        s.driver_errors = 1;
+        assert!(
+            fault_reason(&s)
+                .expect("fault")
+                .contains("driver error `injected`")
+        );
+        s.rest_reason = Some(RestReason::Safety(
+            crate::control::safety::SafetyViolation::DeadlineMisses { consecutive: 5 },
+        ));
+        assert!(
+            fault_reason(&s)
+                .expect("fault")
+                .contains("5 consecutive missed")
+        );
+    }
+
+    #[test]
+    fn hold_here_is_the_reported_pose() {
+        let s = LoopStats {
+            position: [0.3, 0.1, 0.5],
+            orientation: [1.0, 0.0, 0.0, 0.0],
+            ..LoopStats::default()
+        };
+        let t = hold_here(&s);
+        assert_eq!(t.position, Vector3::new(0.3, 0.1, 0.5));
+        assert!((t.orientation.angle() - std::f64::consts::PI).abs() < 1e-12);
+    }
+}
