@@ -9,12 +9,14 @@
 //!
 //! `ô_k = min(ô_{k−1} + λ·(h_k − h_{k−1}), s_k)`
 //!
-//! The leak (10 ms per second) lets the estimate follow an offset that grows, e.g. a
-//! simulated robot whose clock falls behind when the loop skips late ticks. Robot time
-//! of a host instant is then `h − ô`.
+//! The leak (0.5 s per s) lets the estimate follow an offset that grows, e.g. a simulated
+//! robot whose clock falls behind when the loop skips late ticks (down to half speed); at
+//! 200 planner steps per second it lifts the estimate by at most 2.5 ms between samples,
+//! so the estimate stays within a few ms of the newest samples' minimum. Robot time of a
+//! host instant is then `h − ô`.
 
 /// Upward leak of the offset estimate (s of offset per s of host time).
-pub const OFFSET_LEAK: f64 = 0.01;
+pub const OFFSET_LEAK: f64 = 0.5;
 
 /// The host → robot clock offset estimate.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -72,14 +74,22 @@ mod tests {
             c.observe(100.0 + t_r + delay, t_r);
         }
         let o = c.offset().expect("sampled");
-        assert!((o - 100.0002).abs() < 1e-4, "{o}");
-        // The robot clock falls 5 ms behind (skipped ticks): within 1 s the estimate follows.
-        for k in 3..400 {
+        assert!((100.0..=100.0005 + 1e-9).contains(&o), "{o}");
+        // The robot clock falls 5 ms behind (skipped ticks): the estimate follows.
+        for k in 3..40 {
             let h = 100.0 + k as f64 * 0.005;
             c.observe(h + 0.0002, h - 100.0 - 0.005);
         }
         let o = c.offset().expect("sampled");
-        assert!((o - 100.0052).abs() < 1e-4, "{o}");
+        assert!((o - 100.0052).abs() < 1e-6, "{o}");
+        // A robot clock running at 80 % of the host's (a debug build's late loop).
+        let mut c = RobotClock::new();
+        for k in 0..400 {
+            let h = k as f64 * 0.005;
+            c.observe(h, 0.8 * h);
+        }
+        let o = c.offset().expect("sampled");
+        assert!((o - 0.2 * 399.0 * 0.005).abs() < 0.003, "{o}");
         c.observe(f64::NAN, 1.0);
         assert_eq!(c.offset(), Some(o));
     }
