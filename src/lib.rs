@@ -19,3 +19,4 @@ pub mod plan;
 pub mod robot;
 pub mod service;
 pub mod vision;
+pub mod world;

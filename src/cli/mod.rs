@@ -9,6 +9,8 @@ pub mod model;
 pub mod render;
 pub mod run;
 pub mod sim;
+mod sim_batch;
+mod sim_plot;
 pub mod teach;
 pub mod track;
 pub mod track_gen;

@@ -13,6 +13,12 @@ use super::common::{load_config, load_model};
 /// Scenario names of `--scenario`.
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum ScenarioArg {
+    /// Pick-and-place of static objects (paper A).
+    Static,
+    /// Grasping objects off the conveyor belt (paper B).
+    Conveyor,
+    /// Static, then conveyor.
+    All,
     /// The arm holds its start pose.
     Hold,
     /// The target steps 10 cm and 30°; reports settling.
@@ -28,9 +34,27 @@ pub struct SimArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Which scenario.
-    #[arg(long, value_enum, default_value = "step")]
+    #[arg(long, value_enum, default_value = "all")]
     pub scenario: ScenarioArg,
-    /// Simulated duration (s).
+    /// Objects, comma-separated (orange, bottle, bowl). Default: orange,bottle for static, bowl for conveyor.
+    #[arg(long, value_delimiter = ',')]
+    pub objects: Option<Vec<String>>,
+    /// Belt speeds (m/s), comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "0.02,0.06,0.10,0.14")]
+    pub speeds: Vec<f64>,
+    /// Tracking filters for the conveyor, comma-separated (pf, kf, kf-lf, fir, avg, median, linfit).
+    #[arg(long, value_delimiter = ',', default_value = "pf")]
+    pub filters: Vec<String>,
+    /// Trials per object (static) and per object × speed × filter (conveyor).
+    #[arg(long, default_value_t = 5)]
+    pub trials: usize,
+    /// Seed of the first trial (trial k uses seed + k).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Write plots here: the first trial's end-effector profile, success rate vs belt speed.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
+    /// Simulated duration of the hold/step scenarios (s).
     #[arg(long, default_value_t = 4.0, allow_negative_numbers = true)]
     pub duration: f64,
     /// Pace the simulation in real time (1 kHz wall clock) instead of a virtual clock.
@@ -147,6 +171,9 @@ pub fn run(args: &SimArgs) -> Result<()> {
         ScenarioArg::Hold => ArmScenario::Hold,
         ScenarioArg::Step => ArmScenario::Step,
         ScenarioArg::Follow => return follow(args, &config, model),
+        ScenarioArg::Static | ScenarioArg::Conveyor | ScenarioArg::All => {
+            return super::sim_batch::run(args, &config, &model);
+        }
     };
     let report = run_arm_scenario(&config, model, scenario, args.duration)?;
     if args.json {

@@ -36,6 +36,12 @@ pub struct Config {
     /// The hand: sim, Franka Hand or qb SoftHand.
     #[serde(default)]
     pub gripper: crate::gripper::GripperConfig,
+    /// The simulated world: table, belt, spawn regions, place locations, batch camera model.
+    #[serde(default)]
+    pub world: crate::world::WorldConfig,
+    /// The pick-and-place tasks.
+    #[serde(default)]
+    pub tasks: crate::plan::TasksConfig,
     /// Tracking and prediction of moving objects (paper B §4).
     #[serde(default)]
     pub tracking: crate::estimate::TrackingConfig,

@@ -220,6 +220,12 @@ pub(super) fn validate(c: &Config) -> Result<(), Problem> {
             message: p.message,
         },
     )?;
+    if let Err((key, message)) = c.world.check() {
+        return Err(Problem { key, message });
+    }
+    if let Err((key, message)) = c.tasks.check() {
+        return Err(Problem { key, message });
+    }
     validate_franka(&c.robot.franka)?;
     validate_gripper(&c.gripper)?;
     c.tracking.validate().map_err(|p| Problem {

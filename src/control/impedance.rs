@@ -149,6 +149,11 @@ pub const FOLLOW_MAX_JUMP_M: f64 = 0.01;
 /// Same for orientation (rad).
 pub const FOLLOW_MAX_JUMP_RAD: f64 = 0.05;
 
+/// Largest move of the internal target per tick while catching up with a far stream (m).
+pub const CATCH_UP_M: f64 = 0.00025;
+/// Same for orientation (rad).
+pub const CATCH_UP_RAD: f64 = 0.0025;
+
 /// Damping of the pseudo-inverse near singularities (λ² in `J Jᵀ + λ² I`).
 const PINV_DAMPING: f64 = 1e-4;
 
@@ -208,8 +213,9 @@ impl ImpedanceController {
     /// frame) and the acceleration term `ẍ_d − J̇ q̇` (m/s², rad/s²; the loop computes
     /// `J̇ q̇`): the internal target is set to it directly (no filter lag) when it is
     /// within [`FOLLOW_MAX_JUMP_M`] / [`FOLLOW_MAX_JUMP_RAD`] of the current internal
-    /// target; otherwise it is approached through the filter like a new set-point, with
-    /// no velocity feed-forward, so a far point never makes the torque jump.
+    /// target; otherwise the internal target moves towards it by at most
+    /// [`CATCH_UP_M`] / [`CATCH_UP_RAD`] per tick, with no feed-forward, so a far point
+    /// never makes the torque jump.
     /// Returns whether it was taken directly. Non-finite input is ignored.
     pub fn follow(
         &mut self,
@@ -236,9 +242,20 @@ impl ImpedanceController {
             self.following = true;
             true
         } else {
+            // Catch up at a bounded rate (CATCH_UP_M / CATCH_UP_RAD per tick, i.e.
+            // 0.25 m/s and 2.5 rad/s) rather than through the slow target filter, so a
+            // moving stream is joined again within a few tens of ticks.
+            let step = (target.position - self.position).cap_magnitude(CATCH_UP_M);
+            self.position += step;
+            let frac = if turn > 0.0 {
+                (CATCH_UP_RAD / turn).min(1.0)
+            } else {
+                1.0
+            };
+            self.orientation = self.orientation.slerp(&target.orientation, frac);
             self.desired_twist = Vector6::zeros();
             self.desired_acceleration = Vector6::zeros();
-            self.following = false;
+            self.following = true;
             false
         }
     }

@@ -353,7 +353,9 @@ impl<D: RobotDriver> ControlLoop<D> {
             (Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z), desired)
         };
         if check_target(&target.position, &self.workspace).is_ok() {
-            self.impedance.follow(&target, &twist, &acceleration);
+            if !self.impedance.follow(&target, &twist, &acceleration) {
+                self.stats.follow_filtered += 1;
+            }
         } else {
             self.follow = None;
             self.filter.count_rejected_target();

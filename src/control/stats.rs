@@ -130,6 +130,9 @@ pub struct LoopStats {
     pub tau: [f64; 7],
     /// Sequence number of the last command taken from the planner.
     pub command_seq: u64,
+    /// Followed trajectory points too far from the controlled target to take directly
+    /// (approached through the target filter instead).
+    pub follow_filtered: u64,
     /// Pose samples the tap channel had no room for.
     pub pose_samples_dropped: u64,
 }

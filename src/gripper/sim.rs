@@ -145,6 +145,11 @@ impl SimGripper {
         self.just_closed
     }
 
+    /// Current opening (0 closed … 1 open).
+    pub fn state_opening(&self) -> f64 {
+        self.opening
+    }
+
     /// The world's capture decision.
     pub fn set_holding(&mut self, holding: bool) {
         self.holding = holding;

@@ -56,6 +56,9 @@ pub struct PlannerInput {
 }
 
 /// What a planner asks for.
+// `Control` is much larger than the other variants; boxing it would allocate per action,
+// while the actions live in a reused, caller-owned buffer.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PlannerAction {
     /// Send this to the 1 kHz loop.

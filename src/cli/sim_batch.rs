@@ -1,0 +1,194 @@
+//! `graspd sim --scenario static|conveyor|all`: batch trials, tables like the papers'.
+
+use std::io::Write;
+use std::time::Instant;
+
+use anyhow::{Result, bail};
+use graspd::config::Config;
+use graspd::estimate::FilterKind;
+use graspd::model::PandaModel;
+use graspd::plan::batch::{ResultRow, aggregate, run_batch, specs};
+use graspd::vision::sim::ObjectClass;
+
+use super::sim::{ScenarioArg, SimArgs};
+
+/// Paper B Table 5: grasp success (%) with PF and KF at 2, 6, 10, 14 cm/s.
+const PAPER_B_PF: [(f64, f64); 4] = [(0.02, 98.2), (0.06, 95.4), (0.10, 91.6), (0.14, 88.6)];
+const PAPER_B_KF: [(f64, f64); 4] = [(0.02, 92.4), (0.06, 90.6), (0.10, 86.6), (0.14, 84.0)];
+
+fn class(name: &str) -> Result<ObjectClass> {
+    ObjectClass::ALL
+        .into_iter()
+        .find(|c| c.name() == name.trim())
+        .ok_or_else(|| {
+            anyhow::anyhow!("--objects: unknown object `{name}`; known: orange, bottle, bowl")
+        })
+}
+
+fn filter(name: &str) -> Result<FilterKind> {
+    FilterKind::ALL
+        .into_iter()
+        .find(|f| f.name() == name.trim())
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "--filters: unknown filter `{name}`; known: pf, kf, kf-lf, fir, avg, median, linfit"
+            )
+        })
+}
+
+fn paper_rate(row: &ResultRow) -> Option<f64> {
+    let table = match row.filter.as_str() {
+        "pf" => &PAPER_B_PF,
+        "kf" => &PAPER_B_KF,
+        _ => return None,
+    };
+    table
+        .iter()
+        .find(|(v, _)| (v - row.speed).abs() < 1e-9)
+        .map(|(_, r)| *r)
+}
+
+fn print_rows(rows: &[ResultRow]) {
+    println!(
+        "{:<9} {:<7} {:>7} {:<6} {:>6} {:>9} {:>8} {:>10} {:>9} {:>8}",
+        "scenario",
+        "object",
+        "speed",
+        "filter",
+        "trials",
+        "successes",
+        "rate %",
+        "grasp err",
+        "cycle s",
+        "paper %"
+    );
+    for r in rows {
+        let paper = paper_rate(r).map_or("-".to_string(), |p| format!("{p:.1}"));
+        let speed = if r.scenario == "static" {
+            "-".to_string()
+        } else {
+            format!("{:.2}", r.speed)
+        };
+        println!(
+            "{:<9} {:<7} {:>7} {:<6} {:>6} {:>9} {:>8.1} {:>8.1}mm {:>9.2} {:>8}",
+            r.scenario,
+            r.object,
+            speed,
+            r.filter,
+            r.trials,
+            r.successes,
+            100.0 * r.success_rate,
+            r.mean_grasp_error_m * 1e3,
+            r.mean_cycle_time_s,
+            paper
+        );
+        if let Some(f) = &r.top_failure {
+            println!("          most frequent failure: {f}");
+        }
+    }
+}
+
+/// Runs the batch and prints the table (or JSON).
+pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
+    if args.trials == 0 || args.trials > 100_000 {
+        bail!("--trials {} is not allowed: give 1 to 100000", args.trials);
+    }
+    if let Some(v) = args
+        .speeds
+        .iter()
+        .find(|v| !(v.is_finite() && **v > 0.0 && **v <= 1.0))
+    {
+        bail!("--speeds: {v} m/s is not allowed; give belt speeds above 0 and at most 1 m/s");
+    }
+    let filters = args
+        .filters
+        .iter()
+        .map(|f| filter(f))
+        .collect::<Result<Vec<_>>>()?;
+    let chosen = args
+        .objects
+        .as_ref()
+        .map(|o| o.iter().map(|n| class(n)).collect::<Result<Vec<_>>>())
+        .transpose()?;
+    let (mut statics, mut movers) = (Vec::new(), Vec::new());
+    if matches!(args.scenario, ScenarioArg::Static | ScenarioArg::All) {
+        statics = chosen
+            .clone()
+            .unwrap_or(vec![ObjectClass::Orange, ObjectClass::Bottle]);
+        if let Some(c) = statics.iter().find(|c| **c == ObjectClass::Bowl) {
+            bail!(
+                "--objects: the static plan (paper A) is for the orange and the bottle, not the {}",
+                c.name()
+            );
+        }
+    }
+    if matches!(args.scenario, ScenarioArg::Conveyor | ScenarioArg::All) {
+        movers = match (&chosen, args.scenario) {
+            (Some(c), ScenarioArg::Conveyor) => c.clone(),
+            _ => vec![ObjectClass::Bowl],
+        };
+        if let Some(c) = movers.iter().find(|c| **c != ObjectClass::Bowl) {
+            bail!(
+                "--objects: the conveyor plan grasps from the top; use the bowl (paper B), not the {}",
+                c.name()
+            );
+        }
+    }
+    let specs = specs(
+        &statics,
+        &movers,
+        &args.speeds,
+        &filters,
+        args.trials,
+        args.seed,
+    );
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let started = Instant::now();
+    let quiet = args.json;
+    let progress = |done: usize, total: usize| {
+        if !quiet && (done == total || done.is_multiple_of((total / 50).max(1))) {
+            let width = 30;
+            let filled = done * width / total.max(1);
+            eprint!(
+                "\r[{}{}] {done}/{total} trials",
+                "#".repeat(filled),
+                " ".repeat(width - filled)
+            );
+            if done == total {
+                eprintln!();
+            }
+            let _ = std::io::stderr().flush();
+        }
+    };
+    let results = run_batch(config, model, &specs, workers, args.realtime, &progress)?;
+    let elapsed = started.elapsed().as_secs_f64();
+    let rows = aggregate(&specs, &results);
+    if args.json {
+        let results_json: Vec<_> = rows
+            .iter()
+            .map(|r| {
+                serde_json::json!({
+                    "scenario": r.scenario, "object": r.object, "speed": r.speed, "filter": r.filter,
+                    "trials": r.trials, "successes": r.successes, "success_rate": r.success_rate,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({ "results": results_json, "elapsed_s": elapsed })
+        );
+    } else {
+        print_rows(&rows);
+        println!(
+            "{} trials in {elapsed:.1} s on {workers} threads",
+            specs.len()
+        );
+    }
+    if let Some(dir) = &args.plot {
+        super::sim_plot::write(dir, &results, &rows)?;
+        if !args.json {
+            println!("plots written to {}", dir.display());
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,122 @@
+//! `[tasks]`: the pick-and-place plans (paper A §4.2, paper B §5.8; SPEC §5, §7).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+/// Per object class: which demonstrations turn the hand (difference-based DMPs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObjectTaskConfig {
+    /// Demo that turns the hand to the pick-up orientation; absent = the shipped one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pick_demo: Option<PathBuf>,
+    /// Demo that turns the hand to the place orientation; absent = the shipped one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub place_demo: Option<PathBuf>,
+}
+
+/// `[tasks]`
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TasksConfig {
+    /// Peak Cartesian speed of point-to-point segments (m/s).
+    pub segment_speed: f64,
+    /// Peak angular speed of segments (rad/s).
+    pub segment_angular_speed: f64,
+    /// Shortest segment (s).
+    pub min_segment_s: f64,
+    /// Pause after each step (s).
+    pub settle_s: f64,
+    /// Height above the object the top approach hovers at before descending (m).
+    pub hover_m: f64,
+    /// Distance before the object the side approach stops at before moving in (m).
+    pub side_standoff_m: f64,
+    /// Lift after grasping (m).
+    pub lift_m: f64,
+    /// Duration of the final descent onto a moving object (s).
+    pub descend_s: f64,
+    /// Detections the estimate must have before a plan starts.
+    pub min_detections: u32,
+    /// An estimate older than this is stale (s): nothing moves towards it.
+    pub stale_s: f64,
+    /// Where the arm waits for objects on the belt (TCP position, m); the start
+    /// orientation is kept.
+    pub conveyor_wait: [f64; 3],
+    /// Peak speed of the approach to a moving object (m/s).
+    pub approach_speed: f64,
+    /// Meeting points must lie in this box (m, base frame): lower corner.
+    pub reach_min: [f64; 3],
+    /// Upper corner.
+    pub reach_max: [f64; 3],
+    /// The orange (paper A: from the top).
+    pub orange: ObjectTaskConfig,
+    /// The bottle (paper A: from the side).
+    pub bottle: ObjectTaskConfig,
+}
+
+impl Default for TasksConfig {
+    fn default() -> Self {
+        TasksConfig {
+            segment_speed: 0.35,
+            segment_angular_speed: 1.2,
+            min_segment_s: 0.5,
+            settle_s: 0.15,
+            hover_m: 0.10,
+            side_standoff_m: 0.12,
+            lift_m: 0.15,
+            descend_s: 1.1,
+            min_detections: 8,
+            stale_s: 0.4,
+            conveyor_wait: [0.45, 0.05, 0.30],
+            approach_speed: 0.6,
+            reach_min: [0.25, -0.5, 0.0],
+            reach_max: [0.75, 0.55, 0.7],
+            orange: ObjectTaskConfig::default(),
+            bottle: ObjectTaskConfig::default(),
+        }
+    }
+}
+
+impl TasksConfig {
+    /// Checks the values: `(key, message)` of the first bad one.
+    pub fn check(&self) -> Result<(), (String, String)> {
+        for (k, v, lo, hi) in [
+            ("tasks.segment_speed", self.segment_speed, 0.01, 1.5),
+            (
+                "tasks.segment_angular_speed",
+                self.segment_angular_speed,
+                0.05,
+                3.0,
+            ),
+            ("tasks.min_segment_s", self.min_segment_s, 0.05, 10.0),
+            ("tasks.settle_s", self.settle_s, 0.0, 5.0),
+            ("tasks.hover_m", self.hover_m, 0.0, 0.5),
+            ("tasks.side_standoff_m", self.side_standoff_m, 0.0, 0.5),
+            ("tasks.lift_m", self.lift_m, 0.0, 0.5),
+            ("tasks.descend_s", self.descend_s, 0.1, 5.0),
+            ("tasks.stale_s", self.stale_s, 0.05, 10.0),
+            ("tasks.approach_speed", self.approach_speed, 0.01, 1.5),
+        ] {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err((k.to_string(), format!("is {v}; allowed {lo} to {hi}")));
+            }
+        }
+        for i in 0..3 {
+            if !self.conveyor_wait[i].is_finite() {
+                return Err((
+                    format!("tasks.conveyor_wait[{i}]"),
+                    "must be a finite number (m)".into(),
+                ));
+            }
+            let (lo, hi) = (self.reach_min[i], self.reach_max[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err((
+                    format!("tasks.reach_max[{i}]"),
+                    format!("must be finite and above reach_min[{i}] = {lo}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,421 @@
+//! Grasping a moving object (paper B §5.8, SPEC §5): meet it where it will be.
+//!
+//! **Meeting point.** With the tracker's prediction `x̂(t)` and the arm's motion-time
+//! model `T(d) = max(T_min, 1.875 d / v_max)` (a minimum-jerk segment of length `d`),
+//! iterate `t_m ← now + T(|x̂(t_m) + h − p_arm|) + T_descend` (a fixed point: where will
+//! the object be when the arm can get there). The meeting point must lie in
+//! `[tasks] reach_min..reach_max`, else the task aborts and the arm stays clear.
+//!
+//! **Approach.** A segment to the hover point `x̂(t_m) + h` (h = `hover_m` above), then
+//! the descent: the target follows the *live* prediction from fresh estimates,
+//! `p(t) = x̂(t) + h (1 − s(τ)) + δ (1 − s(τ))` with `s` the minimum-jerk profile over
+//! `T_descend` and `δ` the hover point's error at the descent's start (continuity).
+//! The hand starts closing at `t_m − T_close` (its known delay) so it is closed when
+//! the arm meets the object; it keeps tracking the object until closed.
+//!
+//! **Abort.** An estimate older than `stale_s` during the approach stops the approach:
+//! the arm rises `hover_m` and the task aborts; nothing moves toward a stale target.
+//! After the grasp: lift, carry to the place location, open, return.
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::TasksConfig;
+use super::moves::Move;
+use super::pick_place::{MoveRunner, StepRecord};
+use super::segment::Segment;
+use super::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
+use crate::control::{CartesianTarget, ControlCommand, TrajectoryPoint};
+use crate::vision::sim::ObjectClass;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Step {
+    GoWait,
+    WaitTrack,
+    Approach,
+    Descend,
+    Lift,
+    Carry,
+    Release,
+    Return,
+    Done,
+    Aborted,
+}
+
+impl Step {
+    fn name(self) -> &'static str {
+        match self {
+            Step::GoWait => "go to the waiting pose",
+            Step::WaitTrack => "wait for track",
+            Step::Approach => "approach meeting point",
+            Step::Descend => "descend with the object, grasp",
+            Step::Lift => "lift",
+            Step::Carry => "carry to place",
+            Step::Release => "release",
+            Step::Return => "return",
+            Step::Done => "done",
+            Step::Aborted => "aborted",
+        }
+    }
+}
+
+fn min_jerk(tau: f64) -> f64 {
+    let u = tau.clamp(0.0, 1.0);
+    u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+}
+
+/// The conveyor plan for one object.
+#[derive(Debug)]
+pub struct ConveyorGrasp {
+    tasks: TasksConfig,
+    class: ObjectClass,
+    place: Vector3<f64>,
+    closing_time_s: f64,
+    step: Step,
+    step_start: f64,
+    runner: MoveRunner,
+    pose: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
+    home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
+    detections: u32,
+    last_t: f64,
+    meet_t: f64,
+    descend_from: Vector3<f64>,
+    offset: Vector3<f64>,
+    close_sent: bool,
+    open_sent: bool,
+    wait_started: bool,
+    abort_reason: String,
+    log: Vec<StepRecord>,
+    /// The meeting point planned (m) and its time (s), for reports.
+    pub planned_meeting: Option<(Vector3<f64>, f64)>,
+}
+
+impl ConveyorGrasp {
+    /// The plan for an object of `class`, placed at `place`; the hand needs
+    /// `closing_time_s` to close.
+    pub fn new(
+        tasks: &TasksConfig,
+        class: ObjectClass,
+        place: Vector3<f64>,
+        closing_time_s: f64,
+    ) -> Self {
+        ConveyorGrasp {
+            tasks: tasks.clone(),
+            class,
+            place,
+            closing_time_s,
+            step: Step::GoWait,
+            step_start: 0.0,
+            runner: MoveRunner::default(),
+            pose: None,
+            home: None,
+            detections: 0,
+            last_t: f64::NEG_INFINITY,
+            meet_t: 0.0,
+            descend_from: Vector3::zeros(),
+            offset: Vector3::zeros(),
+            close_sent: false,
+            open_sent: false,
+            wait_started: false,
+            abort_reason: String::new(),
+            log: Vec::new(),
+            planned_meeting: None,
+        }
+    }
+
+    /// The steps done so far with their timing.
+    pub fn log(&self) -> &[StepRecord] {
+        &self.log
+    }
+
+    fn enter(&mut self, step: Step, now: f64) {
+        self.log.push(StepRecord {
+            name: self.step.name(),
+            start_s: self.step_start,
+            end_s: now,
+        });
+        tracing::debug!(
+            step = self.step.name(),
+            took_s = now - self.step_start,
+            "step done"
+        );
+        self.step = step;
+        self.step_start = now;
+    }
+
+    fn abort(&mut self, now: f64, why: String, actions: &mut Vec<PlannerAction>) -> TaskStatus {
+        tracing::debug!(reason = %why, "conveyor task aborted");
+        // Retreat: rise from where the arm is, away from the belt.
+        if let Some((p, q)) = self.pose {
+            let up = Segment::new(
+                p,
+                q,
+                p + Vector3::new(0.0, 0.0, self.tasks.hover_m),
+                q,
+                self.tasks.segment_speed,
+                1.0,
+                self.tasks.min_segment_s,
+            );
+            actions.push(PlannerAction::Control(ControlCommand::Track(
+                CartesianTarget {
+                    position: up.end().0,
+                    orientation: q,
+                    gains: None,
+                },
+            )));
+        }
+        self.abort_reason = why.clone();
+        self.enter(Step::Aborted, now);
+        TaskStatus::Aborted(why)
+    }
+
+    fn segment(&self, to: Vector3<f64>) -> Segment {
+        self.segment_at(to, self.tasks.segment_speed)
+    }
+
+    fn segment_at(&self, to: Vector3<f64>, speed: f64) -> Segment {
+        let (p0, q0) = self.pose.unwrap_or((to, UnitQuaternion::identity()));
+        let t = &self.tasks;
+        Segment::new(
+            p0,
+            q0,
+            to,
+            q0,
+            speed,
+            t.segment_angular_speed,
+            t.min_segment_s,
+        )
+    }
+
+    fn inside_reach(&self, p: &Vector3<f64>) -> bool {
+        (0..3).all(|i| p[i] >= self.tasks.reach_min[i] && p[i] <= self.tasks.reach_max[i])
+    }
+
+    /// Solves for the meeting time and point from the arm's pose: the earliest `t` with
+    /// `now + T(d(t)) + T_descend ≤ t`, searched in 10 ms steps over the next 6 s (a
+    /// plain fixed-point iteration diverges when the object is fast). The prediction
+    /// here is constant-velocity: over seconds, the tracker's acceleration estimate
+    /// would dominate and mislead.
+    fn meeting(&self, track: &ObjectTrack, now: f64) -> Option<(f64, Vector3<f64>)> {
+        let (p, _) = self.pose?;
+        let hover = Vector3::new(0.0, 0.0, self.tasks.hover_m);
+        // The belt is horizontal: no vertical motion is extrapolated.
+        let v = Vector3::new(track.velocity.x, track.velocity.y, 0.0);
+        let at = |t: f64| track.position + v * (t - track.t);
+        (1..=600).map(|k| now + 0.01 * k as f64).find_map(|t| {
+            let d = (at(t) + hover - p).norm();
+            let t_move = self
+                .tasks
+                .min_segment_s
+                .max(1.875 * d / self.tasks.approach_speed);
+            (now + t_move + self.tasks.descend_s <= t).then(|| (t, at(t)))
+        })
+    }
+
+    /// The descent's target at time `t` from the live track.
+    fn descent_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
+        let tau = (t - self.step_start) / self.tasks.descend_s;
+        let fade = 1.0 - min_jerk(tau);
+        track.predict(t) + Vector3::new(0.0, 0.0, self.tasks.hover_m * fade) + self.offset * fade
+    }
+
+    fn descent_point(&self, track: &ObjectTrack, now: f64) -> TrajectoryPoint {
+        let h = 0.002;
+        let (p0, p, p1) = (
+            self.descent_target(track, now - h),
+            self.descent_target(track, now),
+            self.descent_target(track, now + h),
+        );
+        let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
+        TrajectoryPoint {
+            target: CartesianTarget {
+                position: p,
+                orientation: q,
+                gains: None,
+            },
+            linear_velocity: (p1 - p0) / (2.0 * h),
+            angular_velocity: Vector3::zeros(),
+            linear_acceleration: (p1 - 2.0 * p + p0) / (h * h),
+            angular_acceleration: Vector3::zeros(),
+            time_s: now,
+        }
+    }
+}
+
+impl TaskPlanner for ConveyorGrasp {
+    fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
+        let now = input.now_s;
+        if self.home.is_none() && input.loop_stats.ticks > 0 {
+            let s = &input.loop_stats;
+            let [x, y, z, w] = s.orientation;
+            let pose = (
+                Vector3::from(s.position),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+            );
+            self.home = Some(pose);
+            self.pose = Some(pose);
+        }
+        let track = input.object.filter(|t| t.class == self.class);
+        if let Some(t) = &track
+            && t.t > self.last_t
+        {
+            self.last_t = t.t;
+            self.detections += 1;
+        }
+        let fresh = track.filter(|t| t.age(now) <= self.tasks.stale_s);
+        match self.step {
+            Step::Done => return TaskStatus::Done,
+            Step::Aborted => return TaskStatus::Aborted(self.abort_reason.clone()),
+            Step::GoWait => {
+                if self.home.is_none() {
+                    return TaskStatus::Waiting;
+                }
+                if !self.wait_started {
+                    let seg = self.segment(Vector3::from(self.tasks.conveyor_wait));
+                    self.pose = Some(seg.end());
+                    self.runner.start(Move::Segment(seg), now);
+                    self.wait_started = true;
+                }
+                if self.runner.stream(now, 0.0, actions) {
+                    self.enter(Step::WaitTrack, now);
+                }
+            }
+            Step::WaitTrack => {
+                self.runner.stream(now, 0.0, actions);
+                let Some(t) = fresh else {
+                    return TaskStatus::Waiting;
+                };
+                if self.detections < self.tasks.min_detections || self.home.is_none() {
+                    return TaskStatus::Waiting;
+                }
+                tracing::debug!(now, track_t = t.t, position = ?t.position, velocity = ?t.velocity, "planning the meeting point");
+                let Some((t_m, at)) = self.meeting(&t, now) else {
+                    return self.abort(
+                        now,
+                        "no meeting point within 6 s: the object is faster than the arm".into(),
+                        actions,
+                    );
+                };
+                if !at.iter().all(|v| v.is_finite()) {
+                    return self.abort(now, "the object's estimate is not finite".into(), actions);
+                }
+                let hover = at + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                if !self.inside_reach(&at) || !self.inside_reach(&hover) {
+                    return self.abort(
+                        now,
+                        format!("meeting point ({:.3}, {:.3}, {:.3}) m at t = {t_m:.2} s is outside the reachable workspace", at.x, at.y, at.z),
+                        actions,
+                    );
+                }
+                self.meet_t = t_m;
+                self.planned_meeting = Some((at, t_m));
+                let seg = self.segment_at(hover, self.tasks.approach_speed);
+                self.pose = Some(seg.end());
+                self.runner.start(Move::Segment(seg), now);
+                self.enter(Step::Approach, now);
+            }
+            Step::Approach => {
+                let Some(t) = fresh else {
+                    return self.abort(
+                        now,
+                        "the object's estimate went stale during the approach".into(),
+                        actions,
+                    );
+                };
+                let close_at = self.meet_t - self.closing_time_s;
+                if !self.close_sent && now >= close_at {
+                    actions.push(PlannerAction::CloseGripper);
+                    self.close_sent = true;
+                }
+                if self.runner.stream(now, 0.0, actions) {
+                    self.enter(Step::Descend, now);
+                    self.descend_from = self.pose.map_or(Vector3::zeros(), |p| p.0);
+                    let live_hover = t.predict(now) + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                    self.offset = self.descend_from - live_hover;
+                }
+            }
+            Step::Descend => {
+                let Some(t) = track else {
+                    return self.abort(
+                        now,
+                        "the object's track was lost during the descent".into(),
+                        actions,
+                    );
+                };
+                if t.age(now) > self.tasks.stale_s && !input.gripper.holding {
+                    return self.abort(
+                        now,
+                        "the object's estimate went stale during the descent".into(),
+                        actions,
+                    );
+                }
+                let close_at = self.meet_t - self.closing_time_s;
+                if !self.close_sent && now >= close_at {
+                    actions.push(PlannerAction::CloseGripper);
+                    self.close_sent = true;
+                }
+                let point = self.descent_point(&t, now);
+                self.pose = Some((point.target.position, point.target.orientation));
+                actions.push(PlannerAction::Control(ControlCommand::Follow(point)));
+                if self.close_sent
+                    && now > close_at + 0.05
+                    && !input.gripper.moving
+                    && input.gripper.opening <= 0.0
+                {
+                    if !input.gripper.holding {
+                        return self.abort(
+                            now,
+                            format!("the hand closed without the {}", self.class.name()),
+                            actions,
+                        );
+                    }
+                    let seg = self
+                        .segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
+                    self.pose = Some(seg.end());
+                    self.runner.start(Move::Segment(seg), now);
+                    self.enter(Step::Lift, now);
+                }
+            }
+            Step::Lift => {
+                if self.runner.stream(now, 0.0, actions) {
+                    let seg = self.segment(self.place);
+                    self.pose = Some(seg.end());
+                    self.runner.start(Move::Segment(seg), now);
+                    self.enter(Step::Carry, now);
+                }
+            }
+            Step::Carry => {
+                if self.runner.stream(now, self.tasks.settle_s, actions) {
+                    self.enter(Step::Release, now);
+                }
+            }
+            Step::Release => {
+                if !self.open_sent {
+                    actions.push(PlannerAction::OpenGripper);
+                    self.open_sent = true;
+                }
+                self.runner.stream(now, 0.0, actions);
+                if now - self.step_start > 0.05
+                    && !input.gripper.moving
+                    && input.gripper.opening >= 1.0
+                {
+                    if let Some((hp, _)) = self.home {
+                        let seg = self.segment(hp);
+                        self.pose = Some(seg.end());
+                        self.runner.start(Move::Segment(seg), now);
+                    }
+                    self.enter(Step::Return, now);
+                }
+            }
+            Step::Return => {
+                if self.runner.stream(now, 0.0, actions) {
+                    self.enter(Step::Done, now);
+                }
+            }
+        }
+        match self.step {
+            Step::Done => TaskStatus::Done,
+            Step::Aborted => TaskStatus::Aborted(self.abort_reason.clone()),
+            s => TaskStatus::Running(s.name()),
+        }
+    }
+}

@@ -1,0 +1,319 @@
+//! One simulated pick-and-place trial on the virtual clock: the sim robot and its
+//! 1 kHz loop, the sim hand, the world (static object or belt), the batch camera
+//! model, the tracker, and a planner, stepped together every 1 ms in one thread, so a
+//! trial is deterministic for its seed.
+//!
+//! Success = the object was grasped and released within the place tolerance, with no
+//! safety stop (SPEC §5, issue "daemon end to end" point 4).
+
+use std::sync::atomic::AtomicBool;
+
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand::rngs::SmallRng;
+use serde::Serialize;
+
+use super::conveyor::ConveyorGrasp;
+use super::pick_place::PickPlace;
+use super::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
+use crate::config::{Config, SimPacing};
+use crate::control::{ControlLoop, LoopMode};
+use crate::estimate::FilterKind;
+use crate::gripper::{Gripper, SimGripper};
+use crate::model::{JointVector, PandaModel};
+use crate::robot::{SimRobot, SimRobotOptions};
+use crate::vision::Localizer;
+use crate::vision::sim::ObjectClass;
+use crate::world::{GraspOutcome, PerceptionModel, SimWorld};
+
+/// Static objects on the table, or objects on the belt.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Hash, PartialOrd, Ord)]
+#[serde(rename_all = "lowercase")]
+pub enum Scenario {
+    /// Paper A: the object stands still on the table.
+    Static,
+    /// Paper B: the object moves on the conveyor belt.
+    Conveyor,
+}
+
+impl Scenario {
+    /// The name used on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scenario::Static => "static",
+            Scenario::Conveyor => "conveyor",
+        }
+    }
+}
+
+/// What to run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrialSpec {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// The object.
+    pub class: ObjectClass,
+    /// Belt speed (m/s; 0 for static).
+    pub speed: f64,
+    /// Tracking filter.
+    pub filter: FilterKind,
+    /// Seed of everything random in the trial.
+    pub seed: u64,
+}
+
+/// One sample of the end-effector profile (for plots like paper A Figs. 6–7).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ProfileSample {
+    /// Time (s).
+    pub t: f64,
+    /// TCP position (m).
+    pub position: [f64; 3],
+    /// TCP orientation (x, y, z, w).
+    pub orientation: [f64; 4],
+}
+
+/// What a trial did.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrialResult {
+    /// Grasped and placed, no safety stop.
+    pub success: bool,
+    /// The hand closed on the object.
+    pub grasped: bool,
+    /// Released within the place tolerance.
+    pub placed: bool,
+    /// Distance from the TCP to the object's centre when the hand finished closing (m).
+    pub grasp_error_m: Option<f64>,
+    /// The object's centre in the TCP frame when the hand finished closing (m).
+    pub grasp_offset_m: Option<[f64; 3]>,
+    /// Tracker prediction minus the true object centre when the hand finished closing (m).
+    pub estimate_error_m: Option<[f64; 3]>,
+    /// Distance of the TCP from the loop's commanded target when the hand finished closing (m).
+    pub tracking_error_at_grasp_m: Option<f64>,
+    /// Time from the start to the release (s).
+    pub cycle_time_s: Option<f64>,
+    /// Why the planner aborted, if it did.
+    pub abort: Option<String>,
+    /// Why the loop stopped the arm, if it did.
+    pub safety_stop: Option<String>,
+    /// Simulated time (s).
+    pub sim_time_s: f64,
+    /// Deadline misses (0 on the virtual clock unless compute overran).
+    pub deadline_misses: u64,
+    /// Streamed points the loop could not take directly (see `LoopStats::follow_filtered`).
+    pub follow_filtered: u64,
+    /// The end-effector profile every 10 ms, when asked for.
+    #[serde(skip)]
+    pub profile: Vec<ProfileSample>,
+}
+
+/// Why a trial could not run at all (a configuration problem, not a failed grasp).
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum TrialError {
+    /// Planning setup failed.
+    #[error(transparent)]
+    Plan(#[from] super::moves::PlanError),
+    /// Cameras for localization are missing or wrong.
+    #[error(transparent)]
+    Localize(#[from] crate::vision::LocalizeError),
+    /// The loop could not start.
+    #[error(transparent)]
+    Loop(#[from] crate::control::LoopError),
+}
+
+/// Longest trial (s).
+const MAX_TRIAL_S: f64 = 30.0;
+
+fn orientation_of(o: [f64; 4]) -> UnitQuaternion<f64> {
+    UnitQuaternion::from_quaternion(Quaternion::new(o[3], o[0], o[1], o[2]))
+}
+
+/// Runs one trial; `realtime` paces it at 1 kHz wall clock.
+pub fn run_trial(
+    config: &Config,
+    model: &PandaModel,
+    spec: &TrialSpec,
+    record_profile: bool,
+    realtime: bool,
+) -> Result<TrialResult, TrialError> {
+    let mut rng = SmallRng::seed_from_u64(spec.seed);
+    let mut world = match spec.scenario {
+        Scenario::Static => SimWorld::new_static(&config.world, spec.class, &mut rng),
+        Scenario::Conveyor => {
+            SimWorld::new_conveyor(&config.world, spec.class, spec.speed, &mut rng)
+        }
+    };
+    let mut gripper = SimGripper::new(&config.gripper);
+    let localizer = Localizer::new(&config.cameras, &config.localization)?;
+    let mut perception = PerceptionModel::new(
+        &config.world.perception,
+        localizer,
+        spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 1,
+    );
+    let mut tracking = config.tracking.clone();
+    tracking.seed = spec.seed;
+    let mut tracker = crate::estimate::build_tracker(spec.filter, &tracking);
+    let s = &config.control.safety;
+    let place = world.place_location();
+    let mut planner: Box<dyn TaskPlanner> = match spec.scenario {
+        Scenario::Static => Box::new(PickPlace::new(
+            &config.tasks,
+            &config.motion,
+            spec.class,
+            place,
+            (s.workspace_min, s.workspace_max),
+        )?),
+        Scenario::Conveyor => Box::new(ConveyorGrasp::new(
+            &config.tasks,
+            spec.class,
+            place,
+            config.gripper.closing_time_s,
+        )),
+    };
+    let mut sim_config = config.clone();
+    sim_config.sim.pacing = SimPacing::Virtual;
+    sim_config.sim.seed = spec.seed;
+    let home = JointVector::from(config.robot.home_q);
+    let robot = SimRobot::new(
+        model.clone(),
+        SimRobotOptions::from_config(&sim_config.sim, home),
+    );
+    let (mut control, mut link) = ControlLoop::new(&sim_config, model.clone(), robot)?;
+    let stop = AtomicBool::new(false);
+
+    let mut points = Vec::new();
+    let mut arrived = Vec::new();
+    let mut actions = Vec::new();
+    let mut result = TrialResult {
+        success: false,
+        grasped: false,
+        placed: false,
+        grasp_error_m: None,
+        grasp_offset_m: None,
+        estimate_error_m: None,
+        tracking_error_at_grasp_m: None,
+        cycle_time_s: None,
+        abort: None,
+        safety_stop: None,
+        sim_time_s: 0.0,
+        deadline_misses: 0,
+        follow_filtered: 0,
+        profile: Vec::new(),
+    };
+    let max_ticks = (MAX_TRIAL_S * 1000.0) as u64;
+    let mut released_ticks = 0;
+    let start_ns = crate::control::clock::now_ns();
+    for tick in 0..max_ticks {
+        let now = tick as f64 * 0.001;
+        if !world.is_held() && world.released_at().is_none() {
+            perception.step(now, world.object(), &mut points, &mut arrived);
+            for (t, obs) in arrived.drain(..) {
+                match obs {
+                    Some(o) => {
+                        let _ = tracker.update(t, &o);
+                    }
+                    None => tracker.miss(t),
+                }
+            }
+        }
+        let object = tracker.estimate().map(|e| {
+            let ahead = tracker.predict(e.t + 0.05);
+            let acceleration = ahead.map_or(Vector3::zeros(), |a| (a.velocity - e.velocity) / 0.05);
+            ObjectTrack {
+                class: spec.class,
+                t: e.t,
+                position: e.position,
+                velocity: e.velocity,
+                acceleration,
+            }
+        });
+        let stats = *control.stats();
+        let gstate = gripper.state().unwrap_or(crate::gripper::GripperState {
+            opening: 1.0,
+            moving: false,
+            holding: false,
+        });
+        actions.clear();
+        let status = planner.step(
+            &PlannerInput {
+                now_s: now,
+                loop_stats: stats,
+                gripper: gstate,
+                object,
+            },
+            &mut actions,
+        );
+        for a in actions.drain(..) {
+            match a {
+                PlannerAction::Control(c) => link.send(c),
+                PlannerAction::CloseGripper => {
+                    let _ = gripper.close();
+                }
+                PlannerAction::OpenGripper => {
+                    let _ = gripper.open();
+                }
+            }
+        }
+        control.run(&stop, Some(1));
+        let st = *control.stats();
+        let tcp = Isometry3::from_parts(
+            Translation3::from(Vector3::from(st.position)),
+            orientation_of(st.orientation),
+        );
+        if let Some(outcome) = world.step(0.001, &tcp, &mut gripper) {
+            let err = (tcp.translation.vector - world.object().position).norm();
+            result.grasp_error_m.get_or_insert(err);
+            let local = tcp.inverse_transform_point(&world.object().position.into());
+            result
+                .grasp_offset_m
+                .get_or_insert([local.x, local.y, local.z]);
+            result
+                .tracking_error_at_grasp_m
+                .get_or_insert(st.position_error_m);
+            if let Some(track) = &object {
+                let e = track.predict(now) - world.object().position;
+                result.estimate_error_m.get_or_insert([e.x, e.y, e.z]);
+            }
+            if outcome == GraspOutcome::Captured {
+                result.grasped = true;
+            }
+        }
+        if record_profile && tick % 10 == 0 {
+            result.profile.push(ProfileSample {
+                t: now,
+                position: st.position,
+                orientation: st.orientation,
+            });
+        }
+        if st.mode != LoopMode::Tracking {
+            result.safety_stop = Some(format!("{:?}", st.rest_reason));
+            break;
+        }
+        if let TaskStatus::Aborted(why) = &status {
+            result.abort = Some(why.clone());
+            break;
+        }
+        if world.released_at().is_some() {
+            result.cycle_time_s.get_or_insert(now);
+            released_ticks += 1;
+            if released_ticks > 100 {
+                break;
+            }
+        }
+        if matches!(status, TaskStatus::Done) || world.fell_off() {
+            break;
+        }
+        if realtime {
+            crate::control::clock::sleep_until_ns(start_ns + (tick + 1) * 1_000_000, 200_000);
+        }
+    }
+    if world.fell_off() && result.abort.is_none() && !result.grasped {
+        result.abort = Some("the object ran off the end of the belt".into());
+    }
+    result.placed = world.placed();
+    result.success = result.grasped && result.placed && result.safety_stop.is_none();
+    result.sim_time_s = control.stats().time_s;
+    result.deadline_misses = control.stats().deadline_misses;
+    result.follow_filtered = control.stats().follow_filtered;
+    Ok(result)
+}
