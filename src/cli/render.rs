@@ -11,9 +11,11 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use graspd::config::Config;
+use graspd::vision::BoundingBox;
 use graspd::vision::CameraModel;
+use graspd::vision::detect::yolo::letterbox::Resampler;
 use graspd::vision::image_io::write_image;
-use graspd::vision::sim::scene::{jitter_camera, random_world, render_labelled};
+use graspd::vision::sim::scene::{Label, jitter_camera, random_world, render_labelled};
 use graspd::vision::sim::{RenderOptions, SimRenderer, World};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
@@ -42,6 +44,10 @@ pub struct RenderArgs {
     /// Turn each camera by up to this much per scene (deg).
     #[arg(long, default_value_t = 0.0)]
     pub jitter_deg: f64,
+    /// Write data-set images already letterboxed into an S×S square (the detector's
+    /// input, same resampling), labels in those pixels.
+    #[arg(long)]
+    pub letterbox: Option<u32>,
 }
 
 /// Writes the images (and labels) and prints one line per image.
@@ -85,6 +91,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     }
     let mut rng = SmallRng::seed_from_u64(args.seed ^ 0x6a09_e667_f3bc_c908);
     let mut renderers: Vec<SimRenderer> = models.iter().map(SimRenderer::new).collect();
+    let mut resampler = Resampler::default();
+    let mut planar = Vec::new();
     for k in 0..count {
         let scene_seed = args.seed.wrapping_mul(1_000_003).wrapping_add(k as u64);
         let world = random_world(scene_seed);
@@ -97,10 +105,37 @@ pub fn run(args: &RenderArgs) -> Result<()> {
                 render_labelled(&mut renderers[ci], &world, k as u64, &options(scene_seed));
             let stem = format!("{k:06}_{}", m.name);
             let path = images.join(format!("{stem}.{}", args.format));
-            write_image(&path, img.width, img.height, &img.data)?;
+            let (lb, w, h) = match args.letterbox {
+                Some(s) => {
+                    let lb = resampler.run(&img.data, img.width, img.height, s, &mut planar);
+                    let n = (s * s) as usize;
+                    let rgb: Vec<u8> = (0..n)
+                        .flat_map(|i| {
+                            [0, 1, 2].map(|c| {
+                                (planar[c * n + i] * 255.0).round().clamp(0.0, 255.0) as u8
+                            })
+                        })
+                        .collect();
+                    write_image(&path, s, s, &rgb)?;
+                    (Some(lb), f64::from(s), f64::from(s))
+                }
+                None => {
+                    write_image(&path, img.width, img.height, &img.data)?;
+                    (None, f64::from(img.width), f64::from(img.height))
+                }
+            };
             let mut text = String::new();
-            let (w, h) = (f64::from(img.width), f64::from(img.height));
             for l in &labs {
+                let bbox = match &lb {
+                    Some(lb) => BoundingBox::new(
+                        l.bbox.xmin * lb.scale + lb.pad_x,
+                        l.bbox.ymin * lb.scale + lb.pad_y,
+                        l.bbox.xmax * lb.scale + lb.pad_x,
+                        l.bbox.ymax * lb.scale + lb.pad_y,
+                    ),
+                    None => l.bbox,
+                };
+                let l = Label { bbox, ..l.clone() };
                 let (cx, cy) = l.bbox.centre();
                 let _ = writeln!(
                     text,

@@ -226,6 +226,16 @@ impl CameraModel {
     /// Pixel → undistorted normalized coordinates `(x', y')` (the ray `(x', y', 1)` in the
     /// camera frame).
     pub fn undistort(&self, pixel: &Vector2<f64>) -> Result<Vector2<f64>, CameraModelError> {
+        self.undistort_from(pixel, None)
+    }
+
+    /// [`CameraModel::undistort`] with Newton's iteration started at `guess` (e.g. the
+    /// neighbouring pixel's answer) instead of the distorted point.
+    pub fn undistort_from(
+        &self,
+        pixel: &Vector2<f64>,
+        guess: Option<Vector2<f64>>,
+    ) -> Result<Vector2<f64>, CameraModelError> {
         let target = Vector2::new((pixel.x - self.cx) / self.fx, (pixel.y - self.cy) / self.fy);
         let fail = || CameraModelError::Undistort {
             camera: self.name.clone(),
@@ -241,7 +251,9 @@ impl CameraModel {
         // Newton's method on distort(n) = target, started at the distorted point.
         // Converges quadratically for the mild lenses of webcams; the residual is
         // checked so a fold of the polynomial far outside the image is reported.
-        let mut n = target;
+        let mut n = guess
+            .filter(|g| g.x.is_finite() && g.y.is_finite())
+            .unwrap_or(target);
         for _ in 0..50 {
             let (d, j) = self.distort_with_jacobian(&n);
             let r = d - target;

@@ -21,7 +21,7 @@
 
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 
-use super::world::{Belt, ObjectClass, SimObject, Table, World};
+use super::world::{ObjectClass, SimObject, World};
 use crate::vision::bbox::BoundingBox;
 use crate::vision::camera::CameraModel;
 use crate::vision::frame::ImageFrame;
@@ -55,25 +55,28 @@ enum Surface {
     BeltSide,
 }
 
-/// A cached background pixel.
+/// A cached background pixel: geometry and texture only; colour and light are applied
+/// per frame, so scenes that differ only in colours or light share the cache.
 #[derive(Debug, Clone, Copy)]
 struct BgPixel {
     surface: Surface,
-    rgb: [u8; 3],
+    /// Face of the belt box side (0–3: −u, +u, −v, +v); unused elsewhere.
+    face: u8,
+    /// Texture (and for the room, gradient) factor.
+    tex: f32,
     /// Distance along the ray (m).
     t: f32,
-    /// Hit point x, y (m, base) for table/belt; for the belt top, `hx` is the coordinate
-    /// along the belt.
+    /// Hit point x, y (m, base) for the table and floor; belt coordinates (along,
+    /// across) for the belt top.
     hx: f32,
     hy: f32,
 }
 
+/// The geometry the background cache depends on.
 #[derive(Debug, Clone, PartialEq)]
 struct BgKey {
-    table: Table,
-    belt: Option<Belt>,
-    light: [f64; 3],
-    intensity: f32,
+    table: ([f64; 2], [f64; 2], f64),
+    belt: Option<([f64; 3], f64, f64, f64)>,
 }
 
 /// Renders frames of one camera.
@@ -390,11 +393,17 @@ impl SimRenderer {
         let r = model.rotation_matrix().cast::<f32>();
         let mut rays = Vec::with_capacity(w * h);
         let mut max_radius: f64 = 0.0;
+        let mut guess = None;
         for j in 0..h {
             for i in 0..w {
+                if i == 0 {
+                    guess = None;
+                }
                 let px = Vector2::new(i as f64 + 0.5, j as f64 + 0.5);
-                match model.undistort(&px) {
+                // Warm start from the neighbour: one or two Newton steps per pixel.
+                match model.undistort_from(&px, guess) {
                     Ok(n) => {
+                        guess = Some(n);
                         if i == 0 || j == 0 || i == w - 1 || j == h - 1 {
                             max_radius = max_radius.max(n.norm());
                         }
@@ -424,23 +433,18 @@ impl SimRenderer {
     }
 
     fn build_background(&mut self, world: &World) {
+        let table = &world.table;
         let key = BgKey {
-            table: world.table.clone(),
-            belt: world.belt.clone().map(|b| Belt { travel: 0.0, ..b }),
-            light: world.light_direction,
-            intensity: world.light_intensity,
+            table: (table.centre, table.size, table.height),
+            belt: world
+                .belt
+                .as_ref()
+                .map(|b| (b.centre, b.length, b.width, b.yaw)),
         };
         if self.bg_key.as_ref() == Some(&key) {
             return;
         }
-        let light = Vector3::from(world.light_direction)
-            .cast::<f32>()
-            .try_normalize(1e-9)
-            .unwrap_or(V3::z());
-        let intensity = world.light_intensity;
-        let lambert = |n: &V3| (0.35 + 0.65 * n.dot(&light).max(0.0)) * intensity;
         let o = self.origin;
-        let table = &world.table;
         let th = table.height as f32;
         let belt = world.belt.as_ref().map(|b| {
             let (s, c) = (b.yaw as f32).sin_cos();
@@ -458,13 +462,14 @@ impl SimRenderer {
                 let d = V3::new(ray[0], ray[1], ray[2]);
                 let mut px = BgPixel {
                     surface: Surface::Room,
-                    rgb: rgb_u8([0.55, 0.58, 0.62], (0.75 + 0.25 * d.z.abs()) * intensity),
+                    face: 0,
+                    tex: 0.75 + 0.25 * d.z.abs(),
                     t: 1e3,
                     hx: 0.0,
                     hy: 0.0,
                 };
                 if d.x.is_nan() {
-                    px.rgb = [0, 0, 0];
+                    px.tex = 0.0;
                     return px;
                 }
                 // Floor 0.75 m below the table.
@@ -472,10 +477,10 @@ impl SimRenderer {
                     let t = (th - 0.75 - o.z) / d.z;
                     if t > 0.0 {
                         let p = o + d * t;
-                        let tex = 0.9 + 0.1 * cell_noise(p.x, p.y, 0.0, 8.0);
                         px = BgPixel {
                             surface: Surface::Floor,
-                            rgb: rgb_u8([0.30, 0.30, 0.33], tex * lambert(&V3::z())),
+                            face: 0,
+                            tex: 0.9 + 0.1 * cell_noise(p.x, p.y, 0.0, 8.0),
                             t,
                             hx: p.x,
                             hy: p.y,
@@ -489,12 +494,12 @@ impl SimRenderer {
                     let inside = (p.x - table.centre[0] as f32).abs() <= table.size[0] as f32 / 2.0
                         && (p.y - table.centre[1] as f32).abs() <= table.size[1] as f32 / 2.0;
                     if t > 0.0 && t < px.t && inside {
-                        let grain = 0.96
-                            + 0.04 * (p.x * 90.0 + 3.0 * cell_noise(p.x, p.y, 0.0, 6.0)).sin()
-                            + 0.03 * cell_noise(p.x, p.y, 0.0, 150.0);
                         px = BgPixel {
                             surface: Surface::Table,
-                            rgb: rgb_u8(table.colour, grain * lambert(&V3::z())),
+                            face: 0,
+                            tex: 0.96
+                                + 0.04 * (p.x * 90.0 + 3.0 * cell_noise(p.x, p.y, 0.0, 6.0)).sin()
+                                + 0.03 * cell_noise(p.x, p.y, 0.0, 150.0),
                             t,
                             hx: p.x,
                             hy: p.y,
@@ -527,40 +532,69 @@ impl SimRenderer {
                     }
                     if t0 <= t1 && t0 > 0.0 && t0 < px.t {
                         let p = ou + du * t0;
-                        if axis == 2 {
-                            px = BgPixel {
+                        px = if axis == 2 {
+                            BgPixel {
                                 surface: Surface::BeltTop,
-                                rgb: rgb_u8(b.colour, lambert(&V3::z())),
+                                face: 0,
+                                tex: 1.0,
                                 t: t0,
                                 // Belt coordinates: along (moves the cleats), across.
                                 hx: p.x,
                                 hy: p.y,
-                            };
+                            }
                         } else {
-                            let n_belt = if axis == 0 {
-                                V3::new(-du.x.signum(), 0.0, 0.0)
+                            // The face the ray enters: against the ray's direction.
+                            let face = if axis == 0 {
+                                u8::from(du.x < 0.0)
                             } else {
-                                V3::new(0.0, -du.y.signum(), 0.0)
+                                2 + u8::from(du.y < 0.0)
                             };
-                            let n = V3::new(
-                                n_belt.x * cos - n_belt.y * sin,
-                                n_belt.x * sin + n_belt.y * cos,
-                                0.0,
-                            );
-                            px = BgPixel {
+                            BgPixel {
                                 surface: Surface::BeltSide,
-                                rgb: rgb_u8([0.25, 0.25, 0.27], lambert(&n)),
+                                face,
+                                tex: 1.0,
                                 t: t0,
                                 hx: 0.0,
                                 hy: 0.0,
-                            };
-                        }
+                            }
+                        };
                     }
                 }
                 px
             })
             .collect();
         self.bg_key = Some(key);
+    }
+
+    /// Colour (0–1) × light of each background surface for this frame's world:
+    /// `[room, floor, table, belt top, belt side −u, +u, −v, +v]`.
+    fn background_palette(world: &World) -> [[f32; 3]; 8] {
+        let light = Vector3::from(world.light_direction)
+            .cast::<f32>()
+            .try_normalize(1e-9)
+            .unwrap_or(V3::z());
+        let i = world.light_intensity;
+        let lambert = |n: V3| (0.35 + 0.65 * n.dot(&light).max(0.0)) * i;
+        let scale = |c: [f32; 3], f: f32| [c[0] * f, c[1] * f, c[2] * f];
+        let up = lambert(V3::z());
+        let (sin, cos) = world
+            .belt
+            .as_ref()
+            .map_or((0.0, 1.0), |b| (b.yaw as f32).sin_cos());
+        let side =
+            |nu: f32, nv: f32| lambert(V3::new(nu * cos - nv * sin, nu * sin + nv * cos, 0.0));
+        let belt = world.belt.as_ref().map_or([0.1; 3], |b| b.colour);
+        let grey = [0.25, 0.25, 0.27];
+        [
+            scale([0.55, 0.58, 0.62], i),
+            scale([0.30, 0.30, 0.33], up),
+            scale(world.table.colour, up),
+            scale(belt, up),
+            scale(grey, side(-1.0, 0.0)),
+            scale(grey, side(1.0, 0.0)),
+            scale(grey, side(0.0, -1.0)),
+            scale(grey, side(0.0, 1.0)),
+        ]
     }
 
     /// Screen rectangle `[x0, x1) × [y0, y1)` that contains the object and its shadow.
@@ -651,20 +685,22 @@ impl SimRenderer {
         // 1. Background.
         let belt = world.belt.as_ref();
         let travel = belt.map_or(0.0, |b| b.travel as f32);
+        let palette = Self::background_palette(world);
         for (i, (px, dst)) in self.bg.iter().zip(out.data.chunks_exact_mut(3)).enumerate() {
-            let mut rgb = px.rgb;
-            if px.surface == Surface::BeltTop {
-                // Cleats every 10 cm, 1.5 cm wide, moving with the belt.
-                let s = (px.hx - travel).rem_euclid(0.10);
-                if s < 0.015 {
-                    rgb = [
-                        rgb[0].saturating_mul(2).saturating_add(20),
-                        rgb[1].saturating_mul(2).saturating_add(20),
-                        rgb[2].saturating_mul(2).saturating_add(20),
-                    ];
-                }
+            let k = match px.surface {
+                Surface::Room => 0,
+                Surface::Floor => 1,
+                Surface::Table => 2,
+                Surface::BeltTop => 3,
+                Surface::BeltSide => 4 + usize::from(px.face & 3),
+            };
+            let mut f = px.tex;
+            // Cleats every 10 cm, 1.5 cm wide, moving with the belt: lighter rubber.
+            if px.surface == Surface::BeltTop && (px.hx - travel).rem_euclid(0.10) < 0.015 {
+                f = 2.0 + 0.08 / palette[3][0].max(0.02);
             }
-            dst.copy_from_slice(&rgb);
+            let c = palette[k];
+            dst.copy_from_slice(&[to_u8(c[0] * f), to_u8(c[1] * f), to_u8(c[2] * f)]);
             self.depth[i] = px.t;
         }
 

@@ -49,8 +49,8 @@ pub fn random_world(seed: u64) -> World {
     if rng.random_bool(0.25) {
         w.belt = None;
     } else if let Some(b) = w.belt.as_mut() {
+        // The belt stays where it is (the renderer caches the background geometry).
         b.travel = rng.random_range(0.0..1.0);
-        b.centre[0] = rng.random_range(0.40..0.50);
     }
     w.light_direction = [
         rng.random_range(-0.6..0.6),

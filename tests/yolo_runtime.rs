@@ -1,0 +1,167 @@
+//! The YOLO detector through ONNX Runtime: tiny constant-output models of both layouts
+//! (tests/data, made by tools/make_test_models.py), a model with a wrong output shape,
+//! and the shipped sim detector on fresh renders (recall and precision at IoU 0.5).
+//!
+//! These need the ONNX Runtime library (`pip install onnxruntime==1.31.1`, or
+//! ORT_DYLIB_PATH); without it each test prints why it is skipped.
+
+use std::path::PathBuf;
+
+use graspd::config::Config;
+use graspd::vision::config::YoloConfig;
+use graspd::vision::detect::yolo::YoloDetector;
+use graspd::vision::detect::yolo::runtime::{self, RuntimeError};
+use graspd::vision::detect::{DetectError, Detector};
+use graspd::vision::sim::scene::{MatchCounts, match_detections, random_world, render_labelled};
+use graspd::vision::sim::{RenderOptions, SimRenderer};
+use graspd::vision::{BoundingBox, CameraModel, ImageFrame};
+
+fn data(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data")
+        .join(name)
+}
+
+/// `None` (and a printed reason) when ONNX Runtime is not installed.
+fn runtime_available() -> Option<()> {
+    match runtime::environment(None) {
+        Ok(_) => Some(()),
+        Err(e @ RuntimeError::NotFound { .. }) => {
+            eprintln!("SKIPPED: {e}");
+            None
+        }
+        Err(e) => panic!("ONNX Runtime found but unusable: {e}"),
+    }
+}
+
+fn config(model: &str) -> YoloConfig {
+    YoloConfig {
+        model: data(model),
+        class_names: vec!["orange".into(), "bottle".into(), "bowl".into()],
+        input_size: 64,
+        confidence_threshold: 0.25,
+        ..YoloConfig::default()
+    }
+}
+
+#[test]
+fn constant_v8_and_v5_models_give_the_same_boxes_through_ort() {
+    if runtime_available().is_none() {
+        return;
+    }
+    for model in ["yolo_v8_const.onnx", "yolo_v5_const.onnx"] {
+        let mut d = YoloDetector::new(&config(model), &[]).expect("loads");
+        let frame = ImageFrame::new_rgb8("top", 128, 96);
+        let dets = d.detect(&frame).expect("runs");
+        assert_eq!(dets.len(), 2, "{model}: {dets:?}");
+        assert_eq!(dets[0].class, "orange");
+        assert_eq!(
+            dets[0].bbox,
+            BoundingBox::new(32.0, 32.0, 48.0, 48.0),
+            "{model}"
+        );
+        assert_eq!(dets[1].class, "bowl");
+        assert_eq!(
+            dets[1].bbox,
+            BoundingBox::new(70.0, 38.0, 90.0, 50.0),
+            "{model}"
+        );
+        let s = d.stats();
+        assert_eq!((s.non_finite_boxes, s.degenerate_boxes), (1, 1), "{model}");
+        // The class filter.
+        let mut only_bowls = YoloDetector::new(&config(model), &["bowl".into()]).expect("loads");
+        let dets = only_bowls.detect(&frame).expect("runs");
+        assert_eq!(dets.len(), 1);
+        assert_eq!(dets[0].class, "bowl");
+        // A frame whose buffer does not match its header is refused and counted.
+        let mut bad = ImageFrame::new_rgb8("top", 128, 96);
+        bad.data.truncate(100);
+        assert!(matches!(d.detect(&bad), Err(DetectError::BadFrame { .. })));
+        assert_eq!(d.stats().bad_frames, 1);
+    }
+}
+
+#[test]
+fn unexpected_output_shape_is_a_named_error() {
+    if runtime_available().is_none() {
+        return;
+    }
+    let e = YoloDetector::new(&config("yolo_bad_shape.onnx"), &[])
+        .err()
+        .expect("refused");
+    assert!(matches!(e, DetectError::UnexpectedShape { .. }), "{e}");
+    assert!(e.to_string().contains("yolo_bad_shape.onnx"), "{e}");
+    // Right layout, wrong number of class names.
+    let mut c = config("yolo_v8_const.onnx");
+    c.class_names.push("cup".into());
+    let e = YoloDetector::new(&c, &[]).err().expect("refused");
+    assert!(matches!(e, DetectError::UnexpectedShape { .. }), "{e}");
+    // A class filter naming a class the model does not have.
+    let e = YoloDetector::new(&config("yolo_v8_const.onnx"), &["cup".into()])
+        .err()
+        .expect("refused");
+    assert!(matches!(e, DetectError::Config(_)), "{e}");
+}
+
+#[test]
+fn a_missing_or_corrupt_model_is_a_named_error() {
+    let mut c = config("does_not_exist.onnx");
+    let e = YoloDetector::new(&c, &[]).err().expect("refused");
+    assert!(matches!(e, DetectError::ModelMissing { .. }), "{e}");
+    assert!(e.to_string().contains("does_not_exist.onnx"));
+    if runtime_available().is_none() {
+        return;
+    }
+    let dir = tempfile::tempdir().expect("tempdir");
+    let junk = dir.path().join("junk.onnx");
+    std::fs::write(&junk, b"not a model").expect("write");
+    c.model = junk;
+    let e = YoloDetector::new(&c, &[]).err().expect("refused");
+    assert!(matches!(e, DetectError::Inference { .. }), "{e}");
+}
+
+#[test]
+fn shipped_sim_detector_finds_the_objects_in_fresh_renders() {
+    if runtime_available().is_none() {
+        return;
+    }
+    let config = Config::load(&PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("config/sim.toml"))
+        .expect("sim config");
+    let mut yolo = config.detector.yolo.clone();
+    yolo.model = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(&yolo.model);
+    let mut detector =
+        YoloDetector::new(&yolo, &config.detector.classes).expect("shipped model loads");
+    let mut renderers: Vec<SimRenderer> = config
+        .cameras
+        .iter()
+        .map(|c| SimRenderer::new(&CameraModel::from_config(c).expect("camera")))
+        .collect();
+    let mut counts = MatchCounts::default();
+    // Seeds far from the training (1) and validation (2) sets' scene seeds.
+    for k in 0..30u64 {
+        let seed = 7_000_000 + k;
+        let world = random_world(seed);
+        for r in &mut renderers {
+            let (frame, labels) = render_labelled(
+                r,
+                &world,
+                k,
+                &RenderOptions {
+                    noise_std: 2.0,
+                    seed,
+                },
+            );
+            let dets = detector.detect(&frame).expect("detects");
+            let dets: Vec<_> = dets
+                .into_iter()
+                .map(|d| (d.class, d.bbox, d.score))
+                .collect();
+            counts.add(match_detections(&labels, &dets, 0.5));
+        }
+    }
+    let (r, p) = (counts.recall(), counts.precision());
+    eprintln!("sim detector on 60 fresh frames: recall {r:.3}, precision {p:.3} ({counts:?})");
+    assert!(counts.true_positives > 100, "{counts:?}");
+    assert!(r >= 0.95, "recall {r:.3} < 0.95: {counts:?}");
+    assert!(p >= 0.95, "precision {p:.3} < 0.95: {counts:?}");
+}
