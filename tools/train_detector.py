@@ -282,6 +282,9 @@ def main():
     ap.add_argument("--batch", type=int, default=32)
     ap.add_argument("--conf", type=float, default=0.4, help="score threshold for the report")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--lr", type=float, default=3e-3, help="peak learning rate")
+    ap.add_argument("--init", help="start from these weights (a .pt written by an earlier run)")
+    ap.add_argument("--crop", type=int, default=192, help="train on object-centred crops of this size (multiple of 32; 0 = whole images)")
     args = ap.parse_args()
 
     torch.manual_seed(args.seed)
@@ -294,6 +297,8 @@ def main():
     print(f"train {len(images)} images, val {len(val_images)}, input {size}", flush=True)
 
     model = Detector()
+    if args.init:
+        model.load_state_dict(torch.load(args.init))
     n_params = sum(p.numel() for p in model.parameters())
     print(f"parameters: {n_params}", flush=True)
     g = grids(size, "cpu")
@@ -311,6 +316,36 @@ def main():
         base += n * n
     flip_idx = torch.cat(flip_idx)
 
+    # Crops aligned to the coarsest stride (32) so the crop's anchors are a subset of the
+    # image's: its targets are the image's, indexed, with boxes shifted by the offset.
+    crop = args.crop if 0 < args.crop < size else size
+    crop_g = grids(crop, "cpu")
+    crop_centres = torch.cat([c for c, _ in crop_g])
+    crop_strides = torch.cat([s_ for _, s_ in crop_g])
+    offsets = list(range(0, size - crop + 1, 32))
+    crop_index = {}
+    for oy in offsets:
+        for ox in offsets:
+            parts, base = [], 0
+            for s_ in STRIDES:
+                n, m = size // s_, crop // s_
+                rows = torch.arange(oy // s_, oy // s_ + m)
+                cols = torch.arange(ox // s_, ox // s_ + m)
+                parts.append((rows[:, None] * n + cols[None, :]).flatten() + base)
+                base += n * n
+            crop_index[(ox, oy)] = torch.cat(parts)
+
+    def pick_offset(lab):
+        """An offset whose crop holds the centre of a random labelled object."""
+        live = [r for r in lab if not r[5]]
+        if not live:
+            return offsets[np.random.randint(len(offsets))], offsets[np.random.randint(len(offsets))]
+        r = live[np.random.randint(len(live))]
+        cx, cy = (r[1] + r[3]) / 2, (r[2] + r[4]) / 2
+        ok = lambda c: [o for o in offsets if o + 8 <= c <= o + crop - 8] or offsets
+        xs, ys = ok(cx), ok(cy)
+        return xs[np.random.randint(len(xs))], ys[np.random.randint(len(ys))]
+
     opt = torch.optim.AdamW(model.parameters(), lr=3e-3, weight_decay=5e-4)
     budget = args.minutes * 60
     start = time.time()
@@ -324,7 +359,7 @@ def main():
             if elapsed >= budget:
                 break
             # Cosine learning rate over the time budget.
-            lr = 3e-3 * 0.5 * (1 + np.cos(np.pi * min(1.0, elapsed / budget)))
+            lr = args.lr * 0.5 * (1 + np.cos(np.pi * min(1.0, elapsed / budget)))
             for pg in opt.param_groups:
                 pg["lr"] = lr
             idx = perm[i : i + args.batch]
@@ -341,6 +376,22 @@ def main():
                 ign[flip] = ign[flip][:, flip_idx]
                 b = box_t[flip][:, flip_idx]
                 box_t[flip] = torch.stack([size - b[..., 2], b[..., 1], size - b[..., 0], b[..., 3]], -1)
+            if crop < size:
+                xs, cl, ig, bx = [], [], [], []
+                for k, j in enumerate(idx):
+                    lab = labels[j].copy()
+                    if flip[k]:
+                        lab[:, [1, 3]] = size - lab[:, [3, 1]]
+                    ox, oy = pick_offset(lab)
+                    ci = crop_index[(ox, oy)]
+                    xs.append(x[k, :, oy : oy + crop, ox : ox + crop])
+                    cl.append(cls_t[k, ci])
+                    ig.append(ign[k, ci])
+                    bx.append(box_t[k, ci] - torch.tensor([ox, oy, ox, oy], dtype=torch.float32))
+                x, cls_t, ign, box_t = torch.stack(xs), torch.stack(cl), torch.stack(ig), torch.stack(bx)
+                cen, strd = crop_centres, crop_strides
+            else:
+                cen, strd = centres, strides
             model.train()
             ltrb, logits = flatten(model.raw(x))
             pos = cls_t >= 0
@@ -349,7 +400,7 @@ def main():
             onehot[pos] = F.one_hot(cls_t[pos], len(CLASSES)).float()
             valid = (~ign).float()
             l_cls = focal(logits, onehot, valid) / npos
-            boxes = decode_boxes(ltrb, centres, strides)
+            boxes = decode_boxes(ltrb, cen, strd)
             l_box = giou_loss(boxes[pos], box_t[pos]) / npos
             loss = l_cls + 2.0 * l_box
             opt.zero_grad()
@@ -359,6 +410,7 @@ def main():
             if step % 50 == 0:
                 print(f"epoch {epoch} step {step} {elapsed:.0f}s loss {loss.item():.3f} (cls {l_cls.item():.3f} box {l_box.item():.3f}) lr {lr:.2e}", flush=True)
 
+    torch.save(model.state_dict(), os.path.splitext(args.out)[0] + ".pt")
     export = Export(model, size).eval()
     report = {}
     for conf in (0.25, 0.3, 0.4, 0.5):
@@ -387,6 +439,9 @@ def main():
         "epochs": epoch,
         "minutes": (time.time() - start) / 60,
         "threads": args.threads,
+        "initialized_from": args.init,
+        "peak_lr": args.lr,
+        "crop": crop,
         "held_out_iou50": report,
     }
     with open(os.path.splitext(args.out)[0] + ".json", "w") as f:

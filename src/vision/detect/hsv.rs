@@ -256,8 +256,6 @@ mod tests {
         paint(1, 1, 4, 4, [250, 120, 10]); // small orange
         paint(8, 2, 14, 8, [250, 120, 10]); // large orange
         paint(16, 0, 19, 3, [240, 10, 30]); // red, hue ≈ 355°
-        // An L-shaped orange blob joined through a corner stays one blob (4-connected
-        // pixels only join along edges; this one is edge-connected).
         let mut d = HsvDetector::new(
             &[range("orange", 15.0, 45.0), range("red", 340.0, 10.0)],
             &[],

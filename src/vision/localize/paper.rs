@@ -133,8 +133,7 @@ mod tests {
     use super::*;
     use crate::vision::config::CameraConfig;
 
-    /// The paper's rig with ideal cameras whose per-pixel angle is exactly the paper's k
-    /// (an "equidistant" camera is not a pinhole; here the test uses the pinhole k).
+    /// The paper's rig with ideal (distortion-free) pinhole cameras, 78° diagonal view.
     fn rig(h: f64, d: f64) -> (CameraModel, CameraModel) {
         let f = 400.0 / (39f64.to_radians()).tan();
         let top = CameraModel::from_config(&CameraConfig {
