@@ -125,6 +125,36 @@ impl Resampler {
         let w = width as usize;
         let plane = s * s;
         let k = 1.0 / 255.0;
+        if nw * 2 == w && nh * 2 == height as usize {
+            // Exactly half size (640×480 webcams into 320): centre-aligned bilinear
+            // weights are ½, ½, so each output pixel is the mean of a 2×2 block.
+            let k4 = k / 4.0;
+            let (rp, rest) = out.split_at_mut(plane);
+            let (gp, bp) = rest.split_at_mut(plane);
+            for oy in 0..nh {
+                let r0 = &rgb[2 * oy * w * 3..(2 * oy + 1) * w * 3];
+                let r1 = &rgb[(2 * oy + 1) * w * 3..(2 * oy + 2) * w * 3];
+                let base = (oy + py) * s + px;
+                let dst = (
+                    &mut rp[base..base + nw],
+                    &mut gp[base..base + nw],
+                    &mut bp[base..base + nw],
+                );
+                for (ox, (a, b)) in r0.chunks_exact(6).zip(r1.chunks_exact(6)).enumerate() {
+                    let sum = |c: usize| {
+                        (u16::from(a[c])
+                            + u16::from(a[c + 3])
+                            + u16::from(b[c])
+                            + u16::from(b[c + 3])) as f32
+                            * k4
+                    };
+                    dst.0[ox] = sum(0);
+                    dst.1[ox] = sum(1);
+                    dst.2[ox] = sum(2);
+                }
+            }
+            return lb;
+        }
         for (oy, ((&y0, &y1), &wy)) in self
             .ys
             .i0
@@ -204,6 +234,36 @@ mod tests {
         assert!(at(1, 16, 5).abs() < 1e-6);
         assert!((at(2, 16, 5) - 0.2).abs() < 1e-6);
         assert_eq!(at(2, 31, 31), PAD_VALUE);
+    }
+
+    #[test]
+    fn the_half_size_fast_path_equals_the_bilinear_path() {
+        let (w, h) = (64u32, 48u32);
+        let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i * 37 % 251) as u8).collect();
+        let mut fast = Vec::new();
+        Resampler::default().run(&rgb, w, h, 32, &mut fast);
+        // The generic bilinear formula, computed directly from the index/weight tables.
+        let mut slow = vec![PAD_VALUE; 3 * 32 * 32];
+        let lb = Letterbox::new(w, h, 32);
+        let (nw, nh) = lb.inner_size();
+        let xs = Axis::new(w as usize, nw);
+        let ys = Axis::new(h as usize, nh);
+        for oy in 0..nh {
+            for ox in 0..nw {
+                for c in 0..3 {
+                    let p = |x: usize, y: usize| f32::from(rgb[(y * w as usize + x) * 3 + c]);
+                    let (x0, x1, wx) = (xs.i0[ox], xs.i1[ox], xs.w1[ox]);
+                    let (y0, y1, wy) = (ys.i0[oy], ys.i1[oy], ys.w1[oy]);
+                    let top = p(x0, y0) + (p(x1, y0) - p(x0, y0)) * wx;
+                    let bot = p(x0, y1) + (p(x1, y1) - p(x0, y1)) * wx;
+                    slow[c * 1024 + (oy + lb.pad_y as usize) * 32 + ox] =
+                        (top + (bot - top) * wy) / 255.0;
+                }
+            }
+        }
+        for (a, b) in fast.iter().zip(&slow) {
+            assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
     }
 
     #[test]
