@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the 1 kHz loop's work:
-//! - `control_step`: one full control step = model terms (FK, Jacobian, M, C·q̇, G)
-//!   + impedance law with null-space term + safety stages (state guard, torque clamp,
-//!   rate limit). Target: median ≤ 5 µs on the project's 2-core machine.
+//! - `control_step`: one full control step = model terms (FK, Jacobian, M, C·q̇, G),
+//!   impedance law with null-space term, and safety stages (state guard, torque
+//!   clamp, rate limit). Target: median ≤ 5 µs on the project's 2-core machine.
 //! - `sim_step`: one 1 ms RK4 integration step of the simulated Panda.
 //! - `loop_tick_virtual`: one whole tick of `ControlLoop::run` on the sim (driver
 //!   read + control step + sim integration + statistics).

@@ -11,8 +11,10 @@
 pub mod config;
 pub mod control;
 pub mod estimate;
+pub mod gripper;
 pub mod model;
 pub mod motion;
+pub mod pipeline;
 pub mod plan;
 pub mod robot;
 pub mod service;

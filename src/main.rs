@@ -28,6 +28,10 @@ enum Command {
     Sim(cli::sim::SimArgs),
     /// Run the daemon (as the systemd service does) until SIGTERM.
     Run(cli::run::RunArgs),
+    /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
+    Dmp(cli::dmp::DmpArgs),
+    /// Teach mode: make the arm compliant and record a demonstration.
+    Teach(cli::teach::TeachArgs),
     /// Object position from a top-camera box and a side-camera box (JSON on stdout).
     Localize(cli::localize::LocalizeArgs),
     /// Round-trip localization errors of both methods in the config's rig (Markdown table).
@@ -36,6 +40,10 @@ enum Command {
     Render(cli::render::RenderArgs),
     /// Detect objects in image files with the configured detector (JSON lines).
     Detect(cli::detect::DetectArgs),
+    /// Replay a track CSV through a filter, or compare every filter (paper B Table 2).
+    Track(cli::track::TrackArgs),
+    /// Write a simulated conveyor-belt track CSV (t,x,y,true_x,true_y).
+    TrackGen(cli::track_gen::TrackGenArgs),
 }
 
 fn main() -> ExitCode {
@@ -45,10 +53,14 @@ fn main() -> ExitCode {
         Command::Model(args) => cli::model::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
         Command::Run(args) => cli::run::run(&args),
+        Command::Dmp(args) => cli::dmp::run(&args),
+        Command::Teach(args) => cli::teach::run(&args),
         Command::Localize(args) => cli::localize::run(&args),
         Command::LocalizeEval(args) => cli::localize::run_eval(&args),
         Command::Render(args) => cli::render::run(&args),
         Command::Detect(args) => cli::detect::run(&args),
+        Command::Track(args) => cli::track::run(&args),
+        Command::TrackGen(args) => cli::track_gen::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -35,7 +35,9 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn ticks_do_not_allocate() {
-    let config = Config::embedded_sim().expect("config");
+    let mut config = Config::embedded_sim().expect("config");
+    // No target smoothing: the step saturates the rate limiter, so its path runs too.
+    config.control.impedance.target_smoothing = 1.0;
     let model = PandaModel::embedded().expect("model");
     let home = JointVector::from(config.robot.home_q);
     let pose = model.pose(&home, config.robot.frame);

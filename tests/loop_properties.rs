@@ -47,7 +47,7 @@ fn value(range: f64) -> impl Strategy<Value = f64> {
     ]
 }
 
-const READY: [f64; 7] = [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398];
+const READY: [f64; 7] = graspd::model::PANDA_READY_Q;
 
 fn state_strategy() -> impl Strategy<Value = RobotState> {
     (

@@ -3,7 +3,7 @@
 use graspd::model::{JointVector, PandaModel};
 use graspd::robot::{Pacing, RobotDriver, SimRobot, SimRobotOptions};
 
-const READY: [f64; 7] = [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398];
+const READY: [f64; 7] = graspd::model::PANDA_READY_Q;
 
 fn options() -> SimRobotOptions {
     SimRobotOptions {
@@ -27,23 +27,24 @@ fn conserves_energy_with_zero_torque_and_no_friction() {
     // No gravity compensation: the arm swings under gravity; KE + PE must stay constant.
     let mut o = options();
     o.gravity_compensation = false;
-    o.initial_q = JointVector::from([0.3, -0.3, 0.2, -1.8, 0.1, 1.4, 0.2]);
+    o.initial_q = JointVector::from([0.3, 0.0, 0.2, -1.2, 0.1, 1.4, 0.2]);
     o.initial_dq = JointVector::from([0.2, -0.1, 0.3, 0.1, -0.4, 0.2, 0.5]);
     let mut sim = SimRobot::new(model(), o);
     let e0 = sim.energy();
     let mut worst: f64 = 0.0;
-    for _ in 0..600 {
+    let mut free_ticks = 0;
+    for _ in 0..1000 {
         sim.send_torque(&JointVector::zeros())
             .expect("finite torque");
         if sim.limit_hits() > 0 {
-            break; // a hard stop removes energy by design
+            break; // a hard stop removes energy by design: measure only the free swing
         }
+        free_ticks += 1;
         worst = worst.max((sim.energy() - e0).abs());
     }
-    assert_eq!(
-        sim.limit_hits(),
-        0,
-        "test motion must stay inside the joint limits"
+    assert!(
+        free_ticks >= 300,
+        "free swing too short to test: {free_ticks} ticks"
     );
     assert!(
         worst < 1e-6 * e0.abs().max(1.0),

@@ -3,8 +3,13 @@
 pub mod check_config;
 pub mod common;
 pub mod detect;
+pub mod dmp;
 pub mod localize;
 pub mod model;
 pub mod render;
 pub mod run;
 pub mod sim;
+pub mod teach;
+pub mod track;
+pub mod track_gen;
+mod track_plot;

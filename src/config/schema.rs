@@ -20,6 +20,11 @@ pub struct Config {
     pub sim: SimConfig,
     /// Logging and statistics of the daemon.
     pub service: ServiceConfig,
+    /// Dynamic Movement Primitives (paper A §3.5).
+    #[serde(default)]
+    pub motion: crate::motion::MotionConfig,
+    /// Teach mode: compliant gains, and the sim's scripted guiding hand.
+    pub teach: crate::motion::teach::TeachConfig,
     /// `[[cameras]]`: intrinsics and pose of each camera (first = top, second = side).
     pub cameras: Vec<CameraConfig>,
     /// Where frames come from.
@@ -28,6 +33,12 @@ pub struct Config {
     pub localization: LocalizationConfig,
     /// Object detection.
     pub detector: DetectorConfig,
+    /// The hand: sim, Franka Hand or qb SoftHand.
+    #[serde(default)]
+    pub gripper: crate::gripper::GripperConfig,
+    /// Tracking and prediction of moving objects (paper B §4).
+    #[serde(default)]
+    pub tracking: crate::estimate::TrackingConfig,
 }
 
 /// Robot backend.
@@ -54,6 +65,9 @@ pub struct RobotConfig {
     pub frame: Frame,
     /// Start / home posture (rad), also the null-space posture of the controller.
     pub home_q: [f64; 7],
+    /// The real robot's connection and client-side options (`backend = "franka"`).
+    #[serde(default)]
+    pub franka: crate::robot::FrankaConfig,
 }
 
 impl Default for RobotConfig {
@@ -63,7 +77,8 @@ impl Default for RobotConfig {
             urdf: None,
             frame: Frame::Tcp,
             // Franka's usual "ready" posture.
-            home_q: [0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398],
+            home_q: crate::model::PANDA_READY_Q,
+            franka: crate::robot::FrankaConfig::default(),
         }
     }
 }

@@ -432,7 +432,7 @@ pub fn validate(
     )?;
 
     let y = &detector.yolo;
-    if !(32..=4096).contains(&y.input_size) || y.input_size % 32 != 0 {
+    if !(32..=4096).contains(&y.input_size) || !y.input_size.is_multiple_of(32) {
         bad(
             "detector.yolo.input_size".into(),
             format!(
