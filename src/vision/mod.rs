@@ -15,6 +15,7 @@ pub mod detect;
 pub mod frame;
 pub mod image_io;
 pub mod localize;
+pub mod open;
 pub mod sim;
 
 pub use bbox::BoundingBox;

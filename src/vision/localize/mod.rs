@@ -282,6 +282,21 @@ mod tests {
     use crate::config::Config;
 
     #[test]
+    fn sim_config_h_and_d_match_its_camera_poses() {
+        let config = Config::embedded_sim().expect("sim config");
+        let loc = Localizer::new(&config.cameras, &config.localization).expect("two cameras");
+        let (top, side) = (loc.top(), loc.side());
+        // H: along the top camera's axis from the top camera to the side camera's axis.
+        let h = (side.position - top.position).dot(&top.optical_axis());
+        // D: along the side camera's axis from the side camera to the top camera's axis.
+        let d = (top.position - side.position).dot(&side.optical_axis());
+        assert!((h - config.localization.paper.h_m).abs() < 1e-6, "H = {h}");
+        assert!((d - config.localization.paper.d_m).abs() < 1e-6, "D = {d}");
+        // The side camera sits on the top camera's X^T = 0 plane and looks along +Y^T.
+        assert!((side.position.x - top.position.x).abs() < 1e-9);
+    }
+
+    #[test]
     fn needs_two_cameras() {
         let e = Localizer::new(&[], &LocalizationConfig::default()).unwrap_err();
         assert!(matches!(e, LocalizeError::NotEnoughCameras { found: 0 }));
