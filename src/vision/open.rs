@@ -108,7 +108,7 @@ mod tests {
         };
         // Opening is lazy: the first grab reports the missing folder by name.
         let mut cams = open_cameras(&config.cameras, &files, world, 1).expect("wrappers");
-        let e = cams[0].grab().err().expect("no frame");
+        let e = cams[0].grab().expect_err("no frame");
         assert!(matches!(e, CameraError::NotFound { .. }), "{e}");
         assert!(e.to_string().contains("/nonexistent/top"), "{e}");
     }
