@@ -4,7 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-echo "== default build: all tests (unit, integration, doc, benches in test mode)"
+echo "== test dependencies: ONNX Runtime (loaded at run time by ort, from the PyPI wheel)"
+python3 -m pip install --quiet --disable-pip-version-check onnxruntime==1.31.1
+
+echo "== default build: all tests (unit, integration, benches in test mode), then doctests"
 cargo test --release --locked --all-targets
 cargo test --release --locked --doc
 

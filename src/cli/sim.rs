@@ -40,7 +40,12 @@ pub struct SimArgs {
     #[arg(long, value_delimiter = ',')]
     pub objects: Option<Vec<String>>,
     /// Belt speeds (m/s), comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "0.02,0.06,0.10,0.14")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.02,0.06,0.10,0.14",
+        allow_negative_numbers = true
+    )]
     pub speeds: Vec<f64>,
     /// Tracking filters for the conveyor, comma-separated (pf, kf, kf-lf, fir, avg, median, linfit).
     #[arg(long, value_delimiter = ',', default_value = "pf")]

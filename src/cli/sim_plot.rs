@@ -34,7 +34,12 @@ fn panel(
         .x_label_area_size(30)
         .y_label_area_size(70)
         .build_cartesian_2d(x_range.0..x_range.1, (lo - pad)..(hi + pad))?;
-    chart.configure_mesh().x_desc(x_desc).y_desc(label).light_line_style(WHITE.mix(0.0)).draw()?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(label)
+        .light_line_style(WHITE.mix(0.0))
+        .draw()?;
     for (name, colour, s) in lines {
         let colour = *colour;
         chart
@@ -45,7 +50,11 @@ fn panel(
             chart.draw_series(s.iter().map(|&p| Circle::new(p, 3, colour.filled())))?;
         }
     }
-    chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw()?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
     Ok(())
 }
 
@@ -56,19 +65,42 @@ fn profile(path: &Path, r: &TrialResult) -> Result<()> {
     let quat = |i: usize| -> Series { r.profile.iter().map(|p| (p.t, p.orientation[i])).collect() };
     let root = SVGBackend::new(path, (900, 1100)).into_drawing_area();
     root.fill(&WHITE)?;
-    let root = root.titled("End-effector profile of the first trial", ("sans-serif", 22))?;
+    let root = root.titled(
+        "End-effector profile of the first trial",
+        ("sans-serif", 22),
+    )?;
     let areas = root.split_evenly((4, 1));
     for (i, name) in ["x (m)", "y (m)", "z (m)"].iter().enumerate() {
-        panel(&areas[i], name, (0.0, t_max), &[(name.to_string(), colours[i], axis(i))], "t (s)")?;
+        panel(
+            &areas[i],
+            name,
+            (0.0, t_max),
+            &[(name.to_string(), colours[i], axis(i))],
+            "t (s)",
+        )?;
     }
-    let q: Vec<_> = ["qx", "qy", "qz", "qw"].iter().enumerate().map(|(i, n)| (n.to_string(), colours[i], quat(i))).collect();
-    panel(&areas[3], "orientation (quaternion)", (0.0, t_max), &q, "t (s)")?;
+    let q: Vec<_> = ["qx", "qy", "qz", "qw"]
+        .iter()
+        .enumerate()
+        .map(|(i, n)| (n.to_string(), colours[i], quat(i)))
+        .collect();
+    panel(
+        &areas[3],
+        "orientation (quaternion)",
+        (0.0, t_max),
+        &q,
+        "t (s)",
+    )?;
     root.present()?;
     Ok(())
 }
 
 fn success_vs_speed(path: &Path, rows: &[ResultRow]) -> Result<()> {
-    let mut filters: Vec<&str> = rows.iter().filter(|r| r.scenario == "conveyor").map(|r| r.filter.as_str()).collect();
+    let mut filters: Vec<&str> = rows
+        .iter()
+        .filter(|r| r.scenario == "conveyor")
+        .map(|r| r.filter.as_str())
+        .collect();
     filters.sort_unstable();
     filters.dedup();
     let colours = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK, YELLOW];
@@ -85,16 +117,36 @@ fn success_vs_speed(path: &Path, rows: &[ResultRow]) -> Result<()> {
         })
         .collect();
     let paper: [(&str, [(f64, f64); 4]); 2] = [
-        ("pf (paper B)", [(2.0, 98.2), (6.0, 95.4), (10.0, 91.6), (14.0, 88.6)]),
-        ("kf (paper B)", [(2.0, 92.4), (6.0, 90.6), (10.0, 86.6), (14.0, 84.0)]),
+        (
+            "pf (paper B)",
+            [(2.0, 98.2), (6.0, 95.4), (10.0, 91.6), (14.0, 88.6)],
+        ),
+        (
+            "kf (paper B)",
+            [(2.0, 92.4), (6.0, 90.6), (10.0, 86.6), (14.0, 84.0)],
+        ),
     ];
     for (k, (name, pts)) in paper.iter().enumerate() {
-        lines.push((name.to_string(), if k == 0 { RGBColor(120, 120, 255) } else { RGBColor(255, 140, 140) }, pts.to_vec()));
+        lines.push((
+            name.to_string(),
+            if k == 0 {
+                RGBColor(120, 120, 255)
+            } else {
+                RGBColor(255, 140, 140)
+            },
+            pts.to_vec(),
+        ));
     }
     let root = SVGBackend::new(path, (800, 500)).into_drawing_area();
     root.fill(&WHITE)?;
     let root = root.titled("Grasp success vs belt speed", ("sans-serif", 22))?;
-    panel(&root, "success rate (%)", (0.0, 16.0), &lines, "belt speed (cm/s)")?;
+    panel(
+        &root,
+        "success rate (%)",
+        (0.0, 16.0),
+        &lines,
+        "belt speed (cm/s)",
+    )?;
     root.present()?;
     Ok(())
 }
@@ -102,9 +154,11 @@ fn success_vs_speed(path: &Path, rows: &[ResultRow]) -> Result<()> {
 /// Writes `profile.svg` (if the first trial recorded a profile) and, when conveyor rows
 /// exist, `success_vs_speed.svg` into `dir`.
 pub fn write(dir: &Path, results: &[TrialResult], rows: &[ResultRow]) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("--plot {}: cannot create the folder", dir.display()))?;
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("--plot {}: cannot create the folder", dir.display()))?;
     if let Some(first) = results.first().filter(|r| !r.profile.is_empty()) {
-        profile(&dir.join("profile.svg"), first).with_context(|| format!("writing {}/profile.svg", dir.display()))?;
+        profile(&dir.join("profile.svg"), first)
+            .with_context(|| format!("writing {}/profile.svg", dir.display()))?;
     }
     if rows.iter().any(|r| r.scenario == "conveyor") {
         success_vs_speed(&dir.join("success_vs_speed.svg"), rows)
