@@ -202,6 +202,8 @@ pub fn run_trial(
     };
     let max_ticks = (MAX_TRIAL_S * 1000.0) as u64;
     let mut released_ticks = 0;
+    let mut tracker_changed = false;
+    let mut object: Option<ObjectTrack> = None;
     let start_ns = crate::control::clock::now_ns();
     for tick in 0..max_ticks {
         let now = tick as f64 * 0.001;
@@ -214,19 +216,20 @@ pub fn run_trial(
                     }
                     None => tracker.miss(t),
                 }
+                tracker_changed = true;
             }
         }
-        let object = tracker.estimate().map(|e| {
-            let ahead = tracker.predict(e.t + 0.05);
-            let acceleration = ahead.map_or(Vector3::zeros(), |a| (a.velocity - e.velocity) / 0.05);
-            ObjectTrack {
-                class: spec.class,
-                t: e.t,
-                position: e.position,
-                velocity: e.velocity,
-                acceleration,
-            }
-        });
+        // The tracker is queried only when it changed (a particle filter's estimate and
+        // prediction cost a pass over all particles); between frames the planner
+        // extrapolates with the track's constant-acceleration model.
+        if tracker_changed {
+            tracker_changed = false;
+            object = tracker.estimate().map(|e| {
+                let ahead = tracker.predict(e.t + 0.05);
+                let acceleration = ahead.map_or(Vector3::zeros(), |a| (a.velocity - e.velocity) / 0.05);
+                ObjectTrack { class: spec.class, t: e.t, position: e.position, velocity: e.velocity, acceleration }
+            });
+        }
         let stats = *control.stats();
         let gstate = gripper.state().unwrap_or(crate::gripper::GripperState {
             opening: 1.0,
