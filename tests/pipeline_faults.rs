@@ -443,3 +443,80 @@ fn graspd_run_reports_a_camera_that_runs_out_and_exits_zero() {
         .expect("a status line");
     assert!(last.contains("STOPPED"), "{last}");
 }
+
+/// The binary with the shipped static plan: SIGTERM while the hand is grasping brings the
+/// arm to rest and exits 0.
+#[test]
+fn graspd_run_sigterm_mid_grasp_rests_and_exits_zero() {
+    use std::io::BufRead;
+    let _s = serial();
+    // The shipped config, but a VM stall of the loop (they happen here, up to ~0.1 s) must
+    // not end the task before the grasp: deadline faults have their own test.
+    let dir = tempfile::tempdir().expect("temp dir");
+    let config = dir.path().join("sim.toml");
+    let text = include_str!("../config/sim.toml").replace(
+        "max_consecutive_misses = 5",
+        "max_consecutive_misses = 2000",
+    );
+    assert!(text.contains("max_consecutive_misses = 2000"));
+    std::fs::write(&config, text).expect("write config");
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["run", "--config"])
+        .arg(&config)
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn graspd");
+    let stderr = child.stderr.take().expect("stderr");
+    let (tx, rx) = std::sync::mpsc::channel::<String>();
+    let reader = std::thread::spawn(move || {
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if tx.send(line).is_err() {
+                break;
+            }
+        }
+    });
+    let mut log = Vec::new();
+    let started = std::time::Instant::now();
+    let step = if cfg!(debug_assertions) {
+        "task: waiting → step" // a debug build's loop rests on its own misses early
+    } else {
+        "→ step `4 grasp`"
+    };
+    loop {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(line) => {
+                let hit = line.contains(step);
+                log.push(line);
+                if hit {
+                    break;
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            Err(_) => panic!("graspd ended early:\n{}", log.join("\n")),
+        }
+        if started.elapsed() > Duration::from_secs(90) {
+            let _ = child.kill();
+            panic!("no `{step}` within 90 s:\n{}", log.join("\n"));
+        }
+    }
+    // SAFETY: sending a signal to our own child process.
+    unsafe {
+        libc::kill(child.id() as i32, libc::SIGTERM);
+    }
+    let status = child.wait().expect("wait");
+    reader.join().expect("reader");
+    log.extend(rx.try_iter());
+    let all = log.join("\n");
+    assert!(status.success(), "{status:?}\n{all}");
+    assert!(all.contains("stopping (SIGTERM)"), "{all}");
+    assert!(all.contains("arm at rest"), "{all}");
+    if !cfg!(debug_assertions) {
+        assert!(all.contains("reason=Some(StopRequested)"), "{all}");
+    }
+}

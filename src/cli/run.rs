@@ -15,10 +15,7 @@ use anyhow::{Context, Result, bail};
 use graspd::config::RobotBackend;
 use graspd::control::{LoopEnd, LoopMode, LoopStats};
 use graspd::model::JointVector;
-use graspd::pipeline::config::PlannerKind;
-use graspd::pipeline::planner::IdlePlanner;
-use graspd::pipeline::{Pipeline, PipelineSnapshot, backends};
-use graspd::plan::task::TaskPlanner;
+use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tasks};
 use graspd::robot::{Pacing, RobotDriver, SimRobot, SimRobotOptions};
 use graspd::service;
 
@@ -115,9 +112,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         return Ok(());
     }
     let stop = service::stop_flag().context("installing the SIGTERM handler")?;
-    let planner: Box<dyn TaskPlanner> = match config.pipeline.planner {
-        PlannerKind::Idle => Box::new(IdlePlanner),
-    };
+    let planner = tasks::planner_from_config(&config);
     let (parts, notes) = backends::parts_from_config(&config, model, driver, planner)?;
     for note in &notes {
         tracing::warn!("{note}");

@@ -353,7 +353,9 @@ impl<D: RobotDriver> ControlLoop<D> {
             (Vector6::new(v.x, v.y, v.z, w.x, w.y, w.z), desired)
         };
         if check_target(&target.position, &self.workspace).is_ok() {
-            self.impedance.follow(&target, &twist, &acceleration);
+            if !self.impedance.follow(&target, &twist, &acceleration) {
+                self.stats.follow_filtered += 1;
+            }
         } else {
             self.follow = None;
             self.filter.count_rejected_target();
@@ -401,7 +403,8 @@ impl<D: RobotDriver> ControlLoop<D> {
                 let tau = match self.stats.mode {
                     LoopMode::Tracking => self.impedance.step(&s.q, &s.dq, &terms),
                     _ => {
-                        let t = self.rest.step(&s.q, &s.dq, &terms.coriolis);
+                        let inertia = terms.mass.diagonal();
+                        let t = self.rest.step(&s.q, &s.dq, &terms.coriolis, &inertia);
                         if self.rest.is_holding() {
                             self.stats.mode = LoopMode::Holding;
                         }

@@ -9,10 +9,13 @@
 use std::time::Duration;
 
 use super::capture::CameraSource;
-use super::config::DetectorFallback;
+use super::config::{DetectorFallback, PlannerKind};
 use super::estimation::ClassTrackers;
 use super::runner::{PipelineError, PipelineParts, SimWorldParts, VisionParts};
-use super::sim_world::{SharedSimGripper, SnapshotCamera, StaticWorld, WorldView, world_snapshots};
+use super::sim_world::{
+    SharedSimGripper, SnapshotCamera, SpawnScenario, SpawningWorld, StaticWorld, WorldModel,
+    WorldView, world_snapshots,
+};
 use crate::config::Config;
 use crate::control::clock;
 use crate::gripper::{Gripper, GripperBackend};
@@ -121,6 +124,33 @@ pub fn file_cameras(config: &Config) -> Vec<CameraSource> {
         .collect()
 }
 
+/// The sim world for `pipeline.planner`: the demo scene standing still for `idle`;
+/// for `static` oranges and bottles spawned on the table in turn, for `conveyor` bowls put
+/// on the belt running at `world.belt.speed` (or the `pipeline.target_classes` among them).
+pub fn world_model(config: &Config) -> Box<dyn WorldModel> {
+    let pick = |default: &[ObjectClass]| -> Vec<ObjectClass> {
+        let t = tracked_classes(config);
+        let chosen: Vec<ObjectClass> = default.iter().copied().filter(|c| t.contains(c)).collect();
+        if chosen.is_empty() { t } else { chosen }
+    };
+    let seed = config.sim.seed;
+    match config.pipeline.planner {
+        PlannerKind::Idle => Box::new(StaticWorld),
+        PlannerKind::Static => Box::new(SpawningWorld::new(
+            &config.world,
+            SpawnScenario::Table,
+            pick(&[ObjectClass::Orange, ObjectClass::Bottle]),
+            seed,
+        )),
+        PlannerKind::Conveyor => Box::new(SpawningWorld::new(
+            &config.world,
+            SpawnScenario::Belt(config.world.belt.speed),
+            pick(&[ObjectClass::Bowl]),
+            seed,
+        )),
+    }
+}
+
 /// Every part from the configuration, around the caller's robot `driver` (with its
 /// `model`) and `planner`; the second value holds warnings for the log. The world is
 /// [`World::demo`] (static) when anything is simulated; without `[[cameras]]` there is no
@@ -134,7 +164,15 @@ pub fn parts_from_config(
     let mut notes = Vec::new();
     let needs_world = config.capture.backend == CaptureBackend::Sim
         || config.gripper.backend == GripperBackend::Sim;
-    let (publisher, view) = world_snapshots(World::demo(), clock::now_ns() as f64 * 1e-9);
+    let initial = if config.pipeline.planner == PlannerKind::Idle {
+        World::demo()
+    } else {
+        World {
+            objects: Vec::new(),
+            ..World::default()
+        }
+    };
+    let (publisher, view) = world_snapshots(initial.clone(), clock::now_ns() as f64 * 1e-9);
     let sim_gripper = SharedSimGripper::new(&config.gripper);
     let gripper: Box<dyn Gripper> = match config.gripper.backend {
         GripperBackend::Sim => Box::new(sim_gripper.clone()),
@@ -176,8 +214,8 @@ pub fn parts_from_config(
         })
     };
     let world = needs_world.then(|| SimWorldParts {
-        model: Box::new(StaticWorld),
-        world: World::demo(),
+        model: world_model(config),
+        world: initial,
         publisher,
         gripper: sim_gripper,
     });

@@ -60,6 +60,12 @@ pub enum PlannerKind {
     /// No task: the arm holds where it is while the vision pipeline runs.
     #[default]
     Idle,
+    /// Paper A's seven-step pick and place of static objects (orange, bottle), one after
+    /// the other; the sim world spawns them on the table.
+    Static,
+    /// Paper B's grasp of objects moving on the belt at a predicted meeting point; the sim
+    /// world puts them on the belt.
+    Conveyor,
 }
 
 /// What to do when `detector.backend = "yolo"` but its model or runtime cannot be loaded.

@@ -176,7 +176,7 @@ pub fn run_estimation(
 mod tests {
     use super::*;
     use crate::pipeline::inference::Measurement;
-    use nalgebra::{Matrix3, Vector3};
+    use nalgebra::Vector3;
 
     fn batch(t: f64, seen: &[(ObjectClass, [f64; 3])]) -> DetectionBatch {
         DetectionBatch {
@@ -186,7 +186,6 @@ mod tests {
                 .map(|(c, p)| Measurement {
                     class: *c,
                     position: Vector3::from(*p),
-                    covariance: Matrix3::identity() * 1e-6,
                 })
                 .collect(),
         }

@@ -7,7 +7,9 @@
 //! still) and is dropped as unpaired. A frame replaced by a newer one of its camera before
 //! inference took it is counted as skipped. Per class the highest-scoring box of each
 //! camera is localized ([`crate::vision::Localizer`], paper A eqs. 1–13 or calibrated
-//! triangulation); the measurement is stamped with the mean capture time `(t_T + t_S)/2`.
+//! triangulation) with the box-centre bias of the class's nominal shape removed
+//! ([`localize_shape_corrected`]: a box centre is not the projection of the object's
+//! centre); the measurement is stamped with the mean capture time `(t_T + t_S)/2`.
 //!
 //! A detector error skips the pair (counted, reported at most once a second): no
 //! measurement is made from a frame the detector did not read, so the estimate ages and
@@ -18,7 +20,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use nalgebra::{Matrix3, Vector3};
+use nalgebra::Vector3;
 
 use super::channel::{DropOldestReceiver, DropOldestSender, recv_any};
 use super::status::{EventKind, Shared, Throttle};
@@ -26,16 +28,15 @@ use crate::control::clock;
 use crate::vision::frame::ImageFrame;
 use crate::vision::sim::ObjectClass;
 use crate::vision::{Detection, Detector, LocalizeError, Localizer};
+use crate::world::perception::localize_shape_corrected;
 
 /// One 3-D measurement of an object.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Measurement {
     /// The class.
     pub class: ObjectClass,
-    /// Position (m, base frame).
+    /// Position of the object's centre (m, base frame).
     pub position: Vector3<f64>,
-    /// Covariance from the localization's first-order propagation (m²).
-    pub covariance: Matrix3<f64>,
 }
 
 /// The measurements of one frame pair.
@@ -110,6 +111,7 @@ pub fn localize_classes(
     top: &[Detection],
     side: &[Detection],
     allowed: &[bool; 3],
+    points: &mut Vec<Vector3<f64>>,
 ) -> (Vec<Measurement>, Vec<(ObjectClass, LocalizeError)>) {
     let (bt, bs) = (best_per_class(top), best_per_class(side));
     let mut found = Vec::new();
@@ -122,13 +124,18 @@ pub fn localize_classes(
         if !allowed[i] {
             continue;
         }
-        match localizer.localize(&a.bbox, &b.bbox) {
-            Ok(l) => found.push(Measurement {
+        // The box centres, corrected for the class shape's perspective bias.
+        match localize_shape_corrected(localizer, class, &a.bbox, &b.bbox, points) {
+            Some(position) => found.push(Measurement { class, position }),
+            None => failed.push((
                 class,
-                position: l.position,
-                covariance: l.covariance,
-            }),
-            Err(e) => failed.push((class, e)),
+                localizer
+                    .localize(&a.bbox, &b.bbox)
+                    .err()
+                    .unwrap_or(LocalizeError::NonFinite {
+                        camera: localizer.top().name.clone(),
+                    }),
+            )),
         }
     }
     (found, failed)
@@ -232,6 +239,7 @@ impl InferenceStage {
     pub fn run(mut self, shared: Arc<Shared>, stop: Arc<AtomicBool>) {
         let mut pairer = Pairer::default();
         let mut throttle = Throttle::new(1.0);
+        let mut points = Vec::with_capacity(64);
         while !stop.load(Ordering::Relaxed) {
             match recv_any(&self.frames, POLL) {
                 Ok(Some((i, frame))) => pairer.offer(i, frame),
@@ -257,7 +265,7 @@ impl InferenceStage {
                 continue;
             };
             let (measurements, failed) =
-                localize_classes(&self.localizer, &top, &side, &self.allowed);
+                localize_classes(&self.localizer, &top, &side, &self.allowed, &mut points);
             for (class, e) in &failed {
                 tracing::debug!("{}: not localized: {e}", class.name());
             }
@@ -335,7 +343,8 @@ mod tests {
             det("cup", 0.9, BoundingBox::new(10.0, 10.0, 30.0, 30.0)),
         ];
         let side = vec![det("orange", 0.7, box_at(side_uv))];
-        let (found, failed) = localize_classes(&localizer, &top, &side, &[true; 3]);
+        let mut points = Vec::new();
+        let (found, failed) = localize_classes(&localizer, &top, &side, &[true; 3], &mut points);
         assert!(failed.is_empty(), "{failed:?}");
         assert_eq!(found.len(), 1, "only the orange is in both views");
         assert_eq!(found[0].class, ObjectClass::Orange);
@@ -344,7 +353,8 @@ mod tests {
             "{}",
             found[0].position
         );
-        let (found, _) = localize_classes(&localizer, &top, &side, &[false, true, true]);
+        let (found, _) =
+            localize_classes(&localizer, &top, &side, &[false, true, true], &mut points);
         assert!(found.is_empty(), "orange not allowed");
     }
 

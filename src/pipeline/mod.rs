@@ -17,7 +17,8 @@
 //! - [`config`]: `[threads]` (core and priority per stage) and `[pipeline]` (rates, queues,
 //!   time limits); [`threads`]: starting a placed stage thread.
 //! - [`channel`]: drop-oldest channels; [`clock`]: host ↔ robot clock mapping.
-//! - [`capture`], [`inference`], [`estimation`], [`planner`]: the stage bodies.
+//! - [`capture`], [`inference`], [`estimation`], [`planner`]: the stage bodies;
+//!   [`tasks`]: the task plans run one object after the other.
 //! - [`sim_world`]: the shared simulated world (snapshots for the sim cameras, the sim hand).
 //! - [`status`]: counters, events and the status line; [`runner`]: [`Pipeline`], which
 //!   starts and stops it all; [`backends`]: the parts from the configuration.
@@ -33,6 +34,7 @@ pub mod planner;
 pub mod runner;
 pub mod sim_world;
 pub mod status;
+pub mod tasks;
 pub mod threads;
 
 pub use config::{PipelineConfig, ThreadPlacement, ThreadsConfig};

@@ -7,9 +7,10 @@
 //! [`StaleGuard`] → [`TaskPlanner::step`] → filter the actions → send them.
 //!
 //! **Stale estimates.** A track whose age `now − t` exceeds `pipeline.stale_after_s` is
-//! not handed to the planner (`object = None`). On the step the estimate goes stale the
-//! guard sends `Track(current pose)`: the loop's set-point stops where the arm is instead
-//! of still pulling it toward where the object was. While stale (and the hand holds
+//! not handed to the planner (`object = None`). On the step the estimate goes stale, if the
+//! last set-point sent to the loop lies closer to the object than the arm (it still pulls
+//! the arm toward where the object was), the guard sends `Track(current pose)`: the arm is
+//! held where it is. While stale (and the hand holds
 //! nothing), a `Track` or `Follow` command whose position is closer to the stale object
 //! position `p_o` than the arm is, `|p_cmd − p_o| < |p_arm − p_o| − 5 mm`, is dropped and
 //! counted: nothing moves toward a stale target, while retreating stays possible.
@@ -110,18 +111,34 @@ impl StaleGuard {
         }
     }
 
-    /// Whether `action` may be sent with the arm at `arm` and the hand `holding`.
-    pub fn allows(&self, action: &PlannerAction, arm: &Vector3<f64>, holding: bool) -> bool {
-        let (true, false, Some(last)) = (self.stale, holding, self.last_fresh) else {
-            return true;
-        };
-        let target = match action {
-            PlannerAction::Control(ControlCommand::Track(t)) => t.position,
-            PlannerAction::Control(ControlCommand::Follow(p)) => p.target.position,
-            _ => return true,
+    /// Whether a set-point at `target` is closer to the stale object than the arm at `arm`
+    /// is (by more than [`APPROACH_MARGIN_M`]); false while the estimate is fresh.
+    pub fn approaches(&self, target: &Vector3<f64>, arm: &Vector3<f64>) -> bool {
+        let (true, Some(last)) = (self.stale, self.last_fresh) else {
+            return false;
         };
         let p = last.position;
-        (target - p).norm() >= (arm - p).norm() - APPROACH_MARGIN_M
+        (target - p).norm() < (arm - p).norm() - APPROACH_MARGIN_M
+    }
+
+    /// Whether `action` may be sent with the arm at `arm` and the hand `holding`.
+    pub fn allows(&self, action: &PlannerAction, arm: &Vector3<f64>, holding: bool) -> bool {
+        if holding {
+            return true;
+        }
+        match target_of(action) {
+            Some(target) => !self.approaches(&target, arm),
+            None => true,
+        }
+    }
+}
+
+/// The position a `Track` or `Follow` action sends the arm to.
+pub fn target_of(action: &PlannerAction) -> Option<Vector3<f64>> {
+    match action {
+        PlannerAction::Control(ControlCommand::Track(t)) => Some(t.position),
+        PlannerAction::Control(ControlCommand::Follow(p)) => Some(p.target.position),
+        _ => None,
     }
 }
 
@@ -200,6 +217,7 @@ impl PlannerStage {
         let mut status_since = clock::now_ns() as f64 * 1e-9;
         let mut paused = false;
         let mut blocked_reported = false;
+        let mut last_target: Option<Vector3<f64>> = None;
         while !stop.load(Ordering::Relaxed) {
             next += period_ns;
             let now_ns = clock::now_ns();
@@ -251,20 +269,26 @@ impl PlannerStage {
                 t
             });
             let (object, change) = guard.observe(track, now);
+            let arm = Vector3::from(stats.position);
             match change {
                 GuardChange::BecameStale { last, age_s } => {
-                    if stats.mode == LoopMode::Tracking {
+                    // Stop a set-point that still pulls the arm toward the stale object.
+                    let pulled = !gripper_state.holding
+                        && last_target.is_some_and(|t| guard.approaches(&t, &arm));
+                    if pulled && stats.mode == LoopMode::Tracking {
                         self.link.send(ControlCommand::Track(hold_here(&stats)));
+                        last_target = Some(arm);
                     }
                     blocked_reported = false;
                     shared.event(
                         "planner",
                         EventKind::EstimateStale,
                         format!(
-                            "estimate of the {} is stale (age {age_s:.2} s > {:.2} s): the planner gets no object, \
-                             the arm is held where it is and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
+                            "estimate of the {} is stale (age {age_s:.2} s > {:.2} s): the planner gets no object{} \
+                             and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
                             last.class.name(),
                             self.stale_after_s,
+                            if pulled { ", the arm is held where it is" } else { "" },
                             last.position.x,
                             last.position.y,
                             last.position.z
@@ -292,7 +316,6 @@ impl PlannerStage {
             actions.clear();
             let status = self.planner.step(&input, &mut actions);
             shared.planner_steps.fetch_add(1, Ordering::Relaxed);
-            let arm = Vector3::from(stats.position);
             for action in &actions {
                 if !guard.allows(action, &arm, gripper_state.holding) {
                     shared.blocked_commands.fetch_add(1, Ordering::Relaxed);
@@ -310,6 +333,9 @@ impl PlannerStage {
                 let result = match action {
                     PlannerAction::Control(c) => {
                         self.link.send(*c);
+                        if let Some(t) = target_of(action) {
+                            last_target = Some(t);
+                        }
                         Ok(())
                     }
                     PlannerAction::OpenGripper => self.gripper.open(),
@@ -429,6 +455,10 @@ mod tests {
         assert!(g.allows(&PlannerAction::Control(ControlCommand::Rest), &arm, false));
         // Staying put is allowed (within the margin).
         assert!(g.allows(&track_cmd([0.4, 0.0, 0.5]), &arm, false));
+        assert!(g.approaches(&Vector3::new(0.55, 0.15, 0.3), &arm));
+        assert!(!g.approaches(&Vector3::new(0.4, 0.0, 0.5), &arm));
+        let fresh = StaleGuard::new(0.5);
+        assert!(!fresh.approaches(&Vector3::new(0.55, 0.15, 0.3), &arm));
     }
 
     #[test]

@@ -14,8 +14,9 @@
 //! The world model sees the hand: the controlled frame's pose from the loop and the
 //! simulated gripper ([`SharedSimGripper`], also the planner's [`Gripper`]). It advances
 //! the gripper (`SimGripper::advance`) and decides captures. [`StaticWorld`] keeps the
-//! objects where they are and only moves the hand's fingers; a moving world (belt,
-//! spawning, attaching the grasped object to the hand) implements [`WorldModel`] too.
+//! objects where they are and only moves the hand's fingers (the idle daemon's demo
+//! scene); [`SpawningWorld`] runs the batch simulation's world ([`crate::world::SimWorld`]:
+//! belt, spawning, the object attached to the hand) in real time, one object after the other.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -171,6 +172,177 @@ impl WorldModel for StaticWorld {
     ) {
         if gripper.advance(dt) {
             gripper.set_holding(false);
+        }
+    }
+}
+
+/// Where a [`SpawningWorld`] puts its objects.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SpawnScenario {
+    /// At random poses in the table region (`[world] static_region_*`).
+    Table,
+    /// On the belt, running at this speed (m/s).
+    Belt(f64),
+}
+
+/// Objects one after the other, with the batch simulation's dynamics
+/// ([`crate::world::SimWorld`]: the belt with paper B's disturbance, capture by the hand,
+/// the object attached to the hand and released): an object of the next class in `classes`
+/// is spawned; `REMOVE_AFTER_S` after it was released (or once it ran off the belt) it is
+/// taken away, and the next one appears `SPAWN_GAP_S` later. Each grasp and release is logged.
+pub struct SpawningWorld {
+    config: crate::world::WorldConfig,
+    scenario: SpawnScenario,
+    classes: Vec<crate::vision::sim::ObjectClass>,
+    next: usize,
+    rng: rand::rngs::SmallRng,
+    current: Option<crate::world::SimWorld>,
+    released_at_t: Option<f64>,
+    removed_at_t: Option<f64>,
+    empty: World,
+    placed: u64,
+    spawned: u64,
+}
+
+/// Seconds an object stays where it was released before it is taken away.
+pub const REMOVE_AFTER_S: f64 = 1.0;
+/// Seconds between taking an object away and spawning the next.
+pub const SPAWN_GAP_S: f64 = 2.0;
+
+impl SpawningWorld {
+    /// Objects of `classes` (in turn) per `scenario`, randomised by `seed`.
+    pub fn new(
+        config: &crate::world::WorldConfig,
+        scenario: SpawnScenario,
+        classes: Vec<crate::vision::sim::ObjectClass>,
+        seed: u64,
+    ) -> Self {
+        use rand::SeedableRng;
+        let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
+        let class = classes
+            .first()
+            .copied()
+            .unwrap_or(crate::vision::sim::ObjectClass::Orange);
+        let mut empty = crate::world::SimWorld::new_static(config, class, &mut rng).render_world();
+        empty.objects.clear();
+        if scenario == SpawnScenario::Table {
+            empty.belt = None;
+        }
+        SpawningWorld {
+            config: config.clone(),
+            scenario,
+            classes,
+            next: 0,
+            rng,
+            current: None,
+            released_at_t: None,
+            removed_at_t: None,
+            empty,
+            placed: 0,
+            spawned: 0,
+        }
+    }
+
+    fn spawn(&mut self) {
+        let Some(&class) = self.classes.get(self.next % self.classes.len().max(1)) else {
+            return;
+        };
+        self.next += 1;
+        self.spawned += 1;
+        let w = match self.scenario {
+            SpawnScenario::Table => {
+                crate::world::SimWorld::new_static(&self.config, class, &mut self.rng)
+            }
+            SpawnScenario::Belt(speed) => {
+                crate::world::SimWorld::new_conveyor(&self.config, class, speed, &mut self.rng)
+            }
+        };
+        let p = w.object().position;
+        tracing::info!(
+            "sim world: object {} ({}) put at ({:.3}, {:.3}, {:.3}) m",
+            self.spawned,
+            class.name(),
+            p.x,
+            p.y,
+            p.z
+        );
+        self.current = Some(w);
+        self.released_at_t = None;
+    }
+}
+
+impl WorldModel for SpawningWorld {
+    fn step(
+        &mut self,
+        t: f64,
+        dt: f64,
+        hand: &HandView,
+        gripper: &mut SimGripper,
+        world: &mut World,
+    ) {
+        if self.current.is_none() && self.removed_at_t.is_none_or(|r| t - r >= SPAWN_GAP_S) {
+            self.removed_at_t = None;
+            self.spawn();
+        }
+        let Some(w) = self.current.as_mut() else {
+            if gripper.advance(dt) {
+                gripper.set_holding(false);
+            }
+            world.clone_from(&self.empty);
+            return;
+        };
+        let outcome = match &hand.tcp {
+            Some(tcp) => w.step(dt, tcp, gripper),
+            None => {
+                gripper.advance(dt);
+                None
+            }
+        };
+        let class = w.object().class.name();
+        match outcome {
+            Some(crate::world::GraspOutcome::Captured) => {
+                tracing::info!("sim world: the {class} was grasped");
+            }
+            Some(crate::world::GraspOutcome::Missed) => {
+                tracing::info!("sim world: the hand closed without the {class}");
+            }
+            None => {}
+        }
+        if self.released_at_t.is_none()
+            && let Some(r) = w.released_at()
+        {
+            self.released_at_t = Some(t);
+            let goal = w.place_location();
+            let off = ((r.x - goal.x).powi(2) + (r.y - goal.y).powi(2)).sqrt();
+            if w.placed() {
+                self.placed += 1;
+            }
+            tracing::info!(
+                "sim world: the {class} was released {off:.3} m from its place location ({}; {} of {} objects placed)",
+                if w.placed() {
+                    "placed"
+                } else {
+                    "missed the place"
+                },
+                self.placed,
+                self.spawned
+            );
+        }
+        let done = self
+            .released_at_t
+            .is_some_and(|r| t - r >= REMOVE_AFTER_S && !w.is_held());
+        if w.fell_off() {
+            tracing::info!("sim world: the {class} ran off the end of the belt");
+        }
+        *world = w.render_world();
+        if self.scenario == SpawnScenario::Table {
+            // `[world] static_region_*` overlaps the belt's footprint; a table object drawn
+            // inside the belt box would be half hidden (and localized too high).
+            world.belt = None;
+        }
+        if done || w.fell_off() {
+            self.current = None;
+            self.removed_at_t = Some(t);
         }
     }
 }

@@ -56,7 +56,8 @@ pub struct PlannerInput {
 }
 
 /// What a planner asks for.
-// Actions go into a reused, caller-owned Vec: boxing the large variant would allocate per command.
+// `Control` is much larger than the other variants; boxing it would allocate per action,
+// while the actions live in a reused, caller-owned buffer.
 #[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PlannerAction {

@@ -282,6 +282,8 @@ impl<D: RobotDriver> RobotDriver for FaultyDriver<D> {
 /// ticks are tolerated; `scripts/test.sh` runs the suite in release with the shipped limits.
 pub fn test_config() -> Config {
     let mut c = Config::embedded_sim().expect("embedded sim config");
+    // The demo scene standing still (the tests bring their own planner).
+    c.pipeline.planner = graspd::pipeline::config::PlannerKind::Idle;
     c.detector.backend = graspd::vision::config::DetectorBackend::Hsv;
     c.tracking.filter = graspd::estimate::FilterKind::Kf;
     c.pipeline.stale_after_s = 0.3;
