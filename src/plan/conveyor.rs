@@ -58,6 +58,11 @@ impl Step {
     }
 }
 
+/// Planning is retried on fresh estimates for this long before the task gives up (s).
+pub const PLAN_RETRY_S: f64 = 1.0;
+/// Estimated object speeds above this (m/s) are not believed: the track is too young.
+pub const MAX_OBJECT_SPEED: f64 = 0.5;
+
 fn min_jerk(tau: f64) -> f64 {
     let u = tau.clamp(0.0, 1.0);
     u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
@@ -83,6 +88,7 @@ pub struct ConveyorGrasp {
     close_sent: bool,
     open_sent: bool,
     wait_started: bool,
+    plan_failing_since: Option<f64>,
     abort_reason: String,
     log: Vec<StepRecord>,
     /// The meeting point planned (m) and its time (s), for reports.
@@ -116,6 +122,7 @@ impl ConveyorGrasp {
             close_sent: false,
             open_sent: false,
             wait_started: false,
+            plan_failing_since: None,
             abort_reason: String::new(),
             log: Vec::new(),
             planned_meeting: None,
@@ -288,24 +295,40 @@ impl TaskPlanner for ConveyorGrasp {
                     return TaskStatus::Waiting;
                 }
                 tracing::debug!(now, track_t = t.t, position = ?t.position, velocity = ?t.velocity, "planning the meeting point");
-                let Some((t_m, at)) = self.meeting(&t, now) else {
-                    return self.abort(
-                        now,
-                        "no meeting point within 6 s: the object is faster than the arm".into(),
-                        actions,
-                    );
+                // A plan that fails on one estimate (a young or disturbed track can show
+                // an implausible velocity) is retried on the next ones; the task gives up
+                // only when planning keeps failing for `PLAN_RETRY_S`.
+                let plan = if t.velocity.norm() > MAX_OBJECT_SPEED {
+                    Err(format!("the object's estimated speed {:.2} m/s is implausible for a belt", t.velocity.norm()))
+                } else {
+                    match self.meeting(&t, now) {
+                        None => Err("no meeting point within 6 s: the object is faster than the arm".to_string()),
+                        Some((_, at)) if !at.iter().all(|v| v.is_finite()) => {
+                            Err("the object's estimate is not finite".to_string())
+                        }
+                        Some((t_m, at)) => {
+                            let hover = at + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                            if self.inside_reach(&at) && self.inside_reach(&hover) {
+                                Ok((t_m, at, hover))
+                            } else {
+                                Err(format!(
+                                    "meeting point ({:.3}, {:.3}, {:.3}) m at t = {t_m:.2} s is outside the reachable workspace",
+                                    at.x, at.y, at.z
+                                ))
+                            }
+                        }
+                    }
                 };
-                if !at.iter().all(|v| v.is_finite()) {
-                    return self.abort(now, "the object's estimate is not finite".into(), actions);
-                }
-                let hover = at + Vector3::new(0.0, 0.0, self.tasks.hover_m);
-                if !self.inside_reach(&at) || !self.inside_reach(&hover) {
-                    return self.abort(
-                        now,
-                        format!("meeting point ({:.3}, {:.3}, {:.3}) m at t = {t_m:.2} s is outside the reachable workspace", at.x, at.y, at.z),
-                        actions,
-                    );
-                }
+                let (t_m, at, hover) = match plan {
+                    Ok(p) => p,
+                    Err(why) => {
+                        let since = *self.plan_failing_since.get_or_insert(now);
+                        if now - since >= PLAN_RETRY_S {
+                            return self.abort(now, why, actions);
+                        }
+                        return TaskStatus::Waiting;
+                    }
+                };
                 self.meet_t = t_m;
                 self.planned_meeting = Some((at, t_m));
                 let seg = self.segment_at(hover, self.tasks.approach_speed);
