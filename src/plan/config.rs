@@ -69,7 +69,7 @@ impl Default for TasksConfig {
             min_detections: 8,
             stale_s: 0.4,
             conveyor_wait: [0.45, 0.05, 0.30],
-            approach_speed: 0.6,
+            approach_speed: 0.5,
             reach_min: [0.25, -0.5, 0.0],
             reach_max: [0.75, 0.55, 0.7],
             orange: ObjectTaskConfig::default(),
