@@ -420,10 +420,11 @@ impl PipelineSnapshot {
             ));
         }
         line.push_str(&format!(
-            " | inference: {} pairs, {} unpaired, {} detector errors, latency p50 {:.1} ms p99 {:.1} ms",
+            " | inference: {} pairs, {} unpaired, {} detector errors, detector p50 {:.1} ms, capture→measurement p50 {:.1} ms p99 {:.1} ms",
             self.pairs,
             self.unpaired,
             self.detector_errors,
+            self.detect_time.p50_us / 1e3,
             self.latency.p50_us / 1e3,
             self.latency.p99_us / 1e3
         ));

@@ -8,7 +8,8 @@
 //! [`Segment`], at `[tasks]` segment speeds) so the next plan starts from where the plans
 //! expect the arm; it opens the hand if it is not open, and starts the next plan once the
 //! finished object is gone from view (no object handed over, e.g. the placed object was
-//! taken away) or after `REARM_S` seconds (a retry on the same object after an abort).
+//! taken away), at once for an object more than `NEW_OBJECT_M` from where the finished
+//! one was last seen, or after `REARM_S` seconds (a retry on the same object after an abort).
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -24,6 +25,9 @@ use crate::vision::sim::ObjectClass;
 
 /// Wait after a finished plan before the same object may be tried again (s).
 pub const REARM_S: f64 = 3.0;
+
+/// An object this far (m) from where the finished plan's object was last seen is another one.
+pub const NEW_OBJECT_M: f64 = 0.1;
 
 /// Builds the plan for one object of a class; `Err` says why there is none.
 pub type PlanFactory = Box<dyn FnMut(ObjectClass) -> Result<Box<dyn TaskPlanner>, String> + Send>;
@@ -51,6 +55,7 @@ pub struct TaskSequencer {
     refused: [bool; 3],
     home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     returning: Option<(Segment, f64)>,
+    last_seen: Option<Vector3<f64>>,
 }
 
 impl TaskSequencer {
@@ -64,6 +69,7 @@ impl TaskSequencer {
             refused: [false; 3],
             home: None,
             returning: None,
+            last_seen: None,
         }
     }
 }
@@ -87,6 +93,9 @@ impl TaskSequencer {
             return TaskStatus::Waiting;
         };
         let status = plan.step(input, actions);
+        if let Some(o) = input.object {
+            self.last_seen = Some(o.position);
+        }
         if matches!(status, TaskStatus::Done | TaskStatus::Aborted(_)) {
             self.current = None;
             self.finished_at = Some(input.now_s);
@@ -126,7 +135,11 @@ impl TaskPlanner for TaskSequencer {
             if input.gripper.opening < 1.0 && !input.gripper.moving {
                 actions.push(PlannerAction::OpenGripper);
             }
-            if input.object.is_some() && input.now_s - t < REARM_S {
+            let same_object = input.object.is_some_and(|o| {
+                self.last_seen
+                    .is_none_or(|p| (o.position - p).norm() <= NEW_OBJECT_M)
+            });
+            if same_object && input.now_s - t < REARM_S {
                 return TaskStatus::Waiting;
             }
             self.finished_at = None;
@@ -307,6 +320,19 @@ mod tests {
             seq.step(&input(1.0 + REARM_S + 0.1, bottle, 1.0), &mut actions),
             TaskStatus::Running("counting")
         );
+        // Another object far from the last one starts at once.
+        let mut far = input(5.0, bottle, 1.0);
+        far.object = far.object.map(|mut o| {
+            o.position.y += 0.3;
+            o
+        });
+        for k in 0..4 {
+            seq.step(&input(4.2 + f64::from(k) * 0.1, bottle, 1.0), &mut actions);
+        }
+        assert_eq!(
+            seq.step(&far, &mut actions),
+            TaskStatus::Running("counting")
+        );
         // A class without a plan is refused once and then ignored.
         let mut seq2 = TaskSequencer::new(Box::new(|_| Err("none".into())), SPEEDS);
         let bowl = Some(ObjectClass::Bowl);
@@ -322,6 +348,7 @@ mod tests {
             made.lock().expect("made").as_slice(),
             &[
                 ObjectClass::Orange,
+                ObjectClass::Bottle,
                 ObjectClass::Bottle,
                 ObjectClass::Bottle
             ]
