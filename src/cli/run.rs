@@ -80,6 +80,37 @@ fn franka_driver(
     )
 }
 
+/// Connects the configured hardware hand (`gripper.backend = "franka"` or `"qb_softhand"`);
+/// `None` for the sim hand.
+#[cfg(feature = "hardware")]
+fn hardware_gripper(
+    config: &graspd::config::Config,
+) -> Result<Option<Box<dyn graspd::gripper::Gripper>>> {
+    use graspd::gripper::GripperBackend;
+    Ok(match config.gripper.backend {
+        GripperBackend::Sim => None,
+        GripperBackend::Franka => Some(Box::new(
+            graspd::gripper::franka_hand::FrankaHand::connect(
+                &config.gripper,
+                &config.robot.franka.address,
+            )
+            .context("connecting to the Franka Hand (gripper.backend = \"franka\")")?,
+        )),
+        GripperBackend::QbSoftHand => Some(Box::new(
+            graspd::gripper::qb_softhand::QbSoftHand::open_port(&config.gripper)
+                .context("opening the qb SoftHand (gripper.backend = \"qb_softhand\")")?,
+        )),
+    })
+}
+
+/// Without the `hardware` feature there is only the sim hand (the pipeline says what to do).
+#[cfg(not(feature = "hardware"))]
+fn hardware_gripper(
+    _config: &graspd::config::Config,
+) -> Result<Option<Box<dyn graspd::gripper::Gripper>>> {
+    Ok(None)
+}
+
 /// Runs the daemon until stopped.
 pub fn run(args: &RunArgs) -> Result<()> {
     let config = load_config(args.config.as_deref())?;
@@ -113,7 +144,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     let stop = service::stop_flag().context("installing the SIGTERM handler")?;
     let planner = tasks::planner_from_config(&config);
-    let (parts, notes) = backends::parts_from_config(&config, model, driver, planner)?;
+    let hand = hardware_gripper(&config)?;
+    let (parts, notes) = backends::parts_with_gripper(&config, model, driver, planner, hand)?;
     for note in &notes {
         tracing::warn!("{note}");
     }

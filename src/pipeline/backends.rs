@@ -161,6 +161,18 @@ pub fn parts_from_config(
     driver: Box<dyn RobotDriver>,
     planner: Box<dyn TaskPlanner>,
 ) -> Result<(PipelineParts, Vec<String>), PipelineError> {
+    parts_with_gripper(config, model, driver, planner, None)
+}
+
+/// As [`parts_from_config`], with the caller's `gripper` for a hardware hand
+/// (`gripper.backend = "franka"` or `"qb_softhand"`; `graspd run` connects it).
+pub fn parts_with_gripper(
+    config: &Config,
+    model: PandaModel,
+    driver: Box<dyn RobotDriver>,
+    planner: Box<dyn TaskPlanner>,
+    hardware_gripper: Option<Box<dyn Gripper>>,
+) -> Result<(PipelineParts, Vec<String>), PipelineError> {
     let mut notes = Vec::new();
     let needs_world = config.capture.backend == CaptureBackend::Sim
         || config.gripper.backend == GripperBackend::Sim;
@@ -174,13 +186,15 @@ pub fn parts_from_config(
     };
     let (publisher, view) = world_snapshots(initial.clone(), clock::now_ns() as f64 * 1e-9);
     let sim_gripper = SharedSimGripper::new(&config.gripper);
-    let gripper: Box<dyn Gripper> = match config.gripper.backend {
-        GripperBackend::Sim => Box::new(sim_gripper.clone()),
-        other => {
+    let gripper: Box<dyn Gripper> = match (config.gripper.backend, hardware_gripper) {
+        (GripperBackend::Sim, _) => Box::new(sim_gripper.clone()),
+        (_, Some(g)) => g,
+        (other, None) => {
             return Err(PipelineError::Unsupported {
                 key: "gripper.backend",
                 value: format!("{other:?}"),
-                why: "the pipeline builds only the sim hand; pass a hardware gripper in PipelineParts"
+                why: "a hardware hand needs a build with the `hardware` feature \
+                      (cargo build --release --features hardware), or use \"sim\""
                     .into(),
             });
         }
