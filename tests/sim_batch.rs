@@ -181,8 +181,8 @@ fn a_hand_that_cannot_capture_fails_the_trial() {
 #[test]
 fn an_unreachable_meeting_point_aborts_without_a_safety_stop() {
     let mut config = Config::embedded_sim().expect("config");
-    // Nothing on the belt (x = 0.45 m) is reachable with this box.
-    config.tasks.reach_min = [0.6, -0.5, 0.0];
+    // Nothing on the belt (x = 0.45 m ± 7 cm) is reachable with this box, even with a wild estimate.
+    config.tasks.reach_min = [0.7, -0.5, 0.0];
     let model = PandaModel::embedded().expect("model");
     let r = run_trial(
         &config,

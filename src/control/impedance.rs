@@ -393,7 +393,7 @@ mod tests {
     }
 
     #[test]
-    fn follow_takes_near_points_directly_and_far_points_through_the_filter() {
+    fn follow_takes_near_points_directly_and_joins_far_ones_at_a_bounded_rate() {
         let mut c = ImpedanceController::new(
             &ImpedanceConfig::default(),
             JointVector::zeros(),
@@ -413,10 +413,10 @@ mod tests {
             ..near
         };
         assert!(!c.follow(&far, &twist, &Vector6::zeros()));
-        assert_eq!(
-            c.current_target().0,
-            near.position,
-            "far point not taken at once"
+        let moved = c.current_target().0 - near.position;
+        assert!(
+            (moved.norm() - CATCH_UP_M).abs() < 1e-12 && moved.x > 0.0,
+            "far point not taken at once, only approached: {moved}"
         );
         let nan = Vector6::from_element(f64::NAN);
         assert!(!c.follow(&near, &nan, &Vector6::zeros()));

@@ -299,10 +299,16 @@ impl TaskPlanner for ConveyorGrasp {
                 // an implausible velocity) is retried on the next ones; the task gives up
                 // only when planning keeps failing for `PLAN_RETRY_S`.
                 let plan = if t.velocity.norm() > MAX_OBJECT_SPEED {
-                    Err(format!("the object's estimated speed {:.2} m/s is implausible for a belt", t.velocity.norm()))
+                    Err(format!(
+                        "the object's estimated speed {:.2} m/s is implausible for a belt",
+                        t.velocity.norm()
+                    ))
                 } else {
                     match self.meeting(&t, now) {
-                        None => Err("no meeting point within 6 s: the object is faster than the arm".to_string()),
+                        None => Err(
+                            "no meeting point within 6 s: the object is faster than the arm"
+                                .to_string(),
+                        ),
                         Some((_, at)) if !at.iter().all(|v| v.is_finite()) => {
                             Err("the object's estimate is not finite".to_string())
                         }
