@@ -87,18 +87,12 @@ fn surface_points(o: &TrialObject, out: &mut Vec<Vector3<f64>>) {
     }
 }
 
+/// The box a detector would return: the projected points' bounding box, when the
+/// whole object is inside the image.
 fn box_of(camera: &CameraModel, points: &[Vector3<f64>]) -> Option<BoundingBox> {
-    let (mut xmin, mut ymin, mut xmax, mut ymax) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in points {
-        let px: Vector2<f64> = camera.project(p)?;
-        xmin = xmin.min(px.x);
-        xmax = xmax.max(px.x);
-        ymin = ymin.min(px.y);
-        ymax = ymax.max(px.y);
-    }
-    let b = BoundingBox::new(xmin, ymin, xmax, ymax);
-    let inside =
-        camera.contains(&Vector2::new(xmin, ymin)) && camera.contains(&Vector2::new(xmax, ymax));
+    let b = box_of_unclipped(camera, points)?;
+    let inside = camera.contains(&Vector2::new(b.xmin, b.ymin))
+        && camera.contains(&Vector2::new(b.xmax, b.ymax));
     (inside && b.is_valid()).then_some(b)
 }
 
