@@ -484,7 +484,8 @@ fn graspd_run_sigterm_mid_grasp_rests_and_exits_zero() {
     let mut log = Vec::new();
     let started = std::time::Instant::now();
     let step = if cfg!(debug_assertions) {
-        "task: waiting → step" // a debug build's loop rests on its own misses early
+        // A debug build's loop misses every deadline and rests before any task starts.
+        "graspd running"
     } else {
         "→ step `4 grasp`"
     };
