@@ -3,7 +3,9 @@
 //! publishes through a handoff for logging outside it.
 
 use hdrhistogram::Histogram;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
+use super::impedance::{CartesianTarget, ImpedanceGains};
 use super::safety::{SafetyCounters, SafetyViolation};
 
 /// Percentiles of a latency distribution (µs).
@@ -135,4 +137,66 @@ pub struct LoopStats {
     pub follow_filtered: u64,
     /// Pose samples the tap channel had no room for.
     pub pose_samples_dropped: u64,
+}
+
+/// The unit quaternion of an `[x, y, z, w]` array, the order the loop publishes
+/// orientations in (nalgebra's constructor takes `w` first; this is the one place that
+/// knows the order). Normalizes, so a slightly drifted sample stays a rotation.
+pub fn unit_quaternion_xyzw(o: [f64; 4]) -> UnitQuaternion<f64> {
+    let [x, y, z, w] = o;
+    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+}
+
+impl LoopStats {
+    /// Pose of the controlled frame as last published: position (m) and orientation.
+    pub fn pose(&self) -> (Vector3<f64>, UnitQuaternion<f64>) {
+        (
+            Vector3::from(self.position),
+            unit_quaternion_xyzw(self.orientation),
+        )
+    }
+
+    /// The same pose as an isometry (base frame → controlled frame).
+    pub fn isometry(&self) -> Isometry3<f64> {
+        let (p, o) = self.pose();
+        Isometry3::from_parts(Translation3::from(p), o)
+    }
+
+    /// A target at the published pose: holds the arm where it is, with `gains`
+    /// (`None` = the configured ones).
+    pub fn target_here(&self, gains: Option<ImpedanceGains>) -> CartesianTarget {
+        let (position, orientation) = self.pose();
+        CartesianTarget {
+            position,
+            orientation,
+            gains,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn published_orientation_is_read_in_xyzw_order() {
+        // 90° about z: (x, y, z, w) = (0, 0, sin 45°, cos 45°).
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        let stats = LoopStats {
+            position: [0.1, 0.2, 0.3],
+            orientation: [0.0, 0.0, h, h],
+            ..LoopStats::default()
+        };
+        let (p, o) = stats.pose();
+        assert_eq!(p, Vector3::new(0.1, 0.2, 0.3));
+        let x_axis = o * Vector3::x();
+        assert!((x_axis - Vector3::y()).norm() < 1e-12, "{x_axis}");
+        let iso = stats.isometry();
+        assert!(
+            (iso * nalgebra::Point3::origin() - nalgebra::Point3::new(0.1, 0.2, 0.3)).norm()
+                < 1e-12
+        );
+        let t = stats.target_here(None);
+        assert_eq!((t.position, t.orientation, t.gains), (p, o, None));
+    }
 }

@@ -14,13 +14,14 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::cartesian::Pose;
 use super::demo::{DemoError, DemoRecorder, Demonstration};
 use crate::config::Config;
 use crate::control::realtime::{RealtimeError, setup_current_thread};
+use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{
     CartesianTarget, ControlCommand, ControlLoop, ImpedanceGains, LoopError, LoopMode, PoseSample,
 };
@@ -156,10 +157,9 @@ pub enum TeachError {
 }
 
 fn pose_of(s: &PoseSample) -> Pose {
-    let [x, y, z, w] = s.orientation;
     Pose::new(
         Vector3::from(s.position),
-        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
+        unit_quaternion_xyzw(s.orientation),
     )
 }
 
@@ -242,12 +242,7 @@ pub fn record_demonstration<D: RobotDriver + 'static>(
 /// A target at the pose the loop last published, with the compliant gains (blended
 /// in by the controller's target filter, so the switch makes no torque jump).
 fn compliant_target(stats: &crate::control::LoopStats, gains: ImpedanceGains) -> CartesianTarget {
-    let [x, y, z, w] = stats.orientation;
-    CartesianTarget {
-        position: Vector3::from(stats.position),
-        orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-        gains: Some(gains),
-    }
+    stats.target_here(Some(gains))
 }
 
 /// `YYYY-MM-DD` (UTC) of a Unix time, for the demo's metadata. (Days-to-civil

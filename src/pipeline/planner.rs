@@ -22,7 +22,7 @@
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 use super::clock::RobotClock;
 use super::status::{EventKind, Shared, Throttle};
@@ -144,12 +144,7 @@ pub fn target_of(action: &PlannerAction) -> Option<Vector3<f64>> {
 
 /// The pose the loop reports, as a target that keeps the arm where it is.
 pub fn hold_here(stats: &LoopStats) -> CartesianTarget {
-    let [x, y, z, w] = stats.orientation;
-    CartesianTarget {
-        position: Vector3::from(stats.position),
-        orientation: UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-        gains: None,
-    }
+    stats.target_here(None)
 }
 
 /// Why the loop's rest is a fault, if it is one.
@@ -387,6 +382,7 @@ impl TaskPlanner for IdlePlanner {
 mod tests {
     use super::*;
     use crate::vision::sim::ObjectClass;
+    use nalgebra::UnitQuaternion;
 
     fn track(t: f64, p: [f64; 3]) -> ObjectTrack {
         ObjectTrack {

@@ -19,7 +19,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+use nalgebra::Isometry3;
 
 use super::capture::{CameraSource, run_capture};
 use super::channel::drop_oldest;
@@ -164,11 +164,7 @@ fn tcp_of(stats: &LoopStats) -> Option<Isometry3<f64>> {
     if stats.ticks == 0 {
         return None;
     }
-    let [x, y, z, w] = stats.orientation;
-    Some(Isometry3::from_parts(
-        Translation3::from(stats.position),
-        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-    ))
+    Some(stats.isometry())
 }
 
 fn run_world(mut parts: SimWorldParts, rate_hz: f64, shared: Arc<Shared>, stop: Arc<AtomicBool>) {

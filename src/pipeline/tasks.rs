@@ -11,7 +11,7 @@
 //! taken away), at once for an object more than `NEW_OBJECT_M` from where the finished
 //! one was last seen, or after `REARM_S` seconds (a retry on the same object after an abort).
 
-use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use super::config::PlannerKind;
 use super::planner::IdlePlanner;
@@ -74,15 +74,6 @@ impl TaskSequencer {
     }
 }
 
-fn pose_of(input: &PlannerInput) -> (Vector3<f64>, UnitQuaternion<f64>) {
-    let s = &input.loop_stats;
-    let [x, y, z, w] = s.orientation;
-    (
-        Vector3::from(s.position),
-        UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-    )
-}
-
 impl TaskSequencer {
     fn step_current(
         &mut self,
@@ -101,7 +92,7 @@ impl TaskSequencer {
             self.finished_at = Some(input.now_s);
         }
         if let (TaskStatus::Aborted(_), Some((p1, q1))) = (&status, self.home) {
-            let (p0, q0) = pose_of(input);
+            let (p0, q0) = input.loop_stats.pose();
             if (p1 - p0).norm() > RETURN_BEYOND_M {
                 let r = self.speeds;
                 let seg = Segment::new(p0, q0, p1, q1, r.v_max, r.w_max, r.min_s);
@@ -115,7 +106,7 @@ impl TaskSequencer {
 impl TaskPlanner for TaskSequencer {
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         if self.home.is_none() && input.loop_stats.ticks > 0 {
-            self.home = Some(pose_of(input));
+            self.home = Some(input.loop_stats.pose());
         }
         if self.current.is_some() {
             return self.step_current(input, actions);

@@ -16,6 +16,7 @@ use serde::Serialize;
 
 use crate::config::{Config, SimPacing};
 use crate::control::realtime::{RealtimeError, setup_current_thread};
+use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{CartesianTarget, ControlCommand, ControlLoop, LoopEnd, LoopError, LoopStats};
 use crate::model::{JointVector, PandaModel};
 use crate::robot::{SimRobot, SimRobotOptions};
@@ -306,8 +307,7 @@ pub fn run_follow_scenario(
         if (0.0..=duration).contains(&t_state) {
             let (p, q) = trajectory.sample(t_state);
             let e = (Vector3::from(st.position) - p).norm();
-            let [x, y, z, w] = st.orientation;
-            let o = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            let o = unit_quaternion_xyzw(st.orientation);
             sum_sq += e * e;
             n += 1;
             max_e = max_e.max(e);
@@ -316,8 +316,7 @@ pub fn run_follow_scenario(
     }
     let st = *control.stats();
     let goal = trajectory.goal();
-    let [x, y, z, w] = st.orientation;
-    let o = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+    let o = unit_quaternion_xyzw(st.orientation);
     Ok(FollowReport {
         samples: trajectory.len(),
         duration_s: duration,

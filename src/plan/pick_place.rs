@@ -283,12 +283,7 @@ impl TaskPlanner for PickPlace {
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         let now = input.now_s;
         if self.home.is_none() && input.loop_stats.ticks > 0 {
-            let s = &input.loop_stats;
-            let [x, y, z, w] = s.orientation;
-            let pose = (
-                Vector3::from(s.position),
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
-            );
+            let pose = input.loop_stats.pose();
             self.home = Some(pose);
             self.pose = Some(pose);
         }

@@ -8,7 +8,7 @@
 
 use std::sync::atomic::AtomicBool;
 
-use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, Vector3};
 use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use serde::Serialize;
@@ -17,6 +17,7 @@ use super::conveyor::ConveyorGrasp;
 use super::pick_place::PickPlace;
 use super::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
 use crate::config::{Config, SimPacing};
+use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{ControlLoop, LoopMode};
 use crate::estimate::FilterKind;
 use crate::gripper::{Gripper, SimGripper};
@@ -123,10 +124,6 @@ pub enum TrialError {
 
 /// Longest trial (s).
 const MAX_TRIAL_S: f64 = 30.0;
-
-fn orientation_of(o: [f64; 4]) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_quaternion(Quaternion::new(o[3], o[0], o[1], o[2]))
-}
 
 /// Runs one trial; `realtime` paces it at 1 kHz wall clock.
 pub fn run_trial(
@@ -268,7 +265,7 @@ pub fn run_trial(
         let st = *control.stats();
         let tcp = Isometry3::from_parts(
             Translation3::from(Vector3::from(st.position)),
-            orientation_of(st.orientation),
+            unit_quaternion_xyzw(st.orientation),
         );
         if let Some(outcome) = world.step(0.001, &tcp, &mut gripper) {
             let err = (tcp.translation.vector - world.object().position).norm();
