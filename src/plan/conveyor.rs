@@ -5,6 +5,14 @@
 //! iterate `t_m ← now + T(|x̂(t_m) + h − p_arm|) + T_descend` (a fixed point: where will
 //! the object be when the arm can get there). The meeting point must lie in
 //! `[tasks] reach_min..reach_max`, else the task aborts and the arm stays clear.
+//! The arm starts only when two successive estimates agree — the older one's prediction
+//! at the newer one's time within [`TRACK_AGREEMENT_M`] of it — and both give a plan:
+//! one estimate pulled away by an outlier detection must not send the arm to a wrong
+//! place. (Comparing the meeting points, or the velocities, would be too strict: a 1 cm/s
+//! velocity difference moves a meeting 2 s ahead by 2 cm; the Kalman filter's velocity
+//! jumps by more than that from frame to frame, and waiting for it to settle let objects
+//! pass out of reach in the batch trials. The descent corrects a velocity error from the
+//! live track anyway.)
 //!
 //! **Approach.** A segment to the hover point `x̂(t_m) + h` (h = `hover_m` above), then
 //! the descent: the target follows the *live* prediction from fresh estimates,
@@ -62,6 +70,9 @@ impl Step {
 pub const PLAN_RETRY_S: f64 = 1.0;
 /// Estimated object speeds above this (m/s) are not believed: the track is too young.
 pub const MAX_OBJECT_SPEED: f64 = 0.5;
+/// Two successive estimates agree when the older one, predicted to the newer one's
+/// time, is this close to it (m).
+pub const TRACK_AGREEMENT_M: f64 = 0.02;
 
 fn min_jerk(tau: f64) -> f64 {
     let u = tau.clamp(0.0, 1.0);
@@ -89,6 +100,8 @@ pub struct ConveyorGrasp {
     open_sent: bool,
     wait_started: bool,
     plan_failing_since: Option<f64>,
+    /// The estimate of the last plan not yet confirmed by a newer one.
+    candidate: Option<ObjectTrack>,
     abort_reason: String,
     log: Vec<StepRecord>,
     /// The meeting point planned (m) and its time (s), for reports.
@@ -123,6 +136,7 @@ impl ConveyorGrasp {
             open_sent: false,
             wait_started: false,
             plan_failing_since: None,
+            candidate: None,
             abort_reason: String::new(),
             log: Vec::new(),
             planned_meeting: None,
@@ -323,6 +337,7 @@ impl TaskPlanner for ConveyorGrasp {
                 let (t_m, at, hover) = match plan {
                     Ok(p) => p,
                     Err(why) => {
+                        self.candidate = None;
                         let since = *self.plan_failing_since.get_or_insert(now);
                         if now - since >= PLAN_RETRY_S {
                             return self.abort(now, why, actions);
@@ -330,6 +345,17 @@ impl TaskPlanner for ConveyorGrasp {
                         return TaskStatus::Waiting;
                     }
                 };
+                self.plan_failing_since = None;
+                let confirmed = self.candidate.is_some_and(|c| {
+                    c.t < t.t && (c.predict(t.t) - t.position).norm() <= TRACK_AGREEMENT_M
+                });
+                if !confirmed {
+                    // The first planned estimate of each frame is the one the next must match.
+                    if self.candidate.is_none_or(|c| c.t < t.t) {
+                        self.candidate = Some(t);
+                    }
+                    return TaskStatus::Waiting;
+                }
                 self.meet_t = t_m;
                 self.planned_meeting = Some((at, t_m));
                 let seg = self.segment_at(hover, self.tasks.approach_speed);
@@ -441,5 +467,114 @@ impl TaskPlanner for ConveyorGrasp {
             Step::Aborted => TaskStatus::Aborted(self.abort_reason.clone()),
             s => TaskStatus::Running(s.name()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::LoopStats;
+    use crate::gripper::GripperState;
+
+    const FRAME_S: f64 = 1.0 / 30.0;
+
+    /// A bowl on the belt at x = 0.5 m moving +y at 6 cm/s, seen at frame `k`.
+    fn belt_track(k: u32) -> ObjectTrack {
+        let t = 1.0 + k as f64 * FRAME_S;
+        ObjectTrack {
+            class: ObjectClass::Bowl,
+            t,
+            position: Vector3::new(0.5, -0.25 + 0.06 * (t - 1.0), 0.05),
+            velocity: Vector3::new(0.0, 0.06, 0.0),
+            acceleration: Vector3::zeros(),
+        }
+    }
+
+    fn input(now: f64, wait: [f64; 3], object: Option<ObjectTrack>) -> PlannerInput {
+        PlannerInput {
+            now_s: now,
+            loop_stats: LoopStats {
+                ticks: 1,
+                position: wait,
+                orientation: [1.0, 0.0, 0.0, 0.0],
+                ..LoopStats::default()
+            },
+            gripper: GripperState {
+                opening: 1.0,
+                moving: false,
+                holding: false,
+            },
+            object,
+        }
+    }
+
+    /// Runs the plan to the waiting pose, then feeds `tracks` one per frame (stepping
+    /// ten times per frame, as the planner thread does); returns the frame index at which
+    /// the approach started, if it did.
+    fn frame_of_approach(plan: &mut ConveyorGrasp, tracks: &[ObjectTrack]) -> Option<usize> {
+        let wait = plan.tasks.conveyor_wait;
+        let mut actions = Vec::new();
+        let mut now = 0.0;
+        while now < 1.0 {
+            actions.clear();
+            plan.step(&input(now, wait, None), &mut actions);
+            now += 0.01;
+        }
+        assert_eq!(plan.step, Step::WaitTrack, "reached the waiting pose");
+        for (i, track) in tracks.iter().enumerate() {
+            for sub in 0..10 {
+                let now = track.t + 0.005 + sub as f64 * FRAME_S / 10.0;
+                actions.clear();
+                match plan.step(&input(now, wait, Some(*track)), &mut actions) {
+                    TaskStatus::Running(name) if name == Step::Approach.name() => return Some(i),
+                    TaskStatus::Waiting => {}
+                    other => panic!("unexpected status {other:?} at frame {i}"),
+                }
+            }
+        }
+        None
+    }
+
+    #[test]
+    fn the_approach_waits_for_a_second_estimate_that_confirms_the_plan() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let tracks: Vec<_> = (0..20).map(belt_track).collect();
+        let first_plan = tasks.min_detections as usize - 1;
+        assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 1));
+        let (at, _) = plan.planned_meeting.expect("planned");
+        assert!(
+            (at.x - 0.5).abs() < 1e-9 && (at.z - 0.05).abs() < 1e-9,
+            "{at}"
+        );
+    }
+
+    #[test]
+    fn one_outlier_estimate_does_not_send_the_arm_to_its_point() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let first_plan = tasks.min_detections as usize - 1;
+        let mut tracks: Vec<_> = (0..20).map(belt_track).collect();
+        // The estimate the first plan is made on jumped 8 cm across the belt.
+        tracks[first_plan].position.x += 0.08;
+        // It is neither confirmed nor does it confirm the next one: two more frames.
+        assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 2));
+        let (at, _) = plan.planned_meeting.expect("planned");
+        assert!((at.x - 0.5).abs() < 1e-9, "planned on the outlier: {at}");
+    }
+
+    #[test]
+    fn estimates_that_never_agree_never_start_the_approach() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let tracks: Vec<_> = (0..20)
+            .map(|k| {
+                let mut t = belt_track(k);
+                t.position.x += if k % 2 == 0 { 0.04 } else { -0.04 };
+                t
+            })
+            .collect();
+        assert_eq!(frame_of_approach(&mut plan, &tracks), None);
+        assert!(plan.planned_meeting.is_none());
     }
 }
