@@ -275,18 +275,31 @@ impl PlannerStage {
                         last_target = Some(arm);
                     }
                     blocked_reported = false;
+                    // While the hand holds the object the guard lets every command through
+                    // (the object moves with the hand; the cameras may not see it in the
+                    // hand), so the message must not claim commands are dropped.
+                    let consequence = if gripper_state.holding {
+                        "; the hand holds it, so the carry goes on".to_string()
+                    } else {
+                        format!(
+                            "{} and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
+                            if pulled {
+                                ", the arm is held where it is,"
+                            } else {
+                                ""
+                            },
+                            last.position.x,
+                            last.position.y,
+                            last.position.z
+                        )
+                    };
                     shared.event(
                         "planner",
                         EventKind::EstimateStale,
                         format!(
-                            "estimate of the {} is stale (age {age_s:.2} s > {:.2} s): the planner gets no object{} \
-                             and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
+                            "estimate of the {} is stale (age {age_s:.2} s > {:.2} s): the planner gets no object{consequence}",
                             last.class.name(),
                             self.stale_after_s,
-                            if pulled { ", the arm is held where it is" } else { "" },
-                            last.position.x,
-                            last.position.y,
-                            last.position.z
                         ),
                     );
                     shared.update_planner(|p| p.object_stale = true);
