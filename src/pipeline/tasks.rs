@@ -46,6 +46,11 @@ pub struct ReturnSpeeds {
 /// Distance (m) from the start pose beyond which the arm is brought back after an abort.
 const RETURN_BEYOND_M: f64 = 0.02;
 
+/// After an abort below the start pose, the arm first rises this much (m, at most to the
+/// start pose's height) before it moves across: a straight line from a grasp pose back to
+/// the start could sweep the hand through the object it just missed.
+pub const RETURN_RISE_M: f64 = 0.1;
+
 /// One plan after the other (see the module doc).
 pub struct TaskSequencer {
     make: PlanFactory,
@@ -54,7 +59,10 @@ pub struct TaskSequencer {
     finished_at: Option<f64>,
     refused: [bool; 3],
     home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
+    /// The return after an abort: the segment being streamed and its start time, then
+    /// the one after it.
     returning: Option<(Segment, f64)>,
+    return_next: Option<Segment>,
     last_seen: Option<Vector3<f64>>,
 }
 
@@ -69,6 +77,7 @@ impl TaskSequencer {
             refused: [false; 3],
             home: None,
             returning: None,
+            return_next: None,
             last_seen: None,
         }
     }
@@ -95,8 +104,15 @@ impl TaskSequencer {
             let (p0, q0) = input.loop_stats.pose();
             if (p1 - p0).norm() > RETURN_BEYOND_M {
                 let r = self.speeds;
-                let seg = Segment::new(p0, q0, p1, q1, r.v_max, r.w_max, r.min_s);
-                self.returning = Some((seg, input.now_s));
+                let segment = |a, qa, b, qb| Segment::new(a, qa, b, qb, r.v_max, r.w_max, r.min_s);
+                let up = Vector3::new(p0.x, p0.y, (p0.z + RETURN_RISE_M).min(p1.z));
+                if up.z > p0.z + 1e-3 {
+                    self.returning = Some((segment(p0, q0, up, q0), input.now_s));
+                    self.return_next = Some(segment(up, q0, p1, q1));
+                } else {
+                    self.returning = Some((segment(p0, q0, p1, q1), input.now_s));
+                    self.return_next = None;
+                }
             }
         }
         status
@@ -116,6 +132,13 @@ impl TaskPlanner for TaskSequencer {
             actions.push(PlannerAction::Control(ControlCommand::Follow(
                 seg.point(t, input.now_s),
             )));
+            if t < seg.duration() {
+                return TaskStatus::Running("return to the start pose");
+            }
+            if let Some(next) = self.return_next.take() {
+                self.returning = Some((next, input.now_s));
+                return TaskStatus::Running("return to the start pose");
+            }
             if t < seg.duration() + 0.2 {
                 return TaskStatus::Running("return to the start pose");
             }
@@ -380,13 +403,27 @@ mod tests {
             panic!("a streamed return: {actions:?}");
         };
         assert!((p.target.position - Vector3::new(0.5, 0.2, 0.1)).norm() < 0.01);
-        // At the end of the segment the target is the start pose.
-        actions.clear();
-        seq.step(&at(10.0, [0.3, 0.0, 0.5], true), &mut actions);
-        let Some(PlannerAction::Control(ControlCommand::Follow(p))) = actions.first() else {
-            panic!("a streamed return: {actions:?}");
-        };
-        assert!((p.target.position - Vector3::from(start)).norm() < 1e-9);
+        // The return first rises RETURN_RISE_M straight up, then moves across; it ends at
+        // the start pose.
+        let mut last = p.target.position;
+        let mut now = 0.2;
+        while now < 10.0 {
+            now += 0.01;
+            actions.clear();
+            seq.step(&at(now, [0.5, 0.2, 0.1], true), &mut actions);
+            let Some(PlannerAction::Control(ControlCommand::Follow(p))) = actions.first() else {
+                break;
+            };
+            let x = p.target.position;
+            if x.z < 0.1 + RETURN_RISE_M - 1e-9 {
+                assert!(
+                    (x.xy() - Vector3::new(0.5, 0.2, 0.0).xy()).norm() < 1e-9,
+                    "moved across before rising: {x}"
+                );
+            }
+            last = x;
+        }
+        assert!((last - Vector3::from(start)).norm() < 1e-9, "{last}");
     }
 
     #[test]

@@ -31,7 +31,9 @@ use super::TasksConfig;
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
-use super::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
+use super::task::{
+    ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward,
+};
 use crate::control::{CartesianTarget, ControlCommand, TrajectoryPoint};
 use crate::vision::sim::ObjectClass;
 
@@ -91,6 +93,8 @@ pub struct ConveyorGrasp {
     runner: MoveRunner,
     pose: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
+    /// Where the arm is (the loop's last published pose).
+    arm: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     detections: u32,
     last_t: f64,
     meet_t: f64,
@@ -127,6 +131,7 @@ impl ConveyorGrasp {
             runner: MoveRunner::default(),
             pose: None,
             home: None,
+            arm: None,
             detections: 0,
             last_t: f64::NEG_INFINITY,
             meet_t: 0.0,
@@ -166,23 +171,12 @@ impl ConveyorGrasp {
     fn abort(&mut self, now: f64, why: String, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         tracing::debug!(reason = %why, "conveyor task aborted");
         // Retreat: rise from where the arm is, away from the belt.
-        if let Some((p, q)) = self.pose {
-            let up = Segment::new(
-                p,
-                q,
-                p + Vector3::new(0.0, 0.0, self.tasks.hover_m),
-                q,
-                self.tasks.segment_speed,
-                1.0,
-                self.tasks.min_segment_s,
-            );
-            actions.push(PlannerAction::Control(ControlCommand::Track(
-                CartesianTarget {
-                    position: up.end().0,
-                    orientation: q,
-                    gains: None,
-                },
-            )));
+        if let Some(arm) = self.arm {
+            actions.push(retreat_upward(
+                arm,
+                self.tasks.hover_m,
+                self.tasks.reach_max[2],
+            ));
         }
         self.abort_reason = why.clone();
         self.enter(Step::Aborted, now);
@@ -265,6 +259,9 @@ impl ConveyorGrasp {
 impl TaskPlanner for ConveyorGrasp {
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         let now = input.now_s;
+        if input.loop_stats.ticks > 0 {
+            self.arm = Some(input.loop_stats.pose());
+        }
         if self.home.is_none() && input.loop_stats.ticks > 0 {
             let pose = input.loop_stats.pose();
             self.home = Some(pose);

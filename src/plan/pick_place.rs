@@ -19,7 +19,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use super::TasksConfig;
 use super::moves::{Move, NamedDmp, PlanError};
 use super::segment::Segment;
-use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
+use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
 use crate::control::ControlCommand;
 use crate::motion::Pose;
 use crate::vision::sim::ObjectClass;
@@ -114,6 +114,8 @@ pub struct PickPlace {
     runner: MoveRunner,
     pose: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
+    /// Where the arm is (the loop's last published pose).
+    arm: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     object: Option<Vector3<f64>>,
     detections: u32,
     last_detection_t: f64,
@@ -145,6 +147,7 @@ impl PickPlace {
             runner: MoveRunner::default(),
             pose: None,
             home: None,
+            arm: None,
             object: None,
             detections: 0,
             last_detection_t: f64::NEG_INFINITY,
@@ -191,8 +194,15 @@ impl PickPlace {
         self.gripper_commanded = false;
     }
 
-    fn abort(&mut self, now: f64, why: String) -> TaskStatus {
+    /// Gives up: the arm rises `hover_m` from where it is (out of the object's way,
+    /// toward free space above the table) and the hand opens, so nothing stays gripped
+    /// or pressed against the table.
+    fn abort(&mut self, now: f64, why: String, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         tracing::debug!(reason = %why, "task aborted");
+        if let Some(arm) = self.arm {
+            actions.push(retreat_upward(arm, self.tasks.hover_m, self.workspace.1[2]));
+        }
+        actions.push(PlannerAction::OpenGripper);
         self.abort_reason = why.clone();
         self.enter(Step::Aborted, now);
         TaskStatus::Aborted(why)
@@ -282,6 +292,9 @@ impl PickPlace {
 impl TaskPlanner for PickPlace {
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         let now = input.now_s;
+        if input.loop_stats.ticks > 0 {
+            self.arm = Some(input.loop_stats.pose());
+        }
         if self.home.is_none() && input.loop_stats.ticks > 0 {
             let pose = input.loop_stats.pose();
             self.home = Some(pose);
@@ -317,7 +330,7 @@ impl TaskPlanner for PickPlace {
                 }
                 self.object = Some(track.position);
                 if let Err(e) = self.advance(now) {
-                    return self.abort(now, e);
+                    return self.abort(now, e, actions);
                 }
             }
             Step::Grasp => {
@@ -334,10 +347,11 @@ impl TaskPlanner for PickPlace {
                         return self.abort(
                             now,
                             format!("the hand closed without the {}", self.class.name()),
+                            actions,
                         );
                     }
                     if let Err(e) = self.advance(now) {
-                        return self.abort(now, e);
+                        return self.abort(now, e, actions);
                     }
                 }
             }
@@ -352,14 +366,14 @@ impl TaskPlanner for PickPlace {
                     && input.gripper.opening >= 1.0
                     && let Err(e) = self.advance(now)
                 {
-                    return self.abort(now, e);
+                    return self.abort(now, e, actions);
                 }
             }
             _ => {
                 if self.runner.stream(now, self.tasks.settle_s, actions)
                     && let Err(e) = self.advance(now)
                 {
-                    return self.abort(now, e);
+                    return self.abort(now, e, actions);
                 }
             }
         }

@@ -7,9 +7,9 @@
 //! newest object track) and pushes [`PlannerAction`]s (commands for the 1 kHz loop's
 //! handoff, hand commands) into a caller-owned buffer.
 
-use nalgebra::Vector3;
+use nalgebra::{UnitQuaternion, Vector3};
 
-use crate::control::{ControlCommand, LoopStats};
+use crate::control::{CartesianTarget, ControlCommand, LoopStats};
 use crate::gripper::GripperState;
 use crate::vision::sim::ObjectClass;
 
@@ -86,4 +86,47 @@ pub enum TaskStatus {
 pub trait TaskPlanner: Send {
     /// One step: reads `input`, pushes actions into `actions` (cleared by the caller).
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus;
+}
+
+/// The command a planner sends when it gives up: rise `rise_m` straight up from where
+/// the arm is (not from where the plan wanted it), keeping the orientation, no higher
+/// than `z_max` (the safety layer's box). The loop's target filter spreads the step over
+/// its smoothing time; the arm then holds there. Shared by both task planners.
+pub fn retreat_upward(
+    arm: (Vector3<f64>, UnitQuaternion<f64>),
+    rise_m: f64,
+    z_max: f64,
+) -> PlannerAction {
+    let (p, q) = arm;
+    let z = (p.z + rise_m.max(0.0)).min(z_max).max(p.z);
+    PlannerAction::Control(ControlCommand::Track(CartesianTarget {
+        position: Vector3::new(p.x, p.y, z),
+        orientation: q,
+        gains: None,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn target_of(a: PlannerAction) -> CartesianTarget {
+        match a {
+            PlannerAction::Control(ControlCommand::Track(t)) => t,
+            other => panic!("not a Track: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn retreat_rises_from_the_arm_and_stays_inside_the_box() {
+        let q = UnitQuaternion::from_euler_angles(3.1, 0.0, 0.2);
+        let t = target_of(retreat_upward((Vector3::new(0.5, 0.1, 0.05), q), 0.1, 0.7));
+        assert!((t.position - Vector3::new(0.5, 0.1, 0.15)).norm() < 1e-12);
+        assert_eq!(t.orientation, q);
+        // Near the top of the box: capped at z_max, never lowered.
+        let t = target_of(retreat_upward((Vector3::new(0.5, 0.1, 0.65), q), 0.1, 0.7));
+        assert!((t.position.z - 0.7).abs() < 1e-12);
+        let t = target_of(retreat_upward((Vector3::new(0.5, 0.1, 0.8), q), 0.1, 0.7));
+        assert!((t.position.z - 0.8).abs() < 1e-12);
+    }
 }
