@@ -1,4 +1,5 @@
-//! Building the pipeline's parts from the configuration: cameras for `[capture]`, the
+//! Building the pipeline's parts from the configuration: cameras for `[capture]` (sim,
+//! files, or V4L2 webcams with feature `hardware`), the
 //! detector for `[detector]` (with the HSV fallback of `pipeline.detector_fallback`), the
 //! localizer, one tracker per class, the simulated hand and world.
 //!
@@ -124,6 +125,21 @@ pub fn file_cameras(config: &Config) -> Vec<CameraSource> {
         .collect()
 }
 
+/// V4L2 webcams (`capture.backend = "v4l2"`, feature `hardware`), opened now: a device
+/// that is not there fails the start. They block until the driver hands out a frame and
+/// stamp it with the driver's `CLOCK_MONOTONIC` time, so no pacing and no re-stamping.
+pub fn v4l2_cameras(config: &Config) -> Result<Vec<CameraSource>, PipelineError> {
+    let cameras = crate::vision::v4l2::open_v4l2_cameras(&config.cameras, &config.capture)?;
+    Ok(cameras
+        .into_iter()
+        .map(|camera| CameraSource {
+            camera,
+            pace_fps: None,
+            restamp: false,
+        })
+        .collect())
+}
+
 /// The sim world for `pipeline.planner`: the demo scene standing still for `idle`;
 /// for `static` oranges and bottles spawned on the table in turn, for `conveyor` bowls put
 /// on the belt running at `world.belt.speed` (or the `pipeline.target_classes` among them).
@@ -205,14 +221,7 @@ pub fn parts_with_gripper(
         let cameras = match config.capture.backend {
             CaptureBackend::Sim => sim_cameras(config, &view)?,
             CaptureBackend::Files => file_cameras(config),
-            CaptureBackend::V4l2 => {
-                return Err(PipelineError::Unsupported {
-                    key: "capture.backend",
-                    value: "v4l2".into(),
-                    why: "V4L2 cameras are not built into this pipeline yet; use \"sim\" or \"files\""
-                        .into(),
-                });
-            }
+            CaptureBackend::V4l2 => v4l2_cameras(config)?,
         };
         let (detector, fallback) = detector_from_config(config)?;
         notes.extend(fallback);

@@ -2,9 +2,12 @@
 //!
 //! A [`Camera`] hands out [`ImageFrame`]s stamped with their capture time. Backends:
 //! [`crate::vision::sim::SimCamera`] (the renderer), [`FilesCamera`] (a folder of
-//! PNG/PPM images replayed in name order). [`Reconnecting`] wraps any backend that can
-//! be re-opened: when the camera fails mid-stream it counts a dropped frame, reports a
-//! named error, and re-opens with exponential back-off (`b_k = min(b_0·2^k, b_max)`).
+//! PNG/PPM images replayed in name order), `crate::vision::v4l2::V4l2Camera` (feature
+//! `hardware`). [`Reconnecting`] wraps any backend that can be re-opened: when the camera
+//! fails mid-stream it counts a dropped frame, reports a named error, and re-opens with
+//! exponential back-off (`b_k = min(b_0·2^k, b_max)`). A bad frame
+//! ([`CameraError::is_frame_error`]: corrupt, wrong size) is counted as dropped but keeps
+//! the camera open.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -77,6 +80,49 @@ pub enum CameraError {
         /// Configured height.
         want_h: u32,
     },
+    /// The path exists but is no V4L2 video capture device.
+    #[error("camera `{camera}`: {device} is not a V4L2 video capture device: {why}")]
+    NotACaptureDevice {
+        /// Camera name.
+        camera: String,
+        /// Device path.
+        device: String,
+        /// What it is instead, and what to check.
+        why: String,
+    },
+    /// The device cannot be set up as configured (permission, busy, format, a required
+    /// control).
+    #[error("camera `{camera}`: cannot set up {device}: {why}")]
+    Setup {
+        /// Camera name.
+        camera: String,
+        /// Device path.
+        device: String,
+        /// What failed and what to do.
+        why: String,
+    },
+    /// One frame could not be decoded (corrupt or truncated); it is dropped, the stream
+    /// goes on.
+    #[error("camera `{camera}`: dropped a frame from {device}: {why}")]
+    Decode {
+        /// Camera name.
+        camera: String,
+        /// Device path.
+        device: String,
+        /// What was wrong with the frame.
+        why: String,
+    },
+}
+
+impl CameraError {
+    /// Whether only this frame is lost and the camera stays usable (a bad frame), as
+    /// opposed to the camera itself failing.
+    pub fn is_frame_error(&self) -> bool {
+        matches!(
+            self,
+            CameraError::Decode { .. } | CameraError::Image { .. } | CameraError::WrongSize { .. }
+        )
+    }
 }
 
 /// A source of frames.
@@ -135,6 +181,16 @@ impl<O: OpenCamera> Reconnecting<O> {
         }
     }
 
+    /// Wraps `opener` and opens the camera now, so a camera that is not there at start is
+    /// an error for the caller rather than a retry loop (later failures re-open with
+    /// back-off as for [`Reconnecting::new`]).
+    pub fn open_now(opener: O, initial: Duration, max: Duration) -> Result<Self, CameraError> {
+        let mut wrapper = Reconnecting::new(opener, initial, max);
+        wrapper.camera = Some(wrapper.opener.open()?);
+        wrapper.ever_opened = true;
+        Ok(wrapper)
+    }
+
     /// Frames delivered, dropped, reconnections.
     pub fn stats(&self) -> CaptureStats {
         self.stats
@@ -191,6 +247,10 @@ impl<O: OpenCamera> Camera for Reconnecting<O> {
                 Ok(f)
             }
             Err(e @ CameraError::EndOfStream { .. }) => Err(e),
+            Err(e) if e.is_frame_error() => {
+                self.stats.dropped += 1;
+                Err(e)
+            }
             Err(e) => {
                 self.stats.dropped += 1;
                 self.camera = None;
@@ -413,6 +473,43 @@ mod tests {
             .unwrap_err();
         assert!(matches!(e, CameraError::NotFound { .. }));
         assert!(e.to_string().contains("side"));
+    }
+
+    #[test]
+    fn a_bad_frame_is_dropped_without_reopening_the_camera() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        write_frames(dir.path(), 3);
+        std::fs::write(dir.path().join("f001.ppm"), b"P6 garbage").expect("write");
+        let opener = FilesOpener {
+            name: "top".into(),
+            folder: dir.path().to_path_buf(),
+            fps: 30.0,
+            looping: false,
+            expect_size: Some((4, 2)),
+        };
+        let mut cam =
+            Reconnecting::open_now(opener, Duration::from_millis(1), Duration::from_millis(4))
+                .expect("opens at once");
+        assert!(cam.is_connected());
+        assert_eq!(cam.grab().expect("f000").data[0], 0);
+        let e = cam.grab().expect_err("corrupt f001");
+        assert!(e.is_frame_error(), "{e}");
+        assert!(cam.is_connected());
+        // The replay goes on with the next image instead of starting over.
+        assert_eq!(cam.grab().expect("f002").data[0], 2);
+        assert_eq!(cam.stats().dropped, 1);
+        assert_eq!(cam.stats().reconnects, 0);
+        let missing = FilesOpener {
+            name: "side".into(),
+            folder: "/nonexistent/graspd".into(),
+            fps: 30.0,
+            looping: false,
+            expect_size: None,
+        };
+        let e = Reconnecting::open_now(missing, Duration::from_millis(1), Duration::from_millis(4))
+            .err()
+            .expect("not there");
+        assert!(matches!(e, CameraError::NotFound { .. }), "{e}");
     }
 
     #[test]

@@ -72,12 +72,29 @@ pub struct CaptureConfig {
     pub folders: Vec<PathBuf>,
     /// `files`: start again at the first image after the last one.
     pub loop_files: bool,
-    /// `v4l2`: one device per camera, e.g. `/dev/video0`.
+    /// `v4l2`: one device per camera, e.g. `/dev/video0` (the short form: no controls;
+    /// `[[capture.v4l2]]` entries replace it).
     pub devices: Vec<PathBuf>,
+    /// `v4l2`: one `[[capture.v4l2]]` entry per camera, in `[[cameras]]` order: device,
+    /// pixel format and UVC controls ([`super::v4l2::settings`]).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub v4l2: Vec<super::v4l2::V4l2CameraConfig>,
     /// Longest wait between reconnection attempts of a vanished camera (s).
     pub reconnect_max_backoff_s: f64,
     /// `sim`: standard deviation of the per-pixel noise (0–255 scale).
     pub sim_noise: f64,
+}
+
+impl CaptureConfig {
+    /// The V4L2 settings of camera `i`: its `[[capture.v4l2]]` entry, or its
+    /// `capture.devices` path with the defaults.
+    pub fn v4l2_camera(&self, i: usize) -> Option<super::v4l2::V4l2CameraConfig> {
+        self.v4l2.get(i).cloned().or_else(|| {
+            self.devices
+                .get(i)
+                .map(|d| super::v4l2::V4l2CameraConfig::for_device(d.clone()))
+        })
+    }
 }
 
 impl Default for CaptureConfig {
@@ -88,6 +105,7 @@ impl Default for CaptureConfig {
             folders: Vec::new(),
             loop_files: false,
             devices: Vec::new(),
+            v4l2: Vec::new(),
             reconnect_max_backoff_s: 2.0,
             sim_noise: 2.0,
         }
@@ -396,9 +414,15 @@ pub fn validate(
     within("capture.sim_noise".into(), capture.sim_noise, 0.0, 100.0)?;
     let per_camera = match capture.backend {
         CaptureBackend::Files => Some(("capture.folders", capture.folders.len())),
-        CaptureBackend::V4l2 => Some(("capture.devices", capture.devices.len())),
-        CaptureBackend::Sim => None,
+        CaptureBackend::V4l2 | CaptureBackend::Sim => None,
     };
+    super::v4l2::settings::validate(
+        &capture.v4l2,
+        &capture.devices,
+        cameras.len(),
+        capture.backend == CaptureBackend::V4l2,
+    )
+    .map_err(|(key, message)| VisionProblem { key, message })?;
     if let Some((k, n)) = per_camera
         && n != cameras.len()
     {

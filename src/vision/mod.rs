@@ -2,7 +2,8 @@
 //!
 //! - [`camera`]: the calibrated pinhole model with OpenCV distortion (paper B eq. 29).
 //! - [`capture`]: the [`Camera`] trait, the files backend and a reconnecting wrapper;
-//!   [`sim`]: the renderer of the simulated world and its camera backend.
+//!   [`sim`]: the renderer of the simulated world and its camera backend;
+//!   [`v4l2`]: USB webcams through Video4Linux2 (the device part: feature `hardware`).
 //! - [`localize`]: paper A's perpendicular method (eqs. 1–13) and calibrated
 //!   two-view triangulation.
 //! - [`config`]: the `[[cameras]]`, `[capture]`, `[localization]` and `[detector]` sections.
@@ -17,6 +18,7 @@ pub mod image_io;
 pub mod localize;
 pub mod open;
 pub mod sim;
+pub mod v4l2;
 
 pub use bbox::BoundingBox;
 pub use camera::{CameraModel, CameraModelError};

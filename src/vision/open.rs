@@ -1,5 +1,7 @@
 //! Building the configured cameras: one [`Camera`] per `[[cameras]]` entry from the
 //! `[capture]` backend, so the daemon's wiring does not know which backend it has.
+//! V4L2 cameras ([`super::v4l2::open_v4l2_cameras`]) are opened at once: a device that is
+//! not there is an error here, not a retry loop.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -59,16 +61,7 @@ pub fn open_cameras(
                     max,
                 )));
             }
-            CaptureBackend::V4l2 => {
-                return Err(CameraError::NotFound {
-                    camera: c.name.clone(),
-                    device: capture
-                        .devices
-                        .get(i)
-                        .map_or_else(|| "a V4L2 device".into(), |d| d.display().to_string()),
-                    why: "V4L2 capture is not implemented yet; use capture.backend = \"files\" or \"sim\"".into(),
-                });
-            }
+            CaptureBackend::V4l2 => return super::v4l2::open_v4l2_cameras(cameras, capture),
         }
     }
     Ok(out)
