@@ -8,7 +8,9 @@
 //! a UVC camera has beside its video node); the format is negotiated
 //! ([`super::negotiate`]); the frame interval is set (`VIDIOC_S_PARM`); the controls of
 //! `[[capture.v4l2]]` are applied ([`super::controls`]); four buffers are mapped
-//! (`VIDIOC_REQBUFS`, `mmap`). Streaming starts at the first grab.
+//! (`VIDIOC_REQBUFS`, `mmap`); streaming starts and the first frame is awaited (and
+//! dropped), so a camera that cannot stream (e.g. `ENOSPC`: too little USB bandwidth for
+//! two uncompressed streams) fails at open with [`CameraError::Setup`].
 //!
 //! Each grab dequeues one buffer (waiting at most [`FRAME_TIMEOUT`]), stamps it
 //! ([`super::buffer_clock`]), decodes it and re-queues the buffer. A failed dequeue (the
@@ -223,8 +225,8 @@ impl ControlDevice for DeviceControls<'_> {
 }
 
 /// What to check when a device is not there.
-const NOT_FOUND_HINT: &str = "check the cable and `v4l2-ctl --list-devices`, and the \
-     capture.v4l2 `device` path (the /dev/v4l/by-id/ names stay the same across replugging)";
+const NOT_FOUND_HINT: &str = "see `v4l2-ctl --list-devices` and the capture.v4l2 `device` \
+     path (/dev/v4l/by-id/ names stay the same across replugging)";
 
 impl V4l2Opener {
     fn setup_error(&self, why: String) -> CameraError {
@@ -364,6 +366,18 @@ impl OpenCamera for V4l2Opener {
         let mut stream = Stream::with_buffers(&dev, BufferType::VideoCapture, BUFFERS)
             .map_err(|e| self.setup_error(format!("mapping {BUFFERS} capture buffers: {e}")))?;
         stream.set_timeout(FRAME_TIMEOUT);
+        // Start streaming now and wait for the first frame (dropped: after STREAMON it is
+        // often under-exposed), so a camera that cannot stream fails here, named, rather
+        // than in a reconnection loop.
+        if let Err(e) = stream.next() {
+            let hint = if e.raw_os_error() == Some(libc::ENOSPC) {
+                "; not enough USB bandwidth: use pixel_format = \"mjpeg\", a smaller size, \
+                 or put the cameras on different USB controllers"
+            } else {
+                ""
+            };
+            return Err(self.setup_error(format!("starting the stream: {e}{hint}")));
+        }
         let mut sequence =
             SequenceCounter::starting_at(self.counters.next_sequence.load(Ordering::Relaxed));
         sequence.restart_stream();

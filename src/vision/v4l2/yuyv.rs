@@ -41,17 +41,27 @@ pub enum YuyvError {
     },
 }
 
-/// One pixel: `(y, u, v)` → `[r, g, b]`.
-pub fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
-    let c = 298 * (i32::from(y) - 16);
+/// The chroma terms of one `(u, v)` pair: `(409·E, −100·D − 208·E, 516·D)`.
+fn chroma_terms(u: u8, v: u8) -> [i32; 3] {
     let d = i32::from(u) - 128;
     let e = i32::from(v) - 128;
-    let clamp = |x: i32| ((x + 128) >> 8).clamp(0, 255) as u8;
+    [409 * e, -100 * d - 208 * e, 516 * d]
+}
+
+/// One pixel of luma `y` with the chroma terms of its pair.
+fn pixel(y: u8, terms: [i32; 3]) -> [u8; 3] {
+    let c = 298 * (i32::from(y) - 16) + 128;
+    let clamp = |x: i32| (x >> 8).clamp(0, 255) as u8;
     [
-        clamp(c + 409 * e),
-        clamp(c - 100 * d - 208 * e),
-        clamp(c + 516 * d),
+        clamp(c + terms[0]),
+        clamp(c + terms[1]),
+        clamp(c + terms[2]),
     ]
+}
+
+/// One pixel: `(y, u, v)` → `[r, g, b]`.
+pub fn yuv_to_rgb(y: u8, u: u8, v: u8) -> [u8; 3] {
+    pixel(y, chroma_terms(u, v))
 }
 
 /// Converts a `width × height` YUYV buffer with `stride` bytes per row (at least
@@ -79,13 +89,16 @@ pub fn yuyv_to_rgb(
         });
     }
     out.clear();
-    out.reserve(w * h * 3);
-    for row in 0..h {
+    if w == 0 || h == 0 {
+        return Ok(());
+    }
+    out.resize(w * h * 3, 0);
+    for (row, rgb_row) in out.chunks_exact_mut(w * 3).enumerate() {
         let line = &data[row * stride..row * stride + 2 * w];
-        for group in line.chunks_exact(4) {
-            let (y0, u, y1, v) = (group[0], group[1], group[2], group[3]);
-            out.extend_from_slice(&yuv_to_rgb(y0, u, v));
-            out.extend_from_slice(&yuv_to_rgb(y1, u, v));
+        for (group, rgb) in line.chunks_exact(4).zip(rgb_row.chunks_exact_mut(6)) {
+            let terms = chroma_terms(group[1], group[3]);
+            rgb[..3].copy_from_slice(&pixel(group[0], terms));
+            rgb[3..].copy_from_slice(&pixel(group[2], terms));
         }
     }
     Ok(())
@@ -174,5 +187,7 @@ mod tests {
             yuyv_to_rgb(&[0; 12], 3, 2, 6, &mut out),
             Err(YuyvError::OddWidth { width: 3 })
         );
+        assert_eq!(yuyv_to_rgb(&[], 0, 0, 0, &mut out), Ok(()));
+        assert!(out.is_empty());
     }
 }
