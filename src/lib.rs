@@ -6,8 +6,9 @@
 //! task planning ([`plan`]) with movement primitives ([`motion`]) → the 1 kHz Cartesian
 //! impedance loop ([`control`]) → the robot ([`robot`]), real or simulated.
 //! [`model`] holds the Panda's rigid-body model, [`config`] the TOML schema,
-//! [`service`] the systemd integration.
+//! [`service`] the systemd integration, [`calibrate`] the camera calibration.
 
+pub mod calibrate;
 pub mod config;
 pub mod control;
 pub mod estimate;
