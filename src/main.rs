@@ -44,6 +44,9 @@ enum Command {
     Track(cli::track::TrackArgs),
     /// Write a simulated conveyor-belt track CSV (t,x,y,true_x,true_y).
     TrackGen(cli::track_gen::TrackGenArgs),
+    /// Calibrate a camera with a checkerboard (intrinsics), or render a sim data set.
+    #[command(subcommand)]
+    Calibrate(cli::calibrate::CalibrateCommand),
 }
 
 fn main() -> ExitCode {
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
         Command::Detect(args) => cli::detect::run(&args),
         Command::Track(args) => cli::track::run(&args),
         Command::TrackGen(args) => cli::track_gen::run(&args),
+        Command::Calibrate(command) => cli::calibrate::run(&command),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,5 +1,6 @@
 //! One file per subcommand; each has an `Args` struct (clap) and a `run` function.
 
+pub mod calibrate;
 pub mod check_config;
 pub mod common;
 pub mod detect;
