@@ -11,8 +11,9 @@
 //!    `min_contrast`; this removes the board's outer corners (2 changes) and texture.
 //! 3. **Grid growth.** From a seed, its two grid neighbours are the nearest candidates
 //!    that pass an *edge test*: beside the midpoint of the segment between two adjacent
-//!    inner corners lie two squares of different colours (for a diagonal neighbour the
-//!    midpoint is inside one square). The lattice then grows breadth-first: the position of
+//!    inner corners lie two squares of different colours, and the midpoint itself is at
+//!    their mean level (for a diagonal neighbour the midpoint is inside one square). A new
+//!    lattice point must also agree with the lattice neighbours already placed around it. The lattice then grows breadth-first: the position of
 //!    the neighbour `(i + 1, j)` of `(i, j)` is predicted by linear extrapolation
 //!    (`2·p(i, j) − p(i − 1, j)`, or the local step), the nearest unused candidate within
 //!    `0.35·|step|` that passes the edge test is taken. The largest lattice over a few seeds
@@ -489,7 +490,8 @@ fn x_junction_contrast(
 }
 
 /// Whether the segment between candidates `a` and `b` is a square edge: the two points
-/// beside its midpoint differ by at least half the corners' contrast.
+/// beside its midpoint differ by at least half the corners' contrast, and the midpoint
+/// is at their mean level.
 fn is_edge(img: &Smoothed, a: &Candidate, b: &Candidate) -> bool {
     let e = b.p - a.p;
     let len = e.norm();
@@ -498,8 +500,14 @@ fn is_edge(img: &Smoothed, a: &Candidate, b: &Candidate) -> bool {
     }
     let n = Vector2::new(-e.y, e.x) / len * (0.25 * len);
     let m = (a.p + b.p) / 2.0;
-    let d = (img.bilinear(m.x + n.x, m.y + n.y) - img.bilinear(m.x - n.x, m.y - n.y)).abs();
-    d > 0.5 * a.contrast.min(b.contrast)
+    let (s1, s2) = (
+        img.bilinear(m.x + n.x, m.y + n.y),
+        img.bilinear(m.x - n.x, m.y - n.y),
+    );
+    // On an edge the midpoint itself is at the mid level; on a diagonal of a skewed square
+    // (whose side samples may fall in two squares) it is inside a square.
+    let mid_level = (img.bilinear(m.x, m.y) - (s1 + s2) / 2.0).abs() < 0.25 * (s1 - s2).abs();
+    (s1 - s2).abs() > 0.5 * a.contrast.min(b.contrast) && mid_level
 }
 
 /// The largest lattice grown from a few seeds: `lattice[i][j]` = candidate index (`None`:
@@ -522,20 +530,22 @@ fn best_lattice(img: &Smoothed, cands: &[Candidate]) -> Option<Vec<Vec<Option<us
     });
     seeds.extend(by_centre.into_iter().take(6));
 
-    let mut best: Option<HashMap<(i64, i64), usize>> = None;
+    let mut best: Option<((bool, usize), HashMap<(i64, i64), usize>)> = None;
     let mut tried = Vec::new();
     for seed in seeds {
         if tried.contains(&seed) {
             continue;
         }
         tried.push(seed);
-        if let Some(l) = grow(img, cands, seed)
-            && best.as_ref().is_none_or(|b| l.len() > b.len())
-        {
-            best = Some(l);
+        // Full rectangles first, then the most corners.
+        if let Some(l) = grow(img, cands, seed) {
+            let score = (is_rectangle(&l), l.len());
+            if best.as_ref().is_none_or(|(s, _)| score > *s) {
+                best = Some((score, l));
+            }
         }
     }
-    let lattice = best?;
+    let (_, lattice) = best?;
     let (imin, imax, jmin, jmax) = lattice.keys().fold(
         (i64::MAX, i64::MIN, i64::MAX, i64::MIN),
         |(a, b, c, d), &(i, j)| (a.min(i), b.max(i), c.min(j), d.max(j)),
@@ -549,6 +559,15 @@ fn best_lattice(img: &Smoothed, cands: &[Candidate]) -> Option<Vec<Vec<Option<us
         out[(i - imin) as usize][(j - jmin) as usize] = Some(k);
     }
     Some(out)
+}
+
+/// Whether the lattice's points fill their bounding rectangle.
+fn is_rectangle(l: &HashMap<(i64, i64), usize>) -> bool {
+    let (imin, imax, jmin, jmax) = l.keys().fold(
+        (i64::MAX, i64::MIN, i64::MAX, i64::MIN),
+        |(a, b, c, d), &(i, j)| (a.min(i), b.max(i), c.min(j), d.max(j)),
+    );
+    l.len() as i64 == (imax - imin + 1) * (jmax - jmin + 1)
 }
 
 /// Grows a lattice from `seed`; `None` when the seed has no two grid neighbours.
@@ -616,6 +635,23 @@ fn grow(img: &Smoothed, cands: &[Candidate], seed: usize) -> Option<HashMap<(i64
             }
             let Some((k, _)) = found else { continue };
             if !is_edge(img, &cands[here], &cands[k]) {
+                continue;
+            }
+            // Consistent with the lattice neighbours already placed around `key`.
+            let q = cands[k].p;
+            let consistent = [(1i64, 0i64, 0usize), (-1, 0, 0), (0, 1, 1), (0, -1, 1)]
+                .iter()
+                .all(|&(ni, nj, ax)| {
+                    let nb = (key.0 + ni, key.1 + nj);
+                    match (at.get(&nb), steps.get(&nb)) {
+                        (Some(&o), Some(ost)) if o != here => {
+                            let expected = ost[ax] * -(ni + nj) as f64;
+                            (q - cands[o].p - expected).norm() < 0.4 * expected.norm()
+                        }
+                        _ => true,
+                    }
+                });
+            if !consistent {
                 continue;
             }
             used[k] = true;

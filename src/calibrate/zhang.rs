@@ -666,23 +666,25 @@ pub fn board_pose(
 }
 
 /// Largest difference (px) at `pixels` between the distortion displacement fields of
-/// two intrinsics: at pixel `m` the displacement is `m − A·undistort(m)` (observed minus
-/// ideal pinhole pixel). Distortion coefficients trade off against each other (and
-/// against the focal length), so comparing the fields where it matters is more telling
-/// than comparing coefficients.
+/// `estimate` and `reference`. At pixel `m`, with `n` = the reference's undistorted
+/// normalized point of `m`, the displacement is `δ(n) = distort(n) − n`; the difference
+/// `A_ref·(δ_est(n) − δ_ref(n))` (px, the reference's focal lengths) compares the two
+/// lens polynomials at the same ray. Distortion coefficients trade off against each other,
+/// so comparing fields is more telling than comparing coefficients.
 pub fn distortion_field_difference_px(
-    a: &Intrinsics,
-    b: &Intrinsics,
+    estimate: &Intrinsics,
+    reference: &Intrinsics,
     pixels: &[Vector2<f64>],
 ) -> Result<f64, CameraModelError> {
-    let (ca, cb) = (a.camera_model("a")?, b.camera_model("b")?);
+    let (ce, cr) = (
+        estimate.camera_model("estimate")?,
+        reference.camera_model("reference")?,
+    );
     let mut worst = 0.0f64;
     for m in pixels {
-        let na = ca.undistort(m)?;
-        let nb = cb.undistort(m)?;
-        let da = m - Vector2::new(a.fx * na.x + a.cx, a.fy * na.y + a.cy);
-        let db = m - Vector2::new(b.fx * nb.x + b.cx, b.fy * nb.y + b.cy);
-        worst = worst.max((da - db).norm());
+        let n = cr.undistort(m)?;
+        let d = ce.distort(&n) - cr.distort(&n);
+        worst = worst.max(Vector2::new(reference.fx * d.x, reference.fy * d.y).norm());
     }
     Ok(worst)
 }

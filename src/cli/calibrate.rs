@@ -401,7 +401,8 @@ fn fragment_text(
 /// A random board pose (board → camera) with the whole board inside the image: board
 /// centre along the ray of a pixel in cell `cell` of a 3×3 grid over the image, at a
 /// distance where the board spans 35–80 % of the image width, tilted up to ±40° about the
-/// camera's x and y axes, and turned about its normal at random.
+/// camera's x and y axes, turned about its normal at random, then moved to the image
+/// border when the cell is on the border.
 fn random_board_pose(
     camera: &CameraModel,
     board: &Checkerboard,
@@ -432,26 +433,69 @@ fn random_board_pose(
             );
         let centre = Vector3::new(n.x, n.y, 1.0) * depth;
         let t = centre - r * Vector3::new(c.x, c.y, 0.0);
-        let pose = Isometry3::from_parts(Translation3::from(t), r);
-        // The whole board, margin included, inside the image (3 px clear of the border).
-        let outline = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
-        let mut inside = true;
-        for k in 0..=40 {
-            let f = f64::from(k) / 40.0;
-            for e in 0..4 {
-                let (a, b) = (outline[e], outline[(e + 1) % 4]);
-                let p = pose * Point3::new(a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), 0.0);
-                match camera.project_camera(&p.coords) {
-                    Some(px) if px.x > 3.0 && px.y > 3.0 && px.x < w - 3.0 && px.y < h - 3.0 => {}
-                    _ => inside = false,
+        let mut pose = Isometry3::from_parts(Translation3::from(t), r);
+        let Some(mut bbox) = outline_box(camera, board, &pose) else {
+            continue;
+        };
+        // Boards in the border cells are pushed to the border (3–10 px clear of it), so
+        // the corners of the image, where the lens bends most, are seen too.
+        let push = |c: f64, lo: f64, hi: f64, size: f64, gap: f64| match c as usize {
+            0 => gap - lo,
+            2 => size - gap - hi,
+            _ => 0.0,
+        };
+        for _ in 0..6 {
+            let gap = rng.random_range(3.5..10.0);
+            let du = push(ci, bbox[0], bbox[2], w, gap);
+            let dv = push(cj, bbox[1], bbox[3], h, gap);
+            let z = (pose * Point3::new(c.x, c.y, 0.0)).z;
+            let mut moved = pose;
+            moved.translation.vector += Vector3::new(du * z / camera.fx, dv * z / camera.fy, 0.0);
+            match outline_box(camera, board, &moved) {
+                Some(b) => {
+                    pose = moved;
+                    bbox = b;
                 }
+                None => break,
             }
         }
-        if inside {
+        if bbox[0] > 3.0 && bbox[1] > 3.0 && bbox[2] < w - 3.0 && bbox[3] < h - 3.0 {
             return Some(pose);
         }
     }
     None
+}
+
+/// Bounding box `[u_min, v_min, u_max, v_max]` (px) of the board's outline (margin
+/// included) in the image; `None` when part of it is behind the camera.
+fn outline_box(
+    camera: &CameraModel,
+    board: &Checkerboard,
+    pose: &Isometry3<f64>,
+) -> Option<[f64; 4]> {
+    let ([x0, y0], [x1, y1]) = board.outer_extent();
+    let outline = [[x0, y0], [x1, y0], [x1, y1], [x0, y1]];
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for k in 0..=40 {
+        let f = f64::from(k) / 40.0;
+        for e in 0..4 {
+            let (a, c) = (outline[e], outline[(e + 1) % 4]);
+            let p = pose * Point3::new(a[0] + f * (c[0] - a[0]), a[1] + f * (c[1] - a[1]), 0.0);
+            let px = camera.project_camera(&p.coords)?;
+            b = [
+                b[0].min(px.x),
+                b[1].min(px.y),
+                b[2].max(px.x),
+                b[3].max(px.y),
+            ];
+        }
+    }
+    Some(b)
 }
 
 fn run_render_intrinsics(args: &RenderIntrinsicsArgs) -> Result<()> {
