@@ -184,15 +184,7 @@ fn calibrate_and_check(set: &RenderedSet, label: &str) -> serde_json::Value {
     assert_eq!(cam.orientation, truth.orientation);
     assert_eq!(cam.fx, f("fx"));
 
-    let intr = |c: &CameraConfig| Intrinsics {
-        width: c.width,
-        height: c.height,
-        fx: c.fx,
-        fy: c.fy,
-        cx: c.cx,
-        cy: c.cy,
-        distortion: c.distortion,
-    };
+    let intr = Intrinsics::from_config;
     let seen = seen_corners(&set.images);
     let grid = image_grid(640, 480, 16.0, 0.0);
     let covered: Vec<_> = grid

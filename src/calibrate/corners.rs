@@ -240,6 +240,9 @@ impl Smoothed {
     }
 }
 
+/// Lattice coordinates `(i, j)` → candidate index.
+type Lattice = HashMap<(i64, i64), usize>;
+
 /// A corner candidate (pixel-index coordinates).
 #[derive(Debug, Clone, Copy)]
 struct Candidate {
@@ -530,7 +533,7 @@ fn best_lattice(img: &Smoothed, cands: &[Candidate]) -> Option<Vec<Vec<Option<us
     });
     seeds.extend(by_centre.into_iter().take(6));
 
-    let mut best: Option<((bool, usize), HashMap<(i64, i64), usize>)> = None;
+    let mut best: Option<((bool, usize), Lattice)> = None;
     let mut tried = Vec::new();
     for seed in seeds {
         if tried.contains(&seed) {
@@ -562,7 +565,7 @@ fn best_lattice(img: &Smoothed, cands: &[Candidate]) -> Option<Vec<Vec<Option<us
 }
 
 /// Whether the lattice's points fill their bounding rectangle.
-fn is_rectangle(l: &HashMap<(i64, i64), usize>) -> bool {
+fn is_rectangle(l: &Lattice) -> bool {
     let (imin, imax, jmin, jmax) = l.keys().fold(
         (i64::MAX, i64::MIN, i64::MAX, i64::MIN),
         |(a, b, c, d), &(i, j)| (a.min(i), b.max(i), c.min(j), d.max(j)),
@@ -571,7 +574,7 @@ fn is_rectangle(l: &HashMap<(i64, i64), usize>) -> bool {
 }
 
 /// Grows a lattice from `seed`; `None` when the seed has no two grid neighbours.
-fn grow(img: &Smoothed, cands: &[Candidate], seed: usize) -> Option<HashMap<(i64, i64), usize>> {
+fn grow(img: &Smoothed, cands: &[Candidate], seed: usize) -> Option<Lattice> {
     let s = &cands[seed];
     let mut near: Vec<usize> = (0..cands.len()).filter(|&k| k != seed).collect();
     near.sort_by(|&a, &b| {

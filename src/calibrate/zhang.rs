@@ -133,6 +133,19 @@ impl Intrinsics {
         }
     }
 
+    /// The intrinsics of a `[[cameras]]` entry.
+    pub fn from_config(c: &CameraConfig) -> Self {
+        Intrinsics {
+            width: c.width,
+            height: c.height,
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            distortion: c.distortion,
+        }
+    }
+
     /// `A = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`.
     pub fn matrix(&self) -> Matrix3<f64> {
         Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
