@@ -1,0 +1,4 @@
+//! Camera calibration: intrinsics (Zhang's method on a checkerboard) and the eye-to-hand
+//! extrinsics of a fixed camera (paper B §5.7; SPEC §2).
+
+pub mod hand_eye;
