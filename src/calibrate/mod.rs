@@ -2,3 +2,5 @@
 //! extrinsics of a fixed camera (paper B §5.7; SPEC §2).
 
 pub mod hand_eye;
+pub mod pose_plan;
+pub mod poses_file;
