@@ -386,6 +386,38 @@ fn std_devs(cov: &SMatrix<f64, 12, 12>, first: usize, scale: f64) -> [f64; 3] {
     [0, 1, 2].map(|k| cov[(first + k, first + k)].max(0.0).sqrt() * scale)
 }
 
+/// Relabels the views of a board that looks the same after a half turn, so every view
+/// numbers its corners the same way on the physical board.
+///
+/// A detector cannot tell corner 0 of such a board from the last corner, so a view may
+/// carry the corners in reverse order and a board pose `B_i' = B_i H` (with `H` the half
+/// turn, `b_{N−1−k} = H b_k`, an involution). Conjugate rotations have equal angles:
+/// `A_jᵀ A_i X = X B_jᵀ B_i` gives `∠(R_Ajᵀ R_Ai) = ∠(R_Bjᵀ R_Bi)`. Going through the views
+/// in order, each one keeps or reverses its labels, whichever makes these angles agree
+/// better with the views already settled. Returns which views were reversed.
+pub fn resolve_half_turns(views: &mut [BoardView], half_turn: &Isometry3<f64>) -> Vec<bool> {
+    let mut flipped = vec![false; views.len()];
+    for i in 1..views.len() {
+        let flipped_pose = views[i].board_in_camera * half_turn;
+        let score = |b_i: &Isometry3<f64>| {
+            views[..i]
+                .iter()
+                .map(|vj| {
+                    let arm = (vj.flange.rotation.inverse() * views[i].flange.rotation).angle();
+                    let seen = (vj.board_in_camera.rotation.inverse() * b_i.rotation).angle();
+                    (arm - seen).abs()
+                })
+                .sum::<f64>()
+        };
+        if score(&flipped_pose) < score(&views[i].board_in_camera) {
+            views[i].board_in_camera = flipped_pose;
+            views[i].corners.reverse();
+            flipped[i] = true;
+        }
+    }
+    flipped
+}
+
 /// Calibrates `Z = T_base_cam` (and `X = T_flange_board`) from board views.
 ///
 /// `camera` supplies the intrinsics and distortion (its pose is ignored); `board` holds the
@@ -736,6 +768,46 @@ mod tests {
         assert!(c.views.iter().filter(|v| v.dropped).count() == 1);
         let (dt, dr) = pose_error(&c, &camera);
         assert!(dt < 0.002 && dr < 0.2, "{dt} m, {dr}°");
+    }
+
+    #[test]
+    fn reversed_corner_labels_of_a_symmetric_board_are_undone() {
+        let (camera, views) = views(0, 10, 0.1, 11);
+        // 8 × 6 corners of 24.5 mm: corner N−1−k = H corner k.
+        let half_turn = Isometry3::from_parts(
+            Translation3::new(7.0 * 0.0245, 5.0 * 0.0245, 0.0),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+        );
+        let b = board();
+        for k in 0..b.len() {
+            assert!(
+                (half_turn * Point3::from(b[k]))
+                    .coords
+                    .metric_distance(&b[47 - k])
+                    < 1e-12
+            );
+        }
+        let mut mixed = views.clone();
+        for i in [2, 3, 7] {
+            mixed[i].corners.reverse();
+            mixed[i].board_in_camera *= half_turn;
+        }
+        // Without relabelling the calibration is wrong or refused.
+        let wrong = calibrate_extrinsics(&camera, &b, &mixed, &ExtrinsicsOptions::default());
+        assert!(
+            wrong.map_or(true, |c| c.views_used < 10),
+            "mixed labels went unnoticed"
+        );
+        let flipped = resolve_half_turns(&mut mixed, &half_turn);
+        let expected: Vec<bool> = (0..10).map(|i| [2, 3, 7].contains(&i)).collect();
+        assert_eq!(flipped, expected);
+        let c = calibrate_extrinsics(&camera, &b, &mixed, &ExtrinsicsOptions::default())
+            .expect("calibrates");
+        let (dt, dr) = pose_error(&c, &camera);
+        assert!(
+            dt < 0.001 && dr < 0.1 && c.views_used == 10,
+            "{dt} m, {dr}°"
+        );
     }
 
     #[test]
