@@ -8,7 +8,7 @@
 //!
 //! 1. **Initial value**: the single-view board pose `B_i = T_cam_board_i` of every image
 //!    and the closed-form solution of `A_i X = Z B_i` ([`super::hand_eye`], Shah 2013).
-//! 2. **Refinement**: Levenberg–Marquardt (the `levenberg-marquardt` crate, MINPACK's
+//! 2. **Refinement**: Levenberg–Marquardt ([`super::least_squares::minimize`], MINPACK's
 //!    trust-region LM) on the corner reprojection error over all images, with the
 //!    intrinsics and distortion fixed from the config:
 //!
@@ -33,14 +33,16 @@
 //! image taken at another pose than its row says, a false detection), that view is dropped
 //! and the rest refined again; the result lists the dropped views.
 
-use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt, TerminationReason};
-use nalgebra::storage::Owned;
 use nalgebra::{
-    DVector, Dyn, Isometry3, Matrix3, OMatrix, OVector, Point3, SMatrix, Translation3, U12,
-    UnitQuaternion, Vector2, Vector3,
+    DMatrix, DVector, Isometry3, Matrix3, Point3, SMatrix, Translation3, UnitQuaternion, Vector2,
+    Vector3,
 };
 
-use super::hand_eye::{HandEyeError, HandEyeSolution, MIN_POSES, solve_ax_zb};
+use super::board::Checkerboard;
+use super::hand_eye::{
+    HandEyeError, HandEyeSolution, MIN_POSES, check_pose_diversity, solve_ax_zb,
+};
+use super::least_squares::{LeastSquaresOptions, LeastSquaresSolution, ResidualModel, minimize};
 use crate::vision::camera::{CameraModel, CameraModelError};
 use crate::vision::config::CameraConfig;
 
@@ -207,71 +209,63 @@ fn right_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
         + k * k * ((theta - theta.sin()) / (t2 * theta))
 }
 
-/// The reprojection problem of step 2 for the LM crate.
-struct ReprojectionProblem<'a> {
+/// The reprojection problem of step 2: `x = [φ_Z, t_Z, φ_X, t_X]` with the rotations
+/// `R_Z = R_Z0 exp([φ_Z]ₓ)`, `R_X = R_X0 exp([φ_X]ₓ)`.
+struct ReprojectionModel<'a> {
     camera: &'a CameraModel,
     board: &'a [Vector3<f64>],
     views: Vec<&'a BoardView>,
     /// `R_Z0`, `R_X0`: the rotations the rotation vectors are measured from.
     z_rotation0: UnitQuaternion<f64>,
     x_rotation0: UnitQuaternion<f64>,
-    /// `[φ_Z, t_Z, φ_X, t_X]`.
-    params: OVector<f64, U12>,
 }
 
-impl<'a> ReprojectionProblem<'a> {
+fn rows3(x: &DVector<f64>, first: usize) -> Vector3<f64> {
+    Vector3::new(x[first], x[first + 1], x[first + 2])
+}
+
+impl<'a> ReprojectionModel<'a> {
+    /// The model centred on `(z, x)` and its parameter vector there (`φ = 0`).
     fn new(
         camera: &'a CameraModel,
         board: &'a [Vector3<f64>],
         views: Vec<&'a BoardView>,
         z: &Isometry3<f64>,
         x: &Isometry3<f64>,
-    ) -> Self {
-        let mut params = OVector::<f64, U12>::zeros();
-        params
-            .fixed_rows_mut::<3>(3)
-            .copy_from(&z.translation.vector);
-        params
-            .fixed_rows_mut::<3>(9)
-            .copy_from(&x.translation.vector);
-        ReprojectionProblem {
+    ) -> (Self, DVector<f64>) {
+        let mut params = DVector::zeros(12);
+        params.rows_mut(3, 3).copy_from(&z.translation.vector);
+        params.rows_mut(9, 3).copy_from(&x.translation.vector);
+        let model = ReprojectionModel {
             camera,
             board,
             views,
             z_rotation0: z.rotation,
             x_rotation0: x.rotation,
-            params,
-        }
+        };
+        (model, params)
     }
 
-    fn phi_z(&self) -> Vector3<f64> {
-        self.params.fixed_rows::<3>(0).into_owned()
-    }
-
-    fn phi_x(&self) -> Vector3<f64> {
-        self.params.fixed_rows::<3>(6).into_owned()
-    }
-
-    /// `Z = T_base_cam` at the current parameters.
-    fn base_camera(&self) -> Isometry3<f64> {
+    /// `Z = T_base_cam` at `x`.
+    fn base_camera(&self, x: &DVector<f64>) -> Isometry3<f64> {
         Isometry3::from_parts(
-            Translation3::from(self.params.fixed_rows::<3>(3).into_owned()),
-            self.z_rotation0 * UnitQuaternion::from_scaled_axis(self.phi_z()),
+            Translation3::from(rows3(x, 3)),
+            self.z_rotation0 * UnitQuaternion::from_scaled_axis(rows3(x, 0)),
         )
     }
 
-    /// `X = T_flange_board` at the current parameters.
-    fn flange_board(&self) -> Isometry3<f64> {
+    /// `X = T_flange_board` at `x`.
+    fn flange_board(&self, x: &DVector<f64>) -> Isometry3<f64> {
         Isometry3::from_parts(
-            Translation3::from(self.params.fixed_rows::<3>(9).into_owned()),
-            self.x_rotation0 * UnitQuaternion::from_scaled_axis(self.phi_x()),
+            Translation3::from(rows3(x, 9)),
+            self.x_rotation0 * UnitQuaternion::from_scaled_axis(rows3(x, 6)),
         )
     }
 
-    /// Residual `π(p_c) − m` of every corner of `view` (px), or `None` when a corner is
-    /// behind the camera.
-    fn view_residuals(&self, view: &BoardView) -> Option<Vec<Vector2<f64>>> {
-        let cam_board = self.base_camera().inverse() * view.flange * self.flange_board();
+    /// Residual `π(p_c) − m` of every corner of `view` (px) at `x`, or `None` when a corner
+    /// is behind the camera.
+    fn view_residuals(&self, x: &DVector<f64>, view: &BoardView) -> Option<Vec<Vector2<f64>>> {
+        let cam_board = self.base_camera(x).inverse() * view.flange * self.flange_board(x);
         self.board
             .iter()
             .zip(&view.corners)
@@ -281,63 +275,54 @@ impl<'a> ReprojectionProblem<'a> {
             })
             .collect()
     }
+}
 
-    /// Re-centres the rotation vectors on the current rotations (`φ = 0`).
-    fn recentre(&mut self) {
-        self.z_rotation0 = self.base_camera().rotation;
-        self.x_rotation0 = self.flange_board().rotation;
-        self.params.fixed_rows_mut::<3>(0).fill(0.0);
-        self.params.fixed_rows_mut::<3>(6).fill(0.0);
+impl ResidualModel for ReprojectionModel<'_> {
+    fn name(&self) -> String {
+        format!("eye-to-hand extrinsics of {}", self.camera.name)
+    }
+
+    fn parameter_count(&self) -> usize {
+        12
     }
 
     fn residual_count(&self) -> usize {
         2 * self.board.len() * self.views.len()
     }
-}
 
-impl LeastSquaresProblem<f64, Dyn, U12> for ReprojectionProblem<'_> {
-    type ResidualStorage = Owned<f64, Dyn>;
-    type JacobianStorage = Owned<f64, Dyn, U12>;
-    type ParameterStorage = Owned<f64, U12>;
-
-    fn set_params(&mut self, x: &OVector<f64, U12>) {
-        self.params.copy_from(x);
-    }
-
-    fn params(&self) -> OVector<f64, U12> {
-        self.params
-    }
-
-    fn residuals(&self) -> Option<DVector<f64>> {
-        let mut r = DVector::zeros(self.residual_count());
+    fn residuals(&self, x: &DVector<f64>, out: &mut DVector<f64>) -> bool {
         let mut row = 0;
         for view in &self.views {
-            for e in self.view_residuals(view)? {
-                r[row] = e.x;
-                r[row + 1] = e.y;
+            let Some(errors) = self.view_residuals(x, view) else {
+                return false;
+            };
+            for e in errors {
+                out[row] = e.x;
+                out[row + 1] = e.y;
                 row += 2;
             }
         }
-        Some(r)
+        true
     }
 
-    fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U12>> {
-        let z = self.base_camera();
-        let x = self.flange_board();
+    fn jacobian(&self, x: &DVector<f64>, out: &mut DMatrix<f64>) -> bool {
+        let z = self.base_camera(x);
+        let xb = self.flange_board(x);
         let rz_t = z.rotation.to_rotation_matrix().into_inner().transpose();
-        let rx = x.rotation.to_rotation_matrix().into_inner();
-        let jr_z = right_jacobian(&self.phi_z());
-        let jr_x = right_jacobian(&self.phi_x());
-        let mut j = OMatrix::<f64, Dyn, U12>::zeros(self.residual_count());
+        let rx = xb.rotation.to_rotation_matrix().into_inner();
+        let jr_z = right_jacobian(&rows3(x, 0));
+        let jr_x = right_jacobian(&rows3(x, 6));
         let mut row = 0;
         for view in &self.views {
             let ra = view.flange.rotation.to_rotation_matrix().into_inner();
-            let cam_board = z.inverse() * view.flange * x;
+            let cam_board = z.inverse() * view.flange * xb;
             let rz_t_ra = rz_t * ra;
             for b in self.board {
                 let p_c = (cam_board * Point3::from(*b)).coords;
                 // The camera model's pose is the identity: its Jacobian is ∂(u, v)/∂p_c.
-                let (_, jp) = self.camera.project_with_jacobian(&p_c)?;
+                let Some((_, jp)) = self.camera.project_with_jacobian(&p_c) else {
+                    return false;
+                };
                 let mut d = SMatrix::<f64, 3, 12>::zeros();
                 d.fixed_view_mut::<3, 3>(0, 0)
                     .copy_from(&(skew(&p_c) * jr_z));
@@ -345,12 +330,11 @@ impl LeastSquaresProblem<f64, Dyn, U12> for ReprojectionProblem<'_> {
                 d.fixed_view_mut::<3, 3>(0, 6)
                     .copy_from(&(-(rz_t_ra * rx) * skew(b) * jr_x));
                 d.fixed_view_mut::<3, 3>(0, 9).copy_from(&rz_t_ra);
-                let block = jp * d;
-                j.fixed_view_mut::<2, 12>(row, 0).copy_from(&block);
+                out.view_mut((row, 0), (2, 12)).copy_from(&(jp * d));
                 row += 2;
             }
         }
-        Some(j)
+        true
     }
 }
 
@@ -361,29 +345,59 @@ fn rms(residuals: &[Vector2<f64>]) -> f64 {
     (residuals.iter().map(|e| e.norm_squared()).sum::<f64>() / residuals.len() as f64).sqrt()
 }
 
-/// Runs LM from the problem's current parameters and re-centres it.
-fn refine<'a>(
-    problem: ReprojectionProblem<'a>,
-    options: &ExtrinsicsOptions,
-) -> Result<(ReprojectionProblem<'a>, usize), ExtrinsicsError> {
-    let camera = problem.camera.name.clone();
-    let (mut problem, report) = LevenbergMarquardt::new()
-        .with_patience(options.patience)
-        .minimize(problem);
-    let ok = report.termination.was_successful()
-        || matches!(report.termination, TerminationReason::LostPatience);
-    if !ok || !report.objective_function.is_finite() {
-        return Err(ExtrinsicsError::Refinement {
-            camera,
-            reason: format!("{:?}", report.termination),
-        });
-    }
-    problem.recentre();
-    Ok((problem, report.number_of_evaluations))
+/// A refined `(Z, X)` and the residual evaluations it took.
+struct Refined {
+    base_camera: Isometry3<f64>,
+    flange_board: Isometry3<f64>,
+    evaluations: usize,
 }
 
-fn std_devs(cov: &SMatrix<f64, 12, 12>, first: usize, scale: f64) -> [f64; 3] {
+/// Runs LM ([`minimize`]) on `views` from `(z, x)`.
+fn refine(
+    camera: &CameraModel,
+    board: &[Vector3<f64>],
+    views: Vec<&BoardView>,
+    (z, x): (&Isometry3<f64>, &Isometry3<f64>),
+    options: &ExtrinsicsOptions,
+) -> Result<Refined, ExtrinsicsError> {
+    let (model, start) = ReprojectionModel::new(camera, board, views, z, x);
+    let lm = LeastSquaresOptions {
+        patience: options.patience,
+        ..LeastSquaresOptions::default()
+    };
+    let sol = minimize(&model, start, &lm).map_err(|e| ExtrinsicsError::Refinement {
+        camera: camera.name.clone(),
+        reason: e.to_string(),
+    })?;
+    if !sol.sum_of_squares().is_finite() {
+        return Err(ExtrinsicsError::Refinement {
+            camera: camera.name.clone(),
+            reason: "the reprojection error is not finite".into(),
+        });
+    }
+    Ok(Refined {
+        base_camera: model.base_camera(&sol.params),
+        flange_board: model.flange_board(&sol.params),
+        evaluations: sol.evaluations,
+    })
+}
+
+fn std_devs(cov: &DMatrix<f64>, first: usize, scale: f64) -> [f64; 3] {
     [0, 1, 2].map(|k| cov[(first + k, first + k)].max(0.0).sqrt() * scale)
+}
+
+/// `H`: the half turn of a checkerboard about its centre, mapping inner corner `k` onto
+/// corner `N − 1 − k` (`H b_k = b_{N−1−k}`, `H² = I`).
+pub fn board_half_turn(board: &Checkerboard) -> Isometry3<f64> {
+    let s = board.square_m();
+    Isometry3::from_parts(
+        Translation3::new(
+            f64::from(board.cols() - 1) * s,
+            f64::from(board.rows() - 1) * s,
+            0.0,
+        ),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+    )
 }
 
 /// Relabels the views of a board that looks the same after a half turn, so every view
@@ -442,15 +456,11 @@ pub fn calibrate_extrinsics(
     let measured: Vec<_> = views.iter().map(|v| v.board_in_camera).collect();
     let initial = solve_ax_zb(&flanges, &measured)?;
 
-    let problem = ReprojectionProblem::new(
-        &intrinsics,
-        board,
-        views.iter().collect(),
-        &initial.base_camera,
-        &initial.flange_board,
-    );
-    let residuals_of = |p: &ReprojectionProblem<'_>, v: &BoardView| {
-        p.view_residuals(v)
+    // Residuals of a view at a pose pair, through a model centred there (φ = 0).
+    let residuals_at = |z: &Isometry3<f64>, x: &Isometry3<f64>, v: &BoardView| {
+        let (model, params) = ReprojectionModel::new(&intrinsics, board, Vec::new(), z, x);
+        model
+            .view_residuals(&params, v)
             .ok_or_else(|| ExtrinsicsError::Refinement {
                 camera: camera.name.clone(),
                 reason: format!("view `{}`: the board lies behind the camera", v.label),
@@ -458,9 +468,20 @@ pub fn calibrate_extrinsics(
     };
     let mut initial_errors = Vec::new();
     for v in views {
-        initial_errors.extend(residuals_of(&problem, v)?);
+        initial_errors.extend(residuals_at(
+            &initial.base_camera,
+            &initial.flange_board,
+            v,
+        )?);
     }
-    let (mut problem, mut evaluations) = refine(problem, options)?;
+    let mut solution = refine(
+        &intrinsics,
+        board,
+        views.iter().collect(),
+        (&initial.base_camera, &initial.flange_board),
+        options,
+    )?;
+    let mut evaluations = solution.evaluations;
 
     // Drop the worst view while it does not fit, refining again each time.
     let mut dropped = vec![false; views.len()];
@@ -470,7 +491,11 @@ pub fn calibrate_extrinsics(
             if dropped[i] {
                 continue;
             }
-            let r = rms(&residuals_of(&problem, v)?);
+            let r = rms(&residuals_at(
+                &solution.base_camera,
+                &solution.flange_board,
+                v,
+            )?);
             if r > options.max_view_rms_px && worst.is_none_or(|(_, w)| r > w) {
                 worst = Some((i, r));
             }
@@ -492,21 +517,32 @@ pub fn calibrate_extrinsics(
             });
         }
         let kept_flanges: Vec<_> = kept_views.iter().map(|v| v.flange).collect();
-        super::hand_eye::check_pose_diversity(&kept_flanges)?;
-        let (z, x) = (problem.base_camera(), problem.flange_board());
-        let again = ReprojectionProblem::new(&intrinsics, board, kept_views, &z, &x);
-        let (p, e) = refine(again, options)?;
-        problem = p;
-        evaluations += e;
+        check_pose_diversity(&kept_flanges)?;
+        let start = (solution.base_camera, solution.flange_board);
+        solution = refine(
+            &intrinsics,
+            board,
+            kept_views,
+            (&start.0, &start.1),
+            options,
+        )?;
+        evaluations += solution.evaluations;
     }
-    let kept = dropped.iter().filter(|d| !**d).count();
+    let (z, x) = (solution.base_camera, solution.flange_board);
+    let kept_views: Vec<&BoardView> = views
+        .iter()
+        .zip(&dropped)
+        .filter(|(_, d)| !**d)
+        .map(|(v, _)| v)
+        .collect();
+    let kept = kept_views.len();
 
     let mut view_residuals = Vec::with_capacity(views.len());
     let mut used_errors = Vec::new();
     let mut initial_used = Vec::new();
     let per_view = board.len();
     for (i, (v, &d)) in views.iter().zip(&dropped).enumerate() {
-        let e = residuals_of(&problem, v)?;
+        let e = residuals_at(&z, &x, v)?;
         view_residuals.push(ViewResidual {
             label: v.label.clone(),
             rms_px: rms(&e),
@@ -519,27 +555,32 @@ pub fn calibrate_extrinsics(
         }
     }
 
-    // First-order covariance at the minimum (φ = 0 after re-centring).
-    let j = problem
-        .jacobian()
-        .ok_or_else(|| ExtrinsicsError::Refinement {
-            camera: camera.name.clone(),
-            reason: "a board lies behind the camera at the solution".into(),
-        })?;
-    let residual_dof = (2 * used_errors.len()).saturating_sub(12).max(1);
-    let sigma2 = used_errors.iter().map(|e| e.norm_squared()).sum::<f64>() / residual_dof as f64;
-    let jtj: SMatrix<f64, 12, 12> = j.transpose() * &j;
-    let cov =
-        jtj.try_inverse()
-            .map(|inv| inv * sigma2)
-            .ok_or_else(|| ExtrinsicsError::Refinement {
-                camera: camera.name.clone(),
-                reason: "the normal equations are singular at the solution".into(),
-            })?;
+    // First-order covariance at the minimum, with the model centred there (φ = 0, so the
+    // rotation parameters are right perturbations of the solution).
+    let (model, params) = ReprojectionModel::new(&intrinsics, board, kept_views, &z, &x);
+    let m = model.residual_count();
+    let mut residuals = DVector::zeros(m);
+    let mut jacobian = DMatrix::zeros(m, 12);
+    let singular = || ExtrinsicsError::Refinement {
+        camera: camera.name.clone(),
+        reason: "the normal equations are singular at the solution".into(),
+    };
+    if !(model.residuals(&params, &mut residuals) && model.jacobian(&params, &mut jacobian)) {
+        return Err(singular());
+    }
+    let at_minimum = LeastSquaresSolution {
+        params,
+        residuals,
+        jacobian,
+        evaluations,
+        converged: true,
+        termination: String::new(),
+    };
+    let cov = at_minimum.covariance().ok_or_else(singular)?;
     let deg = 1f64.to_degrees();
     Ok(ExtrinsicsCalibration {
-        base_camera: problem.base_camera(),
-        flange_board: problem.flange_board(),
+        base_camera: z,
+        flange_board: x,
         initial,
         initial_rms_px: rms(&initial_used),
         rms_px: rms(&used_errors),
@@ -563,11 +604,9 @@ mod tests {
     use rand::rngs::SmallRng;
     use rand_distr::{Distribution, Normal};
 
-    /// 8 × 6 inner corners of 24.5 mm.
+    /// Paper B's board: 8 × 6 inner corners of 24.5 mm.
     fn board() -> Vec<Vector3<f64>> {
-        (0..48)
-            .map(|k| Vector3::new(f64::from(k % 8) * 0.0245, f64::from(k / 8) * 0.0245, 0.0))
-            .collect()
+        Checkerboard::default().corners_3d()
     }
 
     fn sim_camera(i: usize) -> CameraModel {
@@ -590,12 +629,7 @@ mod tests {
         let camera = sim_camera(i);
         let model = PandaModel::embedded().expect("model");
         let b = board();
-        let geometry = BoardGeometry {
-            points: b.clone(),
-            centre: Vector3::new(3.5 * 0.0245, 2.5 * 0.0245, 0.0),
-            normal: Vector3::z(),
-            square_m: 0.0245,
-        };
+        let geometry = BoardGeometry::of_checkerboard(&Checkerboard::default());
         let x = true_mount();
         let poses = plan_calibration_poses(
             &model,
@@ -678,31 +712,27 @@ mod tests {
 
     #[test]
     fn jacobian_matches_finite_differences() {
+        use super::super::least_squares::central_difference_jacobian;
         let (camera, views) = views(0, 4, 0.0, 3);
         let intrinsics = intrinsics_only(&camera).expect("camera");
         let b = board();
         let z = Isometry3::from_parts(Translation3::from(camera.position), camera.rotation);
-        let mut p =
-            ReprojectionProblem::new(&intrinsics, &b, views.iter().collect(), &z, &true_mount());
+        let (model, mut x0) =
+            ReprojectionModel::new(&intrinsics, &b, views.iter().collect(), &z, &true_mount());
         // Away from φ = 0, so the right Jacobian matters.
-        let mut x0 = p.params();
         x0[0] = 0.05;
         x0[7] = -0.04;
-        p.set_params(&x0);
-        let j = p.jacobian().expect("in front");
-        let h = 1e-6;
+        let m = model.residual_count();
+        let mut analytic = DMatrix::zeros(m, 12);
+        let mut numeric = DMatrix::zeros(m, 12);
+        assert!(model.jacobian(&x0, &mut analytic));
+        assert!(central_difference_jacobian(&model, &x0, &mut numeric));
         for k in 0..12 {
-            let mut xp = x0;
-            xp[k] += h;
-            p.set_params(&xp);
-            let rp = p.residuals().expect("in front");
-            let mut xm = x0;
-            xm[k] -= h;
-            p.set_params(&xm);
-            let rm = p.residuals().expect("in front");
-            let fd = (rp - rm) / (2.0 * h);
-            let err = (fd - j.column(k)).amax();
-            assert!(err < 1e-3 * j.column(k).amax().max(1.0), "param {k}: {err}");
+            let err = (numeric.column(k) - analytic.column(k)).amax();
+            assert!(
+                err < 1e-4 * analytic.column(k).amax().max(1.0),
+                "param {k}: {err}"
+            );
         }
     }
 
@@ -774,10 +804,7 @@ mod tests {
     fn reversed_corner_labels_of_a_symmetric_board_are_undone() {
         let (camera, views) = views(0, 10, 0.1, 11);
         // 8 × 6 corners of 24.5 mm: corner N−1−k = H corner k.
-        let half_turn = Isometry3::from_parts(
-            Translation3::new(7.0 * 0.0245, 5.0 * 0.0245, 0.0),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
-        );
+        let half_turn = board_half_turn(&Checkerboard::default());
         let b = board();
         for k in 0..b.len() {
             assert!(

@@ -22,6 +22,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 
+use super::board::Checkerboard;
 use super::hand_eye::{HandEyeError, check_pose_diversity};
 use crate::model::{Frame, JointVector, PandaModel};
 use crate::vision::camera::CameraModel;
@@ -106,6 +107,24 @@ pub struct BoardGeometry {
     pub normal: Vector3<f64>,
     /// Side of one square (m).
     pub square_m: f64,
+}
+
+impl BoardGeometry {
+    /// The inner corners and the outer outline (margin included) of a checkerboard, whose
+    /// printed side faces its `+z` (see [`Checkerboard`]).
+    pub fn of_checkerboard(board: &Checkerboard) -> Self {
+        let ([x0, y0], [x1, y1]) = board.outer_extent();
+        let mut points = board.corners_3d();
+        points
+            .extend([[x0, y0], [x1, y0], [x0, y1], [x1, y1]].map(|[x, y]| Vector3::new(x, y, 0.0)));
+        let c = board.centre_xy();
+        BoardGeometry {
+            points,
+            centre: Vector3::new(c.x, c.y, 0.0),
+            normal: Vector3::z(),
+            square_m: board.square_m(),
+        }
+    }
 }
 
 /// Whether the board at joint vector `q` qualifies (see the module doc).
@@ -214,20 +233,7 @@ mod tests {
     use nalgebra::{Translation3, UnitQuaternion};
 
     fn board() -> BoardGeometry {
-        // 8 × 6 inner corners of 24.5 mm, normal +z, like the default checkerboard.
-        let s = 0.0245;
-        let mut points: Vec<_> = (0..48)
-            .map(|k| Vector3::new(f64::from(k % 8) * s, f64::from(k / 8) * s, 0.0))
-            .collect();
-        for (x, y) in [(-2.0, -2.0), (9.0, -2.0), (-2.0, 7.0), (9.0, 7.0)] {
-            points.push(Vector3::new(x * s, y * s, 0.0));
-        }
-        BoardGeometry {
-            points,
-            centre: Vector3::new(3.5 * s, 2.5 * s, 0.0),
-            normal: Vector3::z(),
-            square_m: s,
-        }
+        BoardGeometry::of_checkerboard(&Checkerboard::default())
     }
 
     fn mount(b: &BoardGeometry) -> Isometry3<f64> {

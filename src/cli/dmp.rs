@@ -64,7 +64,7 @@ struct Summary {
 }
 
 /// Parses `X,Y,Z,QX,QY,QZ,QW`.
-fn parse_pose(flag: &str, text: &str) -> Result<Pose> {
+pub(crate) fn parse_pose(flag: &str, text: &str) -> Result<Pose> {
     let fields: Vec<&str> = text.split(',').map(str::trim).collect();
     if fields.len() != 7 {
         bail!(
