@@ -9,6 +9,8 @@
 //! - `graspd calibrate render-intrinsics --config FILE --camera NAME --views N --seed S
 //!   --out DIR`: renders the board at N random poses through the configured camera (its
 //!   intrinsics are the ground truth): `DIR/view_NNN.png` and `DIR/truth.json`.
+//! - `graspd calibrate extrinsics` and `render-extrinsics`: the eye-to-hand pose of a fixed
+//!   camera, in `calibrate_extrinsics.rs`.
 //!
 //! `--board` counts **inner corners** (`8x6` = paper B's 9 × 7-square board).
 
@@ -42,6 +44,12 @@ pub enum CalibrateCommand {
     /// Render a simulated checkerboard data set through a configured camera (its
     /// intrinsics are the ground truth).
     RenderIntrinsics(RenderIntrinsicsArgs),
+    /// Pose of a fixed camera in the robot base frame from images of a board on the flange
+    /// at several arm poses (eye-to-hand); writes a [[cameras]] fragment and a JSON summary.
+    Extrinsics(super::calibrate_extrinsics::ExtrinsicsArgs),
+    /// Render a simulated eye-to-hand data set: board on the flange at N varied arm poses
+    /// seen by a configured camera (its pose is the ground truth), with POSES.csv.
+    RenderExtrinsics(super::calibrate_extrinsics::RenderExtrinsicsArgs),
 }
 
 /// The checkerboard flags shared by the calibration subcommands.
@@ -125,6 +133,10 @@ pub fn run(command: &CalibrateCommand) -> Result<()> {
     match command {
         CalibrateCommand::Intrinsics(a) => run_intrinsics(a),
         CalibrateCommand::RenderIntrinsics(a) => run_render_intrinsics(a),
+        CalibrateCommand::Extrinsics(a) => super::calibrate_extrinsics::run_extrinsics(a),
+        CalibrateCommand::RenderExtrinsics(a) => {
+            super::calibrate_extrinsics::run_render_extrinsics(a)
+        }
     }
 }
 

@@ -1,6 +1,7 @@
 //! One file per subcommand; each has an `Args` struct (clap) and a `run` function.
 
 pub mod calibrate;
+pub mod calibrate_extrinsics;
 pub mod check_config;
 pub mod common;
 pub mod detect;
