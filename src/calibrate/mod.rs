@@ -9,12 +9,19 @@
 //! - [`least_squares`]: Levenberg–Marquardt and the 6-vector pose parametrization.
 //! - [`zhang`]: Zhang's closed form, the full refinement of intrinsics and distortion, and
 //!   the single-view pose of a board in a calibrated camera ([`zhang::board_pose`]).
+//! - [`extrinsics`]: eye-to-hand calibration of a fixed camera (board on the flange),
+//!   closed form of [`hand_eye`] refined on the reprojection error; [`poses_file`] reads the
+//!   arm poses (`POSES.csv`), [`pose_plan`] picks poses for sim data sets.
 
 pub mod board;
 pub mod board_render;
 pub mod corners;
+pub mod extrinsics;
+pub mod hand_eye;
 pub mod homography;
 pub mod least_squares;
+pub mod pose_plan;
+pub mod poses_file;
 pub mod zhang;
 
 pub use board::{BoardError, Checkerboard};
