@@ -12,6 +12,8 @@
 //! - [`extrinsics`]: eye-to-hand calibration of a fixed camera (board on the flange),
 //!   closed form of [`hand_eye`] refined on the reprojection error; [`poses_file`] reads the
 //!   arm poses (`POSES.csv`), [`pose_plan`] picks poses for sim data sets.
+//! - [`record`]: recording a data set shot by shot (fresh frames, the joint angles at each
+//!   frame's capture time, a folder that stays valid after every shot).
 
 pub mod board;
 pub mod board_render;
@@ -22,6 +24,7 @@ pub mod homography;
 pub mod least_squares;
 pub mod pose_plan;
 pub mod poses_file;
+pub mod record;
 pub mod zhang;
 
 pub use board::{BoardError, Checkerboard};

@@ -99,6 +99,20 @@ pub enum PosesFileError {
         /// Where it first appeared.
         first: usize,
     },
+    /// An image name that cannot be written as the first column.
+    #[error(
+        "{}:{line}: image name `{image}` is empty, has spaces around it or holds a comma or a \
+         line break; name the image file plainly",
+        file.display()
+    )]
+    BadImageName {
+        /// The file.
+        file: PathBuf,
+        /// Line number (1-based) the row would have.
+        line: usize,
+        /// The name.
+        image: String,
+    },
     /// No rows.
     #[error("{}: no poses after the header; add one row per image", file.display())]
     Empty {
@@ -215,14 +229,95 @@ pub fn format_poses<'a>(rows: impl IntoIterator<Item = (&'a str, &'a JointVector
     let mut out = String::from(POSES_HEADER);
     out.push('\n');
     for (image, q) in rows {
-        out.push_str(image);
-        for v in q.iter() {
-            out.push(',');
-            out.push_str(&v.to_string());
-        }
-        out.push('\n');
+        out.push_str(&format_pose_row(image, q));
     }
     out
+}
+
+/// One row `image,q1,...,q7` with its newline (full `f64` precision: `f64`'s `Debug`
+/// prints the shortest text that parses back to the same value, with an exponent for
+/// tiny and huge values instead of dozens of zeros).
+pub fn format_pose_row(image: &str, q: &JointVector) -> String {
+    let mut out = String::from(image);
+    for v in q.iter() {
+        out.push_str(&format!(",{v:?}"));
+    }
+    out.push('\n');
+    out
+}
+
+/// Writes a poses file row by row, as the poses are taken: the header when the file is
+/// created, then every [`PosesWriter::append`] is written, flushed and synced to disk
+/// before it returns, so the file read by [`read_poses`] is valid after every row even if
+/// the process dies later.
+#[derive(Debug)]
+pub struct PosesWriter {
+    path: PathBuf,
+    file: std::fs::File,
+    rows: usize,
+}
+
+impl PosesWriter {
+    /// Creates the file (it must not exist yet: a recording is never overwritten) and
+    /// writes the header.
+    pub fn create(path: &Path) -> Result<Self, PosesFileError> {
+        let io = |source| PosesFileError::Io {
+            file: path.to_path_buf(),
+            source,
+        };
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .map_err(io)?;
+        let mut w = PosesWriter {
+            path: path.to_path_buf(),
+            file,
+            rows: 0,
+        };
+        w.write_synced(&format!("{POSES_HEADER}\n"))?;
+        Ok(w)
+    }
+
+    /// Appends the row of `image` (a file name without commas or line breaks) with the
+    /// joint angles `q` (rad, finite).
+    pub fn append(&mut self, image: &str, q: &JointVector) -> Result<(), PosesFileError> {
+        let line = self.rows + 2;
+        if image.trim().is_empty() || image.contains([',', '\n', '\r']) || image.trim() != image {
+            return Err(PosesFileError::BadImageName {
+                file: self.path.clone(),
+                line,
+                image: image.to_string(),
+            });
+        }
+        if let Some(joint) = q.iter().position(|v| !v.is_finite()) {
+            return Err(PosesFileError::Number {
+                file: self.path.clone(),
+                line,
+                joint: joint + 1,
+                text: q[joint].to_string(),
+            });
+        }
+        self.write_synced(&format_pose_row(image, q))?;
+        self.rows += 1;
+        Ok(())
+    }
+
+    /// Rows written so far.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    fn write_synced(&mut self, text: &str) -> Result<(), PosesFileError> {
+        use std::io::Write as _;
+        let io = |source| PosesFileError::Io {
+            file: self.path.clone(),
+            source,
+        };
+        self.file.write_all(text.as_bytes()).map_err(io)?;
+        self.file.flush().map_err(io)?;
+        self.file.sync_data().map_err(io)
+    }
 }
 
 #[cfg(test)]
@@ -311,6 +406,44 @@ mod tests {
             ),
             "{e}"
         );
+    }
+
+    #[test]
+    fn the_writer_leaves_a_readable_file_after_every_row() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("POSES.csv");
+        let mut w = PosesWriter::create(&path).expect("create");
+        let limits = JointLimits::panda();
+        let q1 = JointVector::from([0.1, -0.5, 0.2, -2.0, 0.3, 1.5, 0.7]);
+        let q2 = JointVector::from([-0.1, 0.5, -0.2, -1.0, -0.3, 2.5, 1.0 / 3.0]);
+        w.append("pose_000.png", &q1).expect("row 1");
+        let rows = read_poses(&path, &limits).expect("valid after one row");
+        assert_eq!((rows.len(), rows[0].q), (1, q1));
+        w.append("pose_001.png", &q2).expect("row 2");
+        let rows = read_poses(&path, &limits).expect("valid after two rows");
+        assert_eq!(rows[1].q, q2, "full precision");
+        assert_eq!(w.rows(), 2);
+        // Same text as the whole-file writer.
+        let text = std::fs::read_to_string(&path).expect("read");
+        assert_eq!(
+            text,
+            format_poses([("pose_000.png", &q1), ("pose_001.png", &q2)])
+        );
+        // Bad rows are refused and leave the file as it was.
+        let e = w.append("a,b.png", &q1).unwrap_err();
+        assert!(
+            matches!(e, PosesFileError::BadImageName { line: 4, .. }),
+            "{e}"
+        );
+        let mut nan = q1;
+        nan[3] = f64::NAN;
+        let e = w.append("c.png", &nan).unwrap_err();
+        assert!(matches!(e, PosesFileError::Number { joint: 4, .. }), "{e}");
+        assert_eq!(std::fs::read_to_string(&path).expect("read"), text);
+        // An existing file is never overwritten.
+        let e = PosesWriter::create(&path).unwrap_err();
+        assert!(matches!(e, PosesFileError::Io { .. }), "{e}");
+        assert!(e.to_string().contains("POSES.csv"), "{e}");
     }
 
     #[test]

@@ -11,6 +11,8 @@
 //!   intrinsics are the ground truth): `DIR/view_NNN.png` and `DIR/truth.json`.
 //! - `graspd calibrate extrinsics` and `render-extrinsics`: the eye-to-hand pose of a fixed
 //!   camera, in `calibrate_extrinsics.rs`.
+//! - `graspd calibrate record`: takes the images (and joint angles) of a data set, in
+//!   `calibrate_record.rs`.
 //!
 //! `--board` counts **inner corners** (`8x6` = paper B's 9 × 7-square board).
 
@@ -50,6 +52,9 @@ pub enum CalibrateCommand {
     /// Render a simulated eye-to-hand data set: board on the flange at N varied arm poses
     /// seen by a configured camera (its pose is the ground truth), with POSES.csv.
     RenderExtrinsics(super::calibrate_extrinsics::RenderExtrinsicsArgs),
+    /// Record a calibration data set: one image per Enter on stdin into DIR/pose_NNN.png
+    /// and, with --with-joints, the joint angles of the compliant arm into DIR/POSES.csv.
+    Record(super::calibrate_record::RecordArgs),
 }
 
 /// The checkerboard flags shared by the calibration subcommands.
@@ -137,6 +142,7 @@ pub fn run(command: &CalibrateCommand) -> Result<()> {
         CalibrateCommand::RenderExtrinsics(a) => {
             super::calibrate_extrinsics::run_render_extrinsics(a)
         }
+        CalibrateCommand::Record(a) => super::calibrate_record::run_record(a),
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod calibrate;
 pub mod calibrate_extrinsics;
+pub mod calibrate_record;
 pub mod check_config;
 pub mod common;
 pub mod detect;

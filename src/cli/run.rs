@@ -51,7 +51,7 @@ fn log_stats(s: &LoopStats) {
 /// Connects to the real robot (reads its state and compares its model with ours; moves
 /// nothing until the control loop's first command).
 #[cfg(feature = "hardware")]
-fn franka_driver(
+pub(super) fn franka_driver(
     config: &graspd::config::Config,
     model: &graspd::model::PandaModel,
     notes: &mut Vec<String>,
@@ -69,7 +69,7 @@ fn franka_driver(
 
 /// Without the `hardware` feature there is no Franka driver.
 #[cfg(not(feature = "hardware"))]
-fn franka_driver(
+pub(super) fn franka_driver(
     _config: &graspd::config::Config,
     _model: &graspd::model::PandaModel,
     _notes: &mut Vec<String>,

@@ -23,7 +23,8 @@ use crate::config::Config;
 use crate::control::realtime::{RealtimeError, setup_current_thread};
 use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{
-    CartesianTarget, ControlCommand, ControlLoop, ImpedanceGains, LoopError, LoopMode, PoseSample,
+    CartesianTarget, ControlCommand, ControlLoop, ImpedanceGains, LoopEnd, LoopError, LoopLink,
+    LoopMode, LoopStats, PoseSample,
 };
 use crate::model::PandaModel;
 use crate::robot::{Pacing, RobotDriver, SimHandConfig};
@@ -204,31 +205,14 @@ pub fn record_demonstration<D: RobotDriver + 'static>(
         }
         *control.stats()
     } else {
-        let rt = config.control.realtime.clone();
-        let loop_stop = Arc::clone(&stop);
-        let handle = std::thread::Builder::new()
-            .name("graspd-control".into())
-            .spawn(move || -> Result<(), RealtimeError> {
-                setup_current_thread(&rt)?;
-                control.run(&loop_stop, Some(ticks));
-                Ok(())
-            })
-            .map_err(|e| TeachError::Thread(e.to_string()))?;
-        // Wait for the loop's first published pose, then hold there compliantly.
-        while link.stats().ticks == 0 && !handle.is_finished() {
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        let here = compliant_target(&link.stats(), gains);
-        link.send(ControlCommand::Track(here));
-        while !handle.is_finished() {
+        let arm = CompliantArm::start(config, control, link, Arc::clone(&stop), Some(ticks))?;
+        while !arm.is_finished() {
             std::thread::sleep(Duration::from_millis(10));
             drain(&mut recorder);
         }
-        handle
-            .join()
-            .map_err(|_| TeachError::Thread("control thread panicked".into()))??;
+        let (_, stats) = arm.finish()?;
         drain(&mut recorder);
-        link.stats()
+        stats
     };
     if final_stats.mode != LoopMode::Tracking && !stop.load(Ordering::Relaxed) {
         return Err(TeachError::Stopped(format!(
@@ -241,8 +225,85 @@ pub fn record_demonstration<D: RobotDriver + 'static>(
 
 /// A target at the pose the loop last published, with the compliant gains (blended
 /// in by the controller's target filter, so the switch makes no torque jump).
-fn compliant_target(stats: &crate::control::LoopStats, gains: ImpedanceGains) -> CartesianTarget {
+fn compliant_target(stats: &LoopStats, gains: ImpedanceGains) -> CartesianTarget {
     stats.target_here(Some(gains))
+}
+
+/// The arm held compliantly by the control loop on its own real-time thread: the loop
+/// of teach mode, shared by `graspd teach` (on a robot or a real-time sim) and
+/// `graspd calibrate record`. After the loop's first tick the target is put at the pose
+/// it published, with the `[teach]` gains (zero stiffness by default), so the arm is
+/// never moved by the controller, only damped while a person guides it. Stopping
+/// (the stop flag: [`CompliantArm::request_stop`] or a signal handler) brakes the arm to
+/// rest and holds it there before the loop ends.
+pub struct CompliantArm {
+    link: LoopLink,
+    stop: Arc<AtomicBool>,
+    handle: std::thread::JoinHandle<Result<LoopEnd, RealtimeError>>,
+}
+
+impl CompliantArm {
+    /// Starts `control` (built by [`ControlLoop::new`] with `link` its other end) on the
+    /// thread `graspd-control` with `[control.realtime]`'s pinning and priority, for at
+    /// most `max_ticks` ticks (`None` = until `stop`), and makes it compliant. The
+    /// driver's pacing paces the thread: use [`Pacing::Host`] or [`Pacing::Robot`].
+    pub fn start<D: RobotDriver + 'static>(
+        config: &Config,
+        mut control: ControlLoop<D>,
+        mut link: LoopLink,
+        stop: Arc<AtomicBool>,
+        max_ticks: Option<u64>,
+    ) -> Result<Self, TeachError> {
+        let rt = config.control.realtime.clone();
+        let loop_stop = Arc::clone(&stop);
+        let handle = std::thread::Builder::new()
+            .name("graspd-control".into())
+            .spawn(move || -> Result<LoopEnd, RealtimeError> {
+                setup_current_thread(&rt)?;
+                Ok(control.run(&loop_stop, max_ticks))
+            })
+            .map_err(|e| TeachError::Thread(e.to_string()))?;
+        // Wait for the loop's first published pose, then hold there compliantly.
+        while link.stats().ticks == 0 && !handle.is_finished() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        let here = compliant_target(&link.stats(), config.teach.gains());
+        link.send(ControlCommand::Track(here));
+        let arm = CompliantArm { link, stop, handle };
+        if arm.is_finished() {
+            // The thread ended before its first tick (e.g. real-time scheduling refused).
+            arm.finish()?;
+            return Err(TeachError::Thread(
+                "the control loop ended before its first tick".into(),
+            ));
+        }
+        Ok(arm)
+    }
+
+    /// The loop's newest published state (pose, joint angles, mode, rest reason).
+    pub fn stats(&mut self) -> LoopStats {
+        self.link.stats()
+    }
+
+    /// Whether the control thread has ended (tick limit, stop, or the driver failed).
+    pub fn is_finished(&self) -> bool {
+        self.handle.is_finished()
+    }
+
+    /// Asks the loop to bring the arm to rest, hold it and end (sets the stop flag).
+    pub fn request_stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
+    /// Waits for the loop to end (after its tick limit or a stop request) and returns why
+    /// it ended and its last statistics.
+    pub fn finish(mut self) -> Result<(LoopEnd, LoopStats), TeachError> {
+        let end = self
+            .handle
+            .join()
+            .map_err(|_| TeachError::Thread("control thread panicked".into()))??;
+        Ok((end, self.link.stats()))
+    }
 }
 
 /// `YYYY-MM-DD` (UTC) of a Unix time, for the demo's metadata. (Days-to-civil

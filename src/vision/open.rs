@@ -1,7 +1,8 @@
 //! Building the configured cameras: one [`Camera`] per `[[cameras]]` entry from the
 //! `[capture]` backend, so the daemon's wiring does not know which backend it has.
 //! V4L2 cameras ([`super::v4l2::open_v4l2_cameras`]) are opened at once: a device that is
-//! not there is an error here, not a retry loop.
+//! not there is an error here, not a retry loop. [`open_named_camera`] opens one of them
+//! only (the calibration tools use one camera at a time).
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -67,6 +68,66 @@ pub fn open_cameras(
     Ok(out)
 }
 
+/// Opens only the configured camera named `name`, with the `[capture]` entries at its
+/// index (`capture.folders[i]`, `capture.devices[i]`, `[[capture.v4l2]]` entry `i`), so
+/// the other cameras need not be there.
+pub fn open_named_camera(
+    cameras: &[CameraConfig],
+    capture: &CaptureConfig,
+    name: &str,
+    world: Arc<Mutex<World>>,
+    seed: u64,
+) -> Result<Box<dyn Camera>, CameraError> {
+    let Some(i) = cameras.iter().position(|c| c.name == name) else {
+        let names: Vec<&str> = cameras.iter().map(|c| c.name.as_str()).collect();
+        return Err(CameraError::NotFound {
+            camera: name.to_string(),
+            device: "[[cameras]]".into(),
+            why: format!(
+                "no [[cameras]] entry has this name; the configured cameras are: {}",
+                if names.is_empty() {
+                    "(none)".to_string()
+                } else {
+                    names.join(", ")
+                }
+            ),
+        });
+    };
+    let missing = |device: String, why: &str| CameraError::NotFound {
+        camera: name.to_string(),
+        device,
+        why: why.to_string(),
+    };
+    let mut one = capture.clone();
+    match capture.backend {
+        CaptureBackend::Sim => {}
+        CaptureBackend::Files => {
+            let folder = capture.folders.get(i).ok_or_else(|| {
+                missing(
+                    format!("capture.folders[{i}]"),
+                    "no folder configured for this camera",
+                )
+            })?;
+            one.folders = vec![folder.clone()];
+        }
+        CaptureBackend::V4l2 => {
+            let entry = capture.v4l2_camera(i).ok_or_else(|| {
+                missing(
+                    format!("capture.v4l2[{i}]"),
+                    "no [[capture.v4l2]] entry (or capture.devices path) for this camera; \
+                     add one per [[cameras]] entry",
+                )
+            })?;
+            one.v4l2 = vec![entry];
+            one.devices = Vec::new();
+        }
+    }
+    let camera = std::slice::from_ref(&cameras[i]);
+    open_cameras(camera, &one, world, seed.wrapping_add(i as u64))?
+        .pop()
+        .ok_or_else(|| missing("[capture]".into(), "the backend opened no camera"))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -104,5 +165,38 @@ mod tests {
         let e = cams[0].grab().expect_err("no frame");
         assert!(matches!(e, CameraError::NotFound { .. }), "{e}");
         assert!(e.to_string().contains("/nonexistent/top"), "{e}");
+    }
+
+    #[test]
+    fn a_named_camera_opens_alone_with_the_entries_at_its_index() {
+        let config = Config::embedded_sim().expect("sim");
+        let world = Arc::new(Mutex::new(World::demo()));
+        let mut side =
+            open_named_camera(&config.cameras, &config.capture, "side", world.clone(), 1)
+                .expect("side");
+        assert_eq!(side.name(), "side");
+        assert_eq!(side.grab().expect("frame").camera, "side");
+        let e = open_named_camera(&config.cameras, &config.capture, "front", world.clone(), 1)
+            .err()
+            .expect("unknown");
+        assert!(e.to_string().contains("top, side"), "{e}");
+        // Files: camera 1 reads capture.folders[1]; without it the error names the key.
+        let files = CaptureConfig {
+            backend: CaptureBackend::Files,
+            folders: vec!["/nonexistent/top".into(), "/nonexistent/side".into()],
+            ..CaptureConfig::default()
+        };
+        let mut side =
+            open_named_camera(&config.cameras, &files, "side", world.clone(), 1).expect("lazy");
+        let e = side.grab().expect_err("no frame");
+        assert!(e.to_string().contains("/nonexistent/side"), "{e}");
+        let one_folder = CaptureConfig {
+            folders: vec!["/nonexistent/top".into()],
+            ..files
+        };
+        let e = open_named_camera(&config.cameras, &one_folder, "side", world, 1)
+            .err()
+            .expect("no folder");
+        assert!(e.to_string().contains("capture.folders[1]"), "{e}");
     }
 }

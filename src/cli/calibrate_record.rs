@@ -1,0 +1,461 @@
+//! `graspd calibrate record --config FILE --camera NAME --out DIR [--with-joints]
+//! [--count N] [--board COLSxROWS] [--square M]`: takes the calibration images (and, with
+//! `--with-joints`, the joint angles) that `graspd calibrate intrinsics` and
+//! `graspd calibrate extrinsics` read.
+//!
+//! The named camera is opened through the `[capture]` backend (sim, files, v4l2) and one
+//! frame is grabbed to check it. With `--with-joints` the `[robot]` driver (sim, or franka
+//! with the `hardware` feature) runs the teach-mode loop
+//! ([`graspd::motion::teach::CompliantArm`]: zero stiffness, damping only), so the arm
+//! stays where it is and a person guides it by hand; nothing here ever commands a motion.
+//! In the sim a `[teach.sim_hand]` path, if the config has one, pushes the arm as in
+//! `graspd teach`.
+//!
+//! Every line on stdin takes a shot: the first frame captured after the line arrived
+//! ([`graspd::calibrate::record::fresh_frame`]) goes to `DIR/pose_NNN.png` and, with
+//! `--with-joints`, the joint angles at that frame's capture time (interpolated in the
+//! loop's published states, [`graspd::calibrate::record::JointHistory`]) to
+//! `DIR/POSES.csv`. stderr says whether the checkerboard was found, so a bad shot can be
+//! taken again. `q` or the end of input finishes, as does `--count N` after N shots and
+//! SIGINT/SIGTERM: the arm is brought to rest and held, the files are already synced, the
+//! exit status is 0 and a JSON summary goes to stdout. A camera that fails or a driver
+//! error ends the recording with that error, the arm at rest and a non-zero status; the
+//! shots taken so far stay a valid data set.
+
+use std::io::BufRead as _;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use graspd::calibrate::record::{
+    JointHistory, JointLookup, RecordingFolder, ShotCommand, fresh_frame, parse_shot_command,
+};
+use graspd::calibrate::{Checkerboard, CornerOptions, GrayImage, find_board_corners};
+use graspd::config::{Config, RobotBackend};
+use graspd::control::{ControlLoop, LoopEnd, LoopMode, LoopStats, RestReason};
+use graspd::model::JointVector;
+use graspd::motion::teach::{CompliantArm, TeachError};
+use graspd::robot::{Pacing, RobotDriver, SimHand, SimRobot, SimRobotOptions};
+use graspd::vision::config::CaptureBackend;
+use graspd::vision::frame::{ImageFrame, monotonic_now};
+use graspd::vision::open::open_named_camera;
+use graspd::vision::sim::World;
+
+use super::calibrate::{BoardArgs, configured_camera};
+use super::common::load_model;
+
+/// Arguments of `graspd calibrate record`.
+#[derive(clap::Args)]
+pub struct RecordArgs {
+    /// The TOML config: `[[cameras]]`, `[capture]` and, with --with-joints, `[robot]`.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The `[[cameras]]` entry to record from.
+    #[arg(long)]
+    pub camera: String,
+    /// Output folder (created; must not hold a recording yet).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also record the robot's joint angles at every image into DIR/POSES.csv (the arm is
+    /// compliant: guide it by hand between shots).
+    #[arg(long)]
+    pub with_joints: bool,
+    /// Stop after this many shots.
+    #[arg(long)]
+    pub count: Option<usize>,
+    /// The board looked for in every shot.
+    #[command(flatten)]
+    pub board: BoardArgs,
+    /// Longest wait for a frame newer than the request (s).
+    #[arg(long, default_value_t = 5.0)]
+    pub frame_timeout: f64,
+}
+
+/// Joint samples kept (at one per loop tick, 1 ms: the last ~10 s).
+const HISTORY_SAMPLES: usize = 10_000;
+/// Longest wait for a joint sample newer than a frame.
+const JOINT_WAIT: Duration = Duration::from_millis(500);
+
+/// What the sampler thread shares: the joint history and the newest loop state.
+struct ArmShared {
+    history: JointHistory,
+    latest: LoopStats,
+}
+
+/// The compliant arm on its thread, sampled every ~1 ms by a second thread.
+struct ArmMonitor {
+    shared: Arc<Mutex<ArmShared>>,
+    done: Arc<AtomicBool>,
+    sampler: JoinHandle<Result<(LoopEnd, LoopStats), TeachError>>,
+}
+
+impl ArmMonitor {
+    fn start(mut arm: CompliantArm) -> Result<Self> {
+        let first = arm.stats();
+        let mut history = JointHistory::new(HISTORY_SAMPLES);
+        history.push(monotonic_now(), JointVector::from(first.q));
+        let shared = Arc::new(Mutex::new(ArmShared {
+            history,
+            latest: first,
+        }));
+        let done = Arc::new(AtomicBool::new(false));
+        let (s, d) = (Arc::clone(&shared), Arc::clone(&done));
+        let sampler = std::thread::Builder::new()
+            .name("graspd-joints".into())
+            .spawn(move || {
+                let mut last_tick = first.ticks;
+                while !d.load(Ordering::Relaxed) && !arm.is_finished() {
+                    let stats = arm.stats();
+                    if stats.ticks != last_tick {
+                        last_tick = stats.ticks;
+                        let now = monotonic_now();
+                        let Ok(mut shared) = s.lock() else { break };
+                        shared.history.push(now, JointVector::from(stats.q));
+                        shared.latest = stats;
+                    }
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+                arm.request_stop();
+                arm.finish()
+            })
+            .context("starting the joint sampler thread")?;
+        Ok(ArmMonitor {
+            shared,
+            done,
+            sampler,
+        })
+    }
+
+    /// Why the arm is no longer compliant, if it is not.
+    fn fault(&self) -> Option<String> {
+        if self.sampler.is_finished() {
+            return Some("the control loop ended".into());
+        }
+        let latest = self.shared.lock().ok()?.latest;
+        (latest.mode != LoopMode::Tracking).then(|| match latest.rest_reason {
+            Some(RestReason::Driver(kind)) => format!("robot driver error `{kind}`"),
+            Some(RestReason::Safety(v)) => format!("safety layer: {v}"),
+            Some(other) => format!("{other:?}"),
+            None => format!("loop mode {:?}", latest.mode),
+        })
+    }
+
+    /// The joint angles at host time `t`, waiting briefly for the sample after it.
+    fn joints_at(&self, frame: &ImageFrame) -> Result<JointVector> {
+        let t = frame.capture_time;
+        let deadline = Instant::now() + JOINT_WAIT;
+        loop {
+            let lookup = self
+                .shared
+                .lock()
+                .map_err(|_| anyhow!("the joint sampler thread panicked"))?
+                .history
+                .at(t);
+            let why = match lookup {
+                Ok(q) => return Ok(q),
+                Err(JointLookup::NotYet(_)) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(1));
+                    continue;
+                }
+                Err(JointLookup::NotYet(newest)) => format!(
+                    "the newest joint sample is from t = {:.4} s; the control loop publishes no \
+                     new state",
+                    newest.as_secs_f64()
+                ),
+                Err(JointLookup::TooOld(oldest)) => format!(
+                    "the oldest joint sample kept is from t = {:.4} s; the frame is too old",
+                    oldest.as_secs_f64()
+                ),
+                Err(JointLookup::Empty) => "no joint sample yet".into(),
+            };
+            return Err(graspd::calibrate::record::RecordError::NoJointAngles {
+                camera: frame.camera.clone(),
+                time_s: t.as_secs_f64(),
+                why,
+            }
+            .into());
+        }
+    }
+
+    /// Brings the arm to rest, holds it and ends the loop.
+    fn finish(self) -> Result<(LoopEnd, LoopStats)> {
+        self.done.store(true, Ordering::Relaxed);
+        let result = self
+            .sampler
+            .join()
+            .map_err(|_| anyhow!("the joint sampler thread panicked"))?;
+        Ok(result?)
+    }
+}
+
+/// The configured robot driver: the sim in real time (with the `[teach.sim_hand]` path
+/// when there is one) or the Panda.
+fn robot_driver(
+    config: &Config,
+    model: &graspd::model::PandaModel,
+) -> Result<Box<dyn RobotDriver>> {
+    Ok(match config.robot.backend {
+        RobotBackend::Sim => {
+            let home = JointVector::from(config.robot.home_q);
+            let mut options = SimRobotOptions::from_config(&config.sim, home);
+            // A person guides the arm in real time.
+            options.pacing = Pacing::Host;
+            let mut robot = SimRobot::new(model.clone(), options);
+            if !config.teach.sim_hand.waypoints.is_empty() {
+                let hand = SimHand::new(config.teach.sim_hand.clone())
+                    .context("[teach.sim_hand]: the scripted hand that guides the sim arm")?;
+                robot.set_external_torque(Box::new(hand));
+            }
+            Box::new(robot)
+        }
+        RobotBackend::Franka => {
+            let mut notes = Vec::new();
+            let driver = super::run::franka_driver(config, model, &mut notes)?;
+            for note in notes {
+                eprintln!("warning: {note}");
+            }
+            driver
+        }
+    })
+}
+
+/// Why the recording ended without an error.
+#[derive(Clone, Copy)]
+enum Finish {
+    Quit,
+    EndOfInput,
+    Count,
+    Signal,
+}
+
+impl Finish {
+    fn text(self) -> &'static str {
+        match self {
+            Finish::Quit => "q",
+            Finish::EndOfInput => "end of input",
+            Finish::Count => "--count",
+            Finish::Signal => "signal",
+        }
+    }
+}
+
+/// The lines of stdin, each with the host time it arrived; the channel closes at the end.
+fn stdin_lines() -> Result<crossbeam_channel::Receiver<(Duration, String)>> {
+    let (tx, rx) = crossbeam_channel::unbounded();
+    std::thread::Builder::new()
+        .name("graspd-stdin".into())
+        .spawn(move || {
+            let stdin = std::io::stdin();
+            for line in stdin.lock().lines() {
+                let Ok(line) = line else { break };
+                if tx.send((monotonic_now(), line)).is_err() {
+                    break;
+                }
+            }
+        })
+        .context("starting the stdin reader thread")?;
+    Ok(rx)
+}
+
+/// The board report of one shot.
+fn board_report(frame: &ImageFrame, board: &Checkerboard, name: &str) -> (bool, String) {
+    let found = GrayImage::from_frame(frame)
+        .and_then(|gray| find_board_corners(&gray, board, name, &CornerOptions::default()));
+    match found {
+        Ok(c) => (
+            true,
+            format!(
+                "board {} found ({} corners)",
+                board.size_text(),
+                c.points.len()
+            ),
+        ),
+        Err(e) => (
+            false,
+            format!(
+                "board {} NOT found ({e}); this shot is kept but calibration will skip it — \
+                 show the whole board and press Enter to take another",
+                board.size_text()
+            ),
+        ),
+    }
+}
+
+/// Counters of the session, for the summary.
+#[derive(Default)]
+struct Tally {
+    shots: usize,
+    board_found: usize,
+}
+
+/// Takes shots until a finish or an error.
+#[allow(clippy::too_many_arguments)]
+fn shoot_until_done(
+    args: &RecordArgs,
+    camera: &mut dyn graspd::vision::capture::Camera,
+    restamp: bool,
+    timeout: Duration,
+    board: &Checkerboard,
+    folder: &mut RecordingFolder,
+    arm: Option<&ArmMonitor>,
+    signal: &AtomicBool,
+    tally: &mut Tally,
+) -> Result<Finish> {
+    let lines = stdin_lines()?;
+    eprintln!(
+        "recording camera `{}` into {}: press Enter for a shot, q (or end of input) to finish{}",
+        args.camera,
+        folder.dir().display(),
+        if arm.is_some() {
+            "; the arm is compliant: guide it by hand between shots"
+        } else {
+            ""
+        }
+    );
+    loop {
+        if args.count.is_some_and(|n| tally.shots >= n) {
+            return Ok(Finish::Count);
+        }
+        if signal.load(Ordering::Relaxed) {
+            return Ok(Finish::Signal);
+        }
+        if let Some(why) = arm.and_then(ArmMonitor::fault) {
+            bail!("the control loop brought the arm to rest: {why}");
+        }
+        let (requested, line) = match lines.recv_timeout(Duration::from_millis(20)) {
+            Ok(x) => x,
+            Err(crossbeam_channel::RecvTimeoutError::Timeout) => continue,
+            Err(crossbeam_channel::RecvTimeoutError::Disconnected) => {
+                return Ok(Finish::EndOfInput);
+            }
+        };
+        match parse_shot_command(&line) {
+            ShotCommand::Quit => return Ok(Finish::Quit),
+            ShotCommand::Unknown(text) => {
+                eprintln!("`{text}`: press Enter (an empty line) for a shot, q to finish");
+                continue;
+            }
+            ShotCommand::Capture => {}
+        }
+        let frame = fresh_frame(camera, requested, restamp, timeout)?;
+        let q = match arm {
+            Some(a) => {
+                let q = a.joints_at(&frame)?;
+                if let Some(why) = a.fault() {
+                    bail!("the control loop brought the arm to rest: {why}");
+                }
+                Some(q)
+            }
+            None => None,
+        };
+        let name = folder.save(&frame, q.as_ref())?;
+        tally.shots += 1;
+        let (found, report) = board_report(&frame, board, &name);
+        tally.board_found += usize::from(found);
+        let joints = q.map_or_else(String::new, |q| {
+            let angles: Vec<String> = q.iter().map(|v| format!("{v:.4}")).collect();
+            format!("; q = [{}] rad", angles.join(", "))
+        });
+        eprintln!("{name}: {report}{joints}");
+    }
+}
+
+/// Runs `graspd calibrate record`.
+pub fn run_record(args: &RecordArgs) -> Result<()> {
+    let config = Config::load(&args.config)?;
+    let camera_config = configured_camera(&args.config, &args.camera)?;
+    let board = args.board.checkerboard()?;
+    if args.count == Some(0) {
+        bail!("--count 0: ask for at least one shot");
+    }
+    if !(args.frame_timeout.is_finite() && args.frame_timeout > 0.0) {
+        bail!("--frame-timeout {}: give seconds > 0", args.frame_timeout);
+    }
+    let timeout = Duration::from_secs_f64(args.frame_timeout);
+    let mut folder = RecordingFolder::create(&args.out)?;
+
+    let world = Arc::new(Mutex::new(World::demo()));
+    let mut camera = open_named_camera(
+        &config.cameras,
+        &config.capture,
+        &args.camera,
+        world,
+        config.sim.seed,
+    )?;
+    // The sim and folder replays do not stamp on CLOCK_MONOTONIC; V4L2 does.
+    let restamp = config.capture.backend != CaptureBackend::V4l2;
+    let probe = fresh_frame(camera.as_mut(), monotonic_now(), restamp, timeout)
+        .with_context(|| format!("checking camera `{}` before recording", args.camera))?;
+    if (probe.width, probe.height) != (camera_config.width, camera_config.height) {
+        bail!(
+            "camera `{}` delivers {}x{} frames but the config says {}x{}; fix [[cameras]] \
+             width/height (or the camera's mode)",
+            args.camera,
+            probe.width,
+            probe.height,
+            camera_config.width,
+            camera_config.height
+        );
+    }
+
+    let signal = graspd::service::stop_flag().context("installing the SIGINT handler")?;
+    let arm = if args.with_joints {
+        let model = load_model(&config)?;
+        let driver = robot_driver(&config, &model)?;
+        let (control, link) = ControlLoop::new(&config, model, driver)?;
+        let arm = CompliantArm::start(
+            &config,
+            control,
+            link,
+            Arc::new(AtomicBool::new(false)),
+            None,
+        )?;
+        Some(ArmMonitor::start(arm)?)
+    } else {
+        None
+    };
+
+    let mut tally = Tally::default();
+    let outcome = shoot_until_done(
+        args,
+        camera.as_mut(),
+        restamp,
+        timeout,
+        &board,
+        &mut folder,
+        arm.as_ref(),
+        &signal,
+        &mut tally,
+    );
+    let rest = arm.map(ArmMonitor::finish).transpose();
+    let kept = format!(
+        "the {} shots taken are kept in {}",
+        tally.shots,
+        folder.dir().display()
+    );
+    let finish = outcome.with_context(|| kept.clone())?;
+    let end = rest.with_context(|| kept.clone())?;
+    if let Some((end, _)) = &end
+        && *end != LoopEnd::StoppedAtRest
+    {
+        bail!("the control loop ended with {end:?} instead of holding the arm at rest; {kept}");
+    }
+    let poses = folder.poses_path();
+    println!(
+        "{}",
+        serde_json::json!({
+            "camera": args.camera,
+            "out": folder.dir().display().to_string(),
+            "shots": tally.shots,
+            "board_found": tally.board_found,
+            "board": board.size_text(),
+            "poses": poses.exists().then(|| poses.display().to_string()),
+            "finished_by": finish.text(),
+            "arm_at_rest": end.map(|_| true),
+        })
+    );
+    Ok(())
+}
