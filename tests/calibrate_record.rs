@@ -7,8 +7,17 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
 use graspd::calibrate::poses_file::read_poses;
-use graspd::model::JointLimits;
+use graspd::calibrate::record::{RecordError, SampledArm};
+use graspd::config::Config;
+use graspd::control::{ControlLoop, LoopEnd, LoopMode, RestReason};
+use graspd::model::{JointLimits, JointVector, PandaModel};
+use graspd::motion::teach::CompliantArm;
+use graspd::robot::{DriverError, Pacing, RobotDriver, RobotState, SimRobot, SimRobotOptions};
+use graspd::vision::frame::monotonic_now;
 use graspd::vision::image_io::read_image;
 
 fn graspd() -> Command {
@@ -19,10 +28,18 @@ fn root(p: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join(p)
 }
 
-/// `config/sim.toml` with `edit` applied, written to `dir/NAME`. The loop's deadline
-/// guard is raised from 5 to 200 consecutive misses: this shared test machine stalls for
-/// several ms now and then, which would (correctly) end a recording; the guard itself is
-/// tested in tests/control_loop.rs.
+/// Consecutive missed 1 ms deadlines the loop tolerates in these tests (shipped: 5). This
+/// shared test machine stalls for several ms now and then, which would (correctly) end a
+/// recording; the guard itself is tested in tests/control_loop.rs. A debug build misses
+/// every deadline (its model terms take ~1.4 ms), so there it is off.
+const TEST_MAX_MISSES: u32 = if cfg!(debug_assertions) {
+    u32::MAX
+} else {
+    200
+};
+
+/// `config/sim.toml` with `edit` applied and the deadline guard at [`TEST_MAX_MISSES`],
+/// written to `dir/NAME`.
 fn sim_config(dir: &Path, name: &str, edit: impl FnOnce(&mut toml::Table)) -> PathBuf {
     let text = std::fs::read_to_string(root("config/sim.toml")).expect("sim.toml");
     let mut table: toml::Table = text.parse().expect("toml");
@@ -31,7 +48,10 @@ fn sim_config(dir: &Path, name: &str, edit: impl FnOnce(&mut toml::Table)) -> Pa
         .cloned()
         .expect("[control.safety]");
     let mut safety = safety;
-    safety.insert("max_consecutive_misses".into(), toml::Value::Integer(200));
+    safety.insert(
+        "max_consecutive_misses".into(),
+        toml::Value::Integer(i64::from(TEST_MAX_MISSES)),
+    );
     table
         .get_mut("control")
         .and_then(toml::Value::as_table_mut)
@@ -323,5 +343,87 @@ fn sigterm_ends_the_recording_cleanly_with_the_files_in_place() {
             .expect("valid")
             .len(),
         1
+    );
+}
+
+/// The sim robot, whose next `failing` state reads fail (a loose cable).
+struct Unpluggable {
+    inner: SimRobot,
+    failing: Arc<AtomicU64>,
+}
+
+impl RobotDriver for Unpluggable {
+    fn name(&self) -> &str {
+        "unpluggable sim"
+    }
+    fn pacing(&self) -> Pacing {
+        self.inner.pacing()
+    }
+    fn read_state(&mut self) -> Result<RobotState, DriverError> {
+        if self.failing.load(Ordering::Relaxed) > 0 {
+            self.failing.fetch_sub(1, Ordering::Relaxed);
+            return Err(DriverError::ConnectionLost("cable loose".into()));
+        }
+        self.inner.read_state()
+    }
+    fn send_torque(&mut self, tau: &JointVector) -> Result<(), DriverError> {
+        self.inner.send_torque(tau)
+    }
+}
+
+#[test]
+fn a_driver_error_is_named_and_the_arm_is_brought_to_rest() {
+    let mut config = Config::embedded_sim().expect("sim");
+    config.control.safety.max_consecutive_misses = TEST_MAX_MISSES;
+    let model = PandaModel::embedded().expect("model");
+    let mut options =
+        SimRobotOptions::from_config(&config.sim, JointVector::from(config.robot.home_q));
+    options.pacing = Pacing::Host;
+    let failing = Arc::new(AtomicU64::new(0));
+    let driver = Unpluggable {
+        inner: SimRobot::new(model.clone(), options),
+        failing: Arc::clone(&failing),
+    };
+    let (control, link) = ControlLoop::new(&config, model, driver).expect("loop");
+    let arm = CompliantArm::start(
+        &config,
+        control,
+        link,
+        Arc::new(AtomicBool::new(false)),
+        None,
+    )
+    .expect("compliant");
+    let arm = SampledArm::start(arm).expect("sampler");
+    arm.check().expect("compliant while the driver works");
+    let q = arm
+        .joints_at("test", monotonic_now())
+        .expect("joint angles now");
+    assert!(
+        (q - JointVector::from(config.robot.home_q)).norm() < 1e-3,
+        "{q}"
+    );
+
+    // Five reads fail (fewer than the loop's limit of 100 in a row), then the robot answers.
+    failing.store(5, Ordering::Relaxed);
+    let started = Instant::now();
+    let e = loop {
+        match arm.check() {
+            Err(e) => break e,
+            Ok(()) => assert!(
+                started.elapsed() < Duration::from_secs(10),
+                "the fault was not seen"
+            ),
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    };
+    assert!(matches!(e, RecordError::ArmAtRest { .. }), "{e}");
+    assert!(e.to_string().contains("connection_lost"), "{e}");
+    // The loop stays at rest after the fault: it brakes the arm, holds it and ends there.
+    let (end, stats) = arm.finish().expect("finish");
+    assert_eq!(end, LoopEnd::StoppedAtRest, "{stats:?}");
+    assert_eq!(stats.mode, LoopMode::Stopped);
+    assert_eq!(
+        stats.rest_reason,
+        Some(RestReason::Driver("connection_lost"))
     );
 }

@@ -20,9 +20,14 @@
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use crate::control::{LoopEnd, LoopMode, LoopStats, RestReason};
 use crate::model::JointVector;
+use crate::motion::teach::{CompliantArm, TeachError};
 use crate::pipeline::capture::RETRY_PAUSE;
 use crate::vision::capture::{Camera, CameraError};
 use crate::vision::frame::{ImageFrame, monotonic_now};
@@ -76,6 +81,18 @@ pub enum RecordError {
     /// The poses file could not be written.
     #[error(transparent)]
     Poses(#[from] PosesFileError),
+    /// The compliant arm could not be started or stopped.
+    #[error(transparent)]
+    Arm(#[from] TeachError),
+    /// The control loop left compliant mode: it brought the arm to rest after a fault.
+    #[error("the control loop brought the arm to rest: {why}")]
+    ArmAtRest {
+        /// The fault (driver error, safety rule, loop ended).
+        why: String,
+    },
+    /// A thread of the recording could not start or panicked.
+    #[error("{0}")]
+    Thread(String),
     /// No joint angles are known for the frame's capture time.
     #[error("no joint angles for the frame of camera `{camera}` at t = {time_s:.4} s: {why}")]
     NoJointAngles {
@@ -176,6 +193,134 @@ impl JointHistory {
         let (tb, qb) = self.samples[after];
         let s = (t - ta).as_secs_f64() / (tb - ta).as_secs_f64();
         Ok(qa + (qb - qa) * s)
+    }
+}
+
+/// Joint samples a [`SampledArm`] keeps (one per loop tick, 1 ms: the last ~10 s).
+pub const HISTORY_SAMPLES: usize = 10_000;
+/// Longest wait of [`SampledArm::joints_at`] for a joint sample newer than a frame.
+pub const JOINT_WAIT: Duration = Duration::from_millis(500);
+
+/// What the sampler thread shares: the joint history and the newest loop state.
+struct ArmSamples {
+    history: JointHistory,
+    latest: LoopStats,
+}
+
+/// The compliant arm of a recording ([`CompliantArm`]), its published state sampled into
+/// a [`JointHistory`] (host `CLOCK_MONOTONIC` times) every new loop tick by a thread of
+/// its own, so the joint angles of any recent instant can be looked up.
+pub struct SampledArm {
+    samples: Arc<Mutex<ArmSamples>>,
+    done: Arc<AtomicBool>,
+    sampler: JoinHandle<Result<(LoopEnd, LoopStats), TeachError>>,
+}
+
+impl SampledArm {
+    /// Starts sampling `arm` (which keeps running until [`SampledArm::finish`]).
+    pub fn start(mut arm: CompliantArm) -> Result<Self, RecordError> {
+        let first = arm.stats();
+        let mut history = JointHistory::new(HISTORY_SAMPLES);
+        history.push(monotonic_now(), JointVector::from(first.q));
+        let samples = Arc::new(Mutex::new(ArmSamples {
+            history,
+            latest: first,
+        }));
+        let done = Arc::new(AtomicBool::new(false));
+        let (shared, stop) = (Arc::clone(&samples), Arc::clone(&done));
+        let sampler = std::thread::Builder::new()
+            .name("graspd-joints".into())
+            .spawn(move || {
+                let mut last_tick = first.ticks;
+                while !stop.load(Ordering::Relaxed) && !arm.is_finished() {
+                    let stats = arm.stats();
+                    if stats.ticks != last_tick {
+                        last_tick = stats.ticks;
+                        let now = monotonic_now();
+                        let Ok(mut s) = shared.lock() else { break };
+                        s.history.push(now, JointVector::from(stats.q));
+                        s.latest = stats;
+                    }
+                    std::thread::sleep(Duration::from_micros(500));
+                }
+                arm.request_stop();
+                arm.finish()
+            })
+            .map_err(|e| RecordError::Thread(format!("cannot start the joint sampler: {e}")))?;
+        Ok(SampledArm {
+            samples,
+            done,
+            sampler,
+        })
+    }
+
+    fn lock(&self) -> Result<std::sync::MutexGuard<'_, ArmSamples>, RecordError> {
+        self.samples
+            .lock()
+            .map_err(|_| RecordError::Thread("the joint sampler thread panicked".into()))
+    }
+
+    /// `Ok` while the arm is compliant; [`RecordError::ArmAtRest`] naming the fault once
+    /// the loop has left compliant mode (driver error, safety rule) or ended.
+    pub fn check(&self) -> Result<(), RecordError> {
+        if self.sampler.is_finished() {
+            return Err(RecordError::ArmAtRest {
+                why: "the control loop ended".into(),
+            });
+        }
+        let latest = self.lock()?.latest;
+        if latest.mode == LoopMode::Tracking {
+            return Ok(());
+        }
+        let why = match latest.rest_reason {
+            Some(RestReason::Driver(kind)) => format!("robot driver error `{kind}`"),
+            Some(RestReason::Safety(v)) => format!("safety layer: {v}"),
+            Some(other) => format!("{other:?}"),
+            None => format!("loop mode {:?}", latest.mode),
+        };
+        Err(RecordError::ArmAtRest { why })
+    }
+
+    /// The joint angles at host time `t` (a frame of `camera`), waiting up to
+    /// [`JOINT_WAIT`] for the first sample after it.
+    pub fn joints_at(&self, camera: &str, t: Duration) -> Result<JointVector, RecordError> {
+        let deadline = Instant::now() + JOINT_WAIT;
+        loop {
+            let lookup = self.lock()?.history.at(t);
+            let why = match lookup {
+                Ok(q) => return Ok(q),
+                Err(JointLookup::NotYet(_)) if Instant::now() < deadline => {
+                    std::thread::sleep(Duration::from_millis(1));
+                    continue;
+                }
+                Err(JointLookup::NotYet(newest)) => format!(
+                    "the newest joint sample is from t = {:.4} s; the control loop publishes \
+                     no new state",
+                    newest.as_secs_f64()
+                ),
+                Err(JointLookup::TooOld(oldest)) => format!(
+                    "the oldest joint sample kept is from t = {:.4} s; the frame is too old",
+                    oldest.as_secs_f64()
+                ),
+                Err(JointLookup::Empty) => "no joint sample yet".into(),
+            };
+            return Err(RecordError::NoJointAngles {
+                camera: camera.to_string(),
+                time_s: t.as_secs_f64(),
+                why,
+            });
+        }
+    }
+
+    /// Brings the arm to rest, holds it, ends the loop and returns why it ended and its
+    /// last statistics.
+    pub fn finish(self) -> Result<(LoopEnd, LoopStats), RecordError> {
+        self.done.store(true, Ordering::Relaxed);
+        let result = self
+            .sampler
+            .join()
+            .map_err(|_| RecordError::Thread("the joint sampler thread panicked".into()))?;
+        Ok(result?)
     }
 }
 

@@ -14,7 +14,7 @@
 //! Every line on stdin takes a shot: the first frame captured after the line arrived
 //! ([`graspd::calibrate::record::fresh_frame`]) goes to `DIR/pose_NNN.png` and, with
 //! `--with-joints`, the joint angles at that frame's capture time (interpolated in the
-//! loop's published states, [`graspd::calibrate::record::JointHistory`]) to
+//! loop's published states, [`graspd::calibrate::record::SampledArm`]) to
 //! `DIR/POSES.csv`. stderr says whether the checkerboard was found, so a bad shot can be
 //! taken again. `q` or the end of input finishes, as does `--count N` after N shots and
 //! SIGINT/SIGTERM: the arm is brought to rest and held, the files are already synced, the
@@ -26,18 +26,17 @@ use std::io::BufRead as _;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
-use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Context, Result, bail};
 use graspd::calibrate::record::{
-    JointHistory, JointLookup, RecordingFolder, ShotCommand, fresh_frame, parse_shot_command,
+    RecordingFolder, SampledArm, ShotCommand, fresh_frame, parse_shot_command,
 };
 use graspd::calibrate::{Checkerboard, CornerOptions, GrayImage, find_board_corners};
 use graspd::config::{Config, RobotBackend};
-use graspd::control::{ControlLoop, LoopEnd, LoopMode, LoopStats, RestReason};
+use graspd::control::{ControlLoop, LoopEnd};
 use graspd::model::JointVector;
-use graspd::motion::teach::{CompliantArm, TeachError};
+use graspd::motion::teach::CompliantArm;
 use graspd::robot::{Pacing, RobotDriver, SimHand, SimRobot, SimRobotOptions};
 use graspd::vision::config::CaptureBackend;
 use graspd::vision::frame::{ImageFrame, monotonic_now};
@@ -72,123 +71,6 @@ pub struct RecordArgs {
     /// Longest wait for a frame newer than the request (s).
     #[arg(long, default_value_t = 5.0)]
     pub frame_timeout: f64,
-}
-
-/// Joint samples kept (at one per loop tick, 1 ms: the last ~10 s).
-const HISTORY_SAMPLES: usize = 10_000;
-/// Longest wait for a joint sample newer than a frame.
-const JOINT_WAIT: Duration = Duration::from_millis(500);
-
-/// What the sampler thread shares: the joint history and the newest loop state.
-struct ArmShared {
-    history: JointHistory,
-    latest: LoopStats,
-}
-
-/// The compliant arm on its thread, sampled every ~1 ms by a second thread.
-struct ArmMonitor {
-    shared: Arc<Mutex<ArmShared>>,
-    done: Arc<AtomicBool>,
-    sampler: JoinHandle<Result<(LoopEnd, LoopStats), TeachError>>,
-}
-
-impl ArmMonitor {
-    fn start(mut arm: CompliantArm) -> Result<Self> {
-        let first = arm.stats();
-        let mut history = JointHistory::new(HISTORY_SAMPLES);
-        history.push(monotonic_now(), JointVector::from(first.q));
-        let shared = Arc::new(Mutex::new(ArmShared {
-            history,
-            latest: first,
-        }));
-        let done = Arc::new(AtomicBool::new(false));
-        let (s, d) = (Arc::clone(&shared), Arc::clone(&done));
-        let sampler = std::thread::Builder::new()
-            .name("graspd-joints".into())
-            .spawn(move || {
-                let mut last_tick = first.ticks;
-                while !d.load(Ordering::Relaxed) && !arm.is_finished() {
-                    let stats = arm.stats();
-                    if stats.ticks != last_tick {
-                        last_tick = stats.ticks;
-                        let now = monotonic_now();
-                        let Ok(mut shared) = s.lock() else { break };
-                        shared.history.push(now, JointVector::from(stats.q));
-                        shared.latest = stats;
-                    }
-                    std::thread::sleep(Duration::from_micros(500));
-                }
-                arm.request_stop();
-                arm.finish()
-            })
-            .context("starting the joint sampler thread")?;
-        Ok(ArmMonitor {
-            shared,
-            done,
-            sampler,
-        })
-    }
-
-    /// Why the arm is no longer compliant, if it is not.
-    fn fault(&self) -> Option<String> {
-        if self.sampler.is_finished() {
-            return Some("the control loop ended".into());
-        }
-        let latest = self.shared.lock().ok()?.latest;
-        (latest.mode != LoopMode::Tracking).then(|| match latest.rest_reason {
-            Some(RestReason::Driver(kind)) => format!("robot driver error `{kind}`"),
-            Some(RestReason::Safety(v)) => format!("safety layer: {v}"),
-            Some(other) => format!("{other:?}"),
-            None => format!("loop mode {:?}", latest.mode),
-        })
-    }
-
-    /// The joint angles at host time `t`, waiting briefly for the sample after it.
-    fn joints_at(&self, frame: &ImageFrame) -> Result<JointVector> {
-        let t = frame.capture_time;
-        let deadline = Instant::now() + JOINT_WAIT;
-        loop {
-            let lookup = self
-                .shared
-                .lock()
-                .map_err(|_| anyhow!("the joint sampler thread panicked"))?
-                .history
-                .at(t);
-            let why = match lookup {
-                Ok(q) => return Ok(q),
-                Err(JointLookup::NotYet(_)) if Instant::now() < deadline => {
-                    std::thread::sleep(Duration::from_millis(1));
-                    continue;
-                }
-                Err(JointLookup::NotYet(newest)) => format!(
-                    "the newest joint sample is from t = {:.4} s; the control loop publishes no \
-                     new state",
-                    newest.as_secs_f64()
-                ),
-                Err(JointLookup::TooOld(oldest)) => format!(
-                    "the oldest joint sample kept is from t = {:.4} s; the frame is too old",
-                    oldest.as_secs_f64()
-                ),
-                Err(JointLookup::Empty) => "no joint sample yet".into(),
-            };
-            return Err(graspd::calibrate::record::RecordError::NoJointAngles {
-                camera: frame.camera.clone(),
-                time_s: t.as_secs_f64(),
-                why,
-            }
-            .into());
-        }
-    }
-
-    /// Brings the arm to rest, holds it and ends the loop.
-    fn finish(self) -> Result<(LoopEnd, LoopStats)> {
-        self.done.store(true, Ordering::Relaxed);
-        let result = self
-            .sampler
-            .join()
-            .map_err(|_| anyhow!("the joint sampler thread panicked"))?;
-        Ok(result?)
-    }
 }
 
 /// The configured robot driver: the sim in real time (with the `[teach.sim_hand]` path
@@ -300,7 +182,7 @@ fn shoot_until_done(
     timeout: Duration,
     board: &Checkerboard,
     folder: &mut RecordingFolder,
-    arm: Option<&ArmMonitor>,
+    arm: Option<&SampledArm>,
     signal: &AtomicBool,
     tally: &mut Tally,
 ) -> Result<Finish> {
@@ -322,8 +204,8 @@ fn shoot_until_done(
         if signal.load(Ordering::Relaxed) {
             return Ok(Finish::Signal);
         }
-        if let Some(why) = arm.and_then(ArmMonitor::fault) {
-            bail!("the control loop brought the arm to rest: {why}");
+        if let Some(a) = arm {
+            a.check()?;
         }
         let (requested, line) = match lines.recv_timeout(Duration::from_millis(20)) {
             Ok(x) => x,
@@ -343,10 +225,8 @@ fn shoot_until_done(
         let frame = fresh_frame(camera, requested, restamp, timeout)?;
         let q = match arm {
             Some(a) => {
-                let q = a.joints_at(&frame)?;
-                if let Some(why) = a.fault() {
-                    bail!("the control loop brought the arm to rest: {why}");
-                }
+                let q = a.joints_at(&frame.camera, frame.capture_time)?;
+                a.check()?;
                 Some(q)
             }
             None => None,
@@ -413,7 +293,7 @@ pub fn run_record(args: &RecordArgs) -> Result<()> {
             Arc::new(AtomicBool::new(false)),
             None,
         )?;
-        Some(ArmMonitor::start(arm)?)
+        Some(SampledArm::start(arm)?)
     } else {
         None
     };
@@ -430,7 +310,7 @@ pub fn run_record(args: &RecordArgs) -> Result<()> {
         &signal,
         &mut tally,
     );
-    let rest = arm.map(ArmMonitor::finish).transpose();
+    let rest = arm.map(SampledArm::finish).transpose();
     let kept = format!(
         "the {} shots taken are kept in {}",
         tally.shots,
