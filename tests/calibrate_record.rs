@@ -8,14 +8,13 @@ use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use graspd::calibrate::poses_file::read_poses;
 use graspd::calibrate::record::{RecordError, SampledArm};
 use graspd::config::Config;
-use graspd::control::{ControlLoop, LoopEnd, LoopMode, RestReason};
+use graspd::control::{LoopEnd, LoopMode, RestReason};
 use graspd::model::{JointLimits, JointVector, PandaModel};
-use graspd::motion::teach::CompliantArm;
 use graspd::robot::{DriverError, Pacing, RobotDriver, RobotState, SimRobot, SimRobotOptions};
 use graspd::vision::frame::monotonic_now;
 use graspd::vision::image_io::read_image;
@@ -384,16 +383,7 @@ fn a_driver_error_is_named_and_the_arm_is_brought_to_rest() {
         inner: SimRobot::new(model.clone(), options),
         failing: Arc::clone(&failing),
     };
-    let (control, link) = ControlLoop::new(&config, model, driver).expect("loop");
-    let arm = CompliantArm::start(
-        &config,
-        control,
-        link,
-        Arc::new(AtomicBool::new(false)),
-        None,
-    )
-    .expect("compliant");
-    let arm = SampledArm::start(arm).expect("sampler");
+    let arm = SampledArm::start_compliant(&config, model, driver).expect("compliant arm");
     arm.check().expect("compliant while the driver works");
     let q = arm
         .joints_at("test", monotonic_now())

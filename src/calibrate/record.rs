@@ -9,7 +9,8 @@
 //!   several) are discarded. Cameras whose stamps are not on `CLOCK_MONOTONIC` (the sim and
 //!   folder replays) are stamped at grab time, as the pipeline's capture stage does.
 //! - **Joint angles at the capture time.** The control loop's published joint angles are
-//!   sampled at host times `h_k` into a [`JointHistory`]; the angles at `t_f` are the linear
+//!   sampled at host times `h_k` into a [`JointHistory`] (by [`SampledArm`], which runs the
+//!   teach-mode loop's compliant arm, `crate::motion::teach::CompliantArm`); the angles at `t_f` are the linear
 //!   interpolation between the samples around it,
 //!   `q(t_f) = q_k + (t_f − h_k) / (h_{k+1} − h_k) · (q_{k+1} − q_k)` for `h_k ≤ t_f ≤ h_{k+1}`.
 //!   A sample read at `h_k` is the loop's newest state, at most one loop period (1 ms) plus
@@ -25,10 +26,12 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crate::control::{LoopEnd, LoopMode, LoopStats, RestReason};
-use crate::model::JointVector;
+use crate::config::Config;
+use crate::control::{ControlLoop, LoopEnd, LoopMode, LoopStats, RestReason};
+use crate::model::{JointVector, PandaModel};
 use crate::motion::teach::{CompliantArm, TeachError};
 use crate::pipeline::capture::RETRY_PAUSE;
+use crate::robot::RobotDriver;
 use crate::vision::capture::{Camera, CameraError};
 use crate::vision::frame::{ImageFrame, monotonic_now};
 use crate::vision::image_io::{ImageError, write_image};
@@ -217,6 +220,19 @@ pub struct SampledArm {
 }
 
 impl SampledArm {
+    /// Builds the control loop on `driver` (it reads the first state; nothing moves), makes
+    /// it compliant ([`CompliantArm::start`], until [`SampledArm::finish`]) and starts
+    /// sampling it.
+    pub fn start_compliant<D: RobotDriver + 'static>(
+        config: &Config,
+        model: PandaModel,
+        driver: D,
+    ) -> Result<Self, RecordError> {
+        let (control, link) = ControlLoop::new(config, model, driver).map_err(TeachError::from)?;
+        let stop = Arc::new(AtomicBool::new(false));
+        Self::start(CompliantArm::start(config, control, link, stop, None)?)
+    }
+
     /// Starts sampling `arm` (which keeps running until [`SampledArm::finish`]).
     pub fn start(mut arm: CompliantArm) -> Result<Self, RecordError> {
         let first = arm.stats();

@@ -34,9 +34,8 @@ use graspd::calibrate::record::{
 };
 use graspd::calibrate::{Checkerboard, CornerOptions, GrayImage, find_board_corners};
 use graspd::config::{Config, RobotBackend};
-use graspd::control::{ControlLoop, LoopEnd};
+use graspd::control::LoopEnd;
 use graspd::model::JointVector;
-use graspd::motion::teach::CompliantArm;
 use graspd::robot::{Pacing, RobotDriver, SimHand, SimRobot, SimRobotOptions};
 use graspd::vision::config::CaptureBackend;
 use graspd::vision::frame::{ImageFrame, monotonic_now};
@@ -285,15 +284,7 @@ pub fn run_record(args: &RecordArgs) -> Result<()> {
     let arm = if args.with_joints {
         let model = load_model(&config)?;
         let driver = robot_driver(&config, &model)?;
-        let (control, link) = ControlLoop::new(&config, model, driver)?;
-        let arm = CompliantArm::start(
-            &config,
-            control,
-            link,
-            Arc::new(AtomicBool::new(false)),
-            None,
-        )?;
-        Some(SampledArm::start(arm)?)
+        Some(SampledArm::start_compliant(&config, model, driver)?)
     } else {
         None
     };
