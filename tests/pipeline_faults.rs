@@ -307,7 +307,10 @@ fn deadline_misses_bring_the_arm_to_rest() {
         return;
     }
     let mut config = test_config();
-    config.control.safety.max_consecutive_misses = 5;
+    // 50 in a row (50 ms): far above what a loaded 2-core CI machine stalls on its own
+    // (at the shipped 5 the loop sometimes paused before the faults were injected), far
+    // below the injected 150 ms stalls, each of which counts ~150 missed periods.
+    config.control.safety.max_consecutive_misses = 50;
     let run = start(&config, |_| {});
     wait_for_progress(&run, 0.08);
     // Three 150 ms stalls of the robot's packets.
@@ -319,7 +322,7 @@ fn deadline_misses_bring_the_arm_to_rest() {
         s.loop_stats.mode == LoopMode::Holding
     });
     assert!(
-        s.loop_stats.deadline_misses >= 5,
+        s.loop_stats.deadline_misses >= 50,
         "{}",
         s.loop_stats.deadline_misses
     );
