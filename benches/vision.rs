@@ -102,8 +102,8 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut d = Dropped::default();
             black_box(decode(
-                black_box(&sim),
-                Layout::V8 {
+                &[black_box(&sim)],
+                &Layout::V8 {
                     anchors: 2000,
                     classes: 3,
                 },
@@ -123,8 +123,8 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut d = Dropped::default();
             black_box(decode(
-                black_box(&coco8),
-                Layout::V8 {
+                &[black_box(&coco8)],
+                &Layout::V8 {
                     anchors: 8400,
                     classes: 80,
                 },
@@ -139,8 +139,8 @@ fn benches(c: &mut Criterion) {
         b.iter(|| {
             let mut d = Dropped::default();
             black_box(decode(
-                black_box(&coco5),
-                Layout::V5 {
+                &[black_box(&coco5)],
+                &Layout::V5 {
                     anchors: 25200,
                     classes: 80,
                 },

@@ -229,7 +229,26 @@ pub enum YoloLayout {
     V5,
     /// `[1, 4 + classes, anchors]` (box, class scores).
     V8,
+    /// Raw YOLOv5 Detect-layer heads, one per stride (8, 16, 32):
+    /// `[1, anchors, H, W, 5 + classes]` or `[1, anchors·(5 + classes), H, W]` logits,
+    /// decoded with `detector.yolo.anchors`.
+    #[serde(rename = "v5-raw")]
+    V5Raw,
 }
+
+/// YOLOv5's default anchors (P3/8, P4/16, P5/32; `w, h` pairs in input pixels), from
+/// the Ultralytics YOLOv5 model configs (`models/yolov5s.yaml`, `anchors:`).
+pub const YOLOV5_ANCHORS: [[f32; 6]; 3] = [
+    [10.0, 13.0, 16.0, 30.0, 33.0, 23.0],
+    [30.0, 61.0, 62.0, 45.0, 59.0, 119.0],
+    [116.0, 90.0, 156.0, 198.0, 373.0, 326.0],
+];
+
+/// Most raw-head levels (strides 8, 16, 32, 64: YOLOv5's P6 models have four).
+pub const MAX_RAW_LEVELS: usize = 4;
+
+/// Most anchors per raw-head level.
+pub const MAX_ANCHORS_PER_LEVEL: usize = 16;
 
 /// `[detector]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -255,8 +274,11 @@ pub struct YoloConfig {
     pub class_names: Vec<String>,
     /// Square network input size (px).
     pub input_size: u32,
-    /// `auto`, `v5` or `v8`.
+    /// `auto`, `v5`, `v8` or `v5-raw`.
     pub layout: YoloLayout,
+    /// Anchors of raw YOLOv5 heads: one list per level (stride 8, 16, 32[, 64]), each
+    /// `[w0, h0, w1, h1, …]` in input pixels. Only used when the outputs are raw heads.
+    pub anchors: Vec<Vec<f32>>,
     /// Minimum score (v5: objectness × class probability) of a kept box.
     pub confidence_threshold: f32,
     /// IoU above which NMS suppresses the lower-scored box of the same class.
@@ -277,6 +299,7 @@ impl Default for YoloConfig {
             class_names: Vec::new(),
             input_size: 320,
             layout: YoloLayout::Auto,
+            anchors: YOLOV5_ANCHORS.iter().map(|l| l.to_vec()).collect(),
             confidence_threshold: 0.4,
             nms_iou_threshold: 0.45,
             max_detections: 50,
@@ -483,6 +506,7 @@ pub fn validate(
             format!("is {}; allowed: 1 to 10000", y.max_detections),
         )?;
     }
+    validate_anchors(&y.anchors)?;
     if !(1..=256).contains(&y.threads) {
         bad(
             "detector.yolo.threads".into(),
@@ -515,6 +539,50 @@ pub fn validate(
             "detector.hsv".into(),
             "is empty but detector.backend = \"hsv\"; add one [[detector.hsv]] per class".into(),
         )?;
+    }
+    Ok(())
+}
+
+/// Checks `detector.yolo.anchors`: 1 to [`MAX_RAW_LEVELS`] levels with the same number
+/// (1 to [`MAX_ANCHORS_PER_LEVEL`]) of `w, h` pairs each, every size finite and > 0.
+fn validate_anchors(levels: &[Vec<f32>]) -> Result<(), VisionProblem> {
+    let key = "detector.yolo.anchors";
+    if !(1..=MAX_RAW_LEVELS).contains(&levels.len()) {
+        bad(
+            key.into(),
+            format!(
+                "has {} levels; give 1 to {MAX_RAW_LEVELS} lists (strides 8, 16, 32, 64), \
+                 e.g. YOLOv5's [[10, 13, 16, 30, 33, 23], [30, 61, 62, 45, 59, 119], \
+                 [116, 90, 156, 198, 373, 326]]",
+                levels.len()
+            ),
+        )?;
+    }
+    let per_level = levels[0].len();
+    for (i, level) in levels.iter().enumerate() {
+        let n = level.len();
+        if n == 0 || n % 2 != 0 || n / 2 > MAX_ANCHORS_PER_LEVEL {
+            bad(
+                format!("{key}[{i}]"),
+                format!(
+                    "has {n} values; give w, h pairs (2 to {} values) in input pixels",
+                    2 * MAX_ANCHORS_PER_LEVEL
+                ),
+            )?;
+        }
+        if n != per_level {
+            bad(
+                format!("{key}[{i}]"),
+                format!(
+                    "has {} anchors but {key}[0] has {}; every level has the same number",
+                    n / 2,
+                    per_level / 2
+                ),
+            )?;
+        }
+        for (j, &v) in level.iter().enumerate() {
+            within(format!("{key}[{i}][{j}]"), f64::from(v), 1e-3, 1e5)?;
+        }
     }
     Ok(())
 }
@@ -595,5 +663,63 @@ mod tests {
         )
         .unwrap_err();
         assert_eq!(e.key, "capture.folders");
+    }
+
+    #[test]
+    fn anchors_are_validated_with_their_key() {
+        let check_anchors = |anchors: Vec<Vec<f32>>| {
+            let mut detector = DetectorConfig::default();
+            detector.yolo.anchors = anchors;
+            validate(
+                &[camera()],
+                &CaptureConfig::default(),
+                &LocalizationConfig::default(),
+                &detector,
+            )
+        };
+        let default = DetectorConfig::default().yolo.anchors;
+        assert_eq!(default.len(), 3);
+        assert_eq!(check_anchors(default.clone()), Ok(()));
+        let e = check_anchors(Vec::new()).unwrap_err();
+        assert_eq!(e.key, "detector.yolo.anchors");
+        let mut odd = default.clone();
+        odd[1].pop();
+        let e = check_anchors(odd).unwrap_err();
+        assert_eq!(e.key, "detector.yolo.anchors[1]");
+        assert!(e.message.contains("pairs"), "{}", e.message);
+        let mut uneven = default.clone();
+        uneven[2].truncate(4);
+        let e = check_anchors(uneven).unwrap_err();
+        assert_eq!(e.key, "detector.yolo.anchors[2]");
+        assert!(e.message.contains("same number"), "{}", e.message);
+        let mut negative = default.clone();
+        negative[0][3] = -30.0;
+        assert_eq!(
+            check_anchors(negative).unwrap_err().key,
+            "detector.yolo.anchors[0][3]"
+        );
+        let mut nan = default;
+        nan[2][0] = f32::NAN;
+        assert_eq!(
+            check_anchors(nan).unwrap_err().key,
+            "detector.yolo.anchors[2][0]"
+        );
+        let five = vec![vec![10.0, 13.0]; 5];
+        assert_eq!(
+            check_anchors(five).unwrap_err().key,
+            "detector.yolo.anchors"
+        );
+    }
+
+    #[test]
+    fn the_raw_layout_is_spelled_v5_raw() {
+        #[derive(Deserialize)]
+        struct Wrapper {
+            layout: YoloLayout,
+        }
+        let w: Wrapper = toml::from_str("layout = \"v5-raw\"").expect("parses");
+        assert_eq!(w.layout, YoloLayout::V5Raw);
+        let w: Wrapper = toml::from_str("layout = \"v8\"").expect("parses");
+        assert_eq!(w.layout, YoloLayout::V8);
     }
 }

@@ -1,23 +1,27 @@
 //! Decoding of YOLO ONNX outputs (pure Rust, no runtime needed).
 //!
-//! Layouts, told apart by the output shape (SPEC §3):
+//! Layouts, told apart by the outputs' count and shapes (SPEC §3):
 //! - **YOLOv8** (anchor-free): `[1, 4 + C, A]`, per anchor `cx, cy, w, h` (input px) and
 //!   `C` class scores (already sigmoid); score = `max_c s_c`.
 //! - **YOLOv5**: `[1, A, 5 + C]`, per anchor `cx, cy, w, h, objectness, C class
-//!   probabilities` (the export's Detect layer has already applied the grid/anchor decoding
-//!   and the sigmoids); score = `obj·max_c p_c`.
+//!   probabilities` (the export's Detect layer has already applied the grid/anchor
+//!   decoding and the sigmoids); score = `obj·max_c p_c`.
+//! - **YOLOv5 raw heads**: one logit tensor per stride, `[1, 3, S/s, S/s, 5 + C]` or
+//!   `[1, 3·(5 + C), S/s, S/s]`, decoded with the anchors ([`super::raw_head`]).
 //!
 //! With the class count `C` known (from the configured names), the layout whose size
 //! matches is taken; otherwise the longer axis is the anchor axis (`A` is in the
-//! thousands, `4 + C` / `5 + C` below a few hundred). Then: confidence threshold, class
-//! filter, drop non-finite and degenerate boxes (counted), map back through the
-//! letterbox, per-class greedy NMS at IoU `τ`, at most `max_detections` boxes.
+//! thousands, `4 + C` / `5 + C` below a few hundred). A first output of rank 4 or 5
+//! means raw heads. Then: confidence threshold, class filter, drop non-finite and
+//! degenerate boxes (counted), map back through the letterbox, per-class greedy NMS at
+//! IoU `τ`, at most `max_detections` boxes.
 
 use super::letterbox::Letterbox;
+use super::raw_head::{self, RawHead};
 use crate::vision::bbox::BoundingBox;
 
 /// An output layout.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Layout {
     /// `[1, A, 5 + classes]`.
     V5 {
@@ -33,27 +37,35 @@ pub enum Layout {
         /// Classes.
         classes: usize,
     },
+    /// Raw YOLOv5 heads, one output per stride.
+    V5Raw(RawHead),
 }
 
 impl Layout {
     /// Number of classes.
     pub fn classes(&self) -> usize {
-        match *self {
-            Layout::V5 { classes, .. } | Layout::V8 { classes, .. } => classes,
+        match self {
+            Layout::V5 { classes, .. } | Layout::V8 { classes, .. } => *classes,
+            Layout::V5Raw(head) => head.classes,
         }
     }
 
-    /// Number of values the output holds.
-    pub fn len(&self) -> usize {
-        match *self {
-            Layout::V5 { anchors, classes } => anchors * (5 + classes),
-            Layout::V8 { anchors, classes } => anchors * (4 + classes),
+    /// Indices of the model outputs that are decoded, in the order [`decode`] takes them.
+    pub fn outputs(&self) -> Vec<usize> {
+        match self {
+            Layout::V5 { .. } | Layout::V8 { .. } => vec![0],
+            Layout::V5Raw(head) => head.levels.iter().map(|l| l.output).collect(),
         }
     }
 
-    /// Whether the output holds no values.
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
+    /// Number of values the `i`-th decoded output holds (0 past the last).
+    pub fn output_len(&self, i: usize) -> usize {
+        match (self, i) {
+            (Layout::V5 { anchors, classes }, 0) => anchors * (5 + classes),
+            (Layout::V8 { anchors, classes }, 0) => anchors * (4 + classes),
+            (Layout::V5Raw(head), i) => head.levels.get(i).map_or(0, |l| l.len(head.classes)),
+            _ => 0,
+        }
     }
 }
 
@@ -71,7 +83,7 @@ pub fn layout_of(
         [a, b] => vec![*a, *b],
         _ => {
             return Err(format!(
-                "output shape {shape:?} is not a YOLO output; expected [1, 4+classes, anchors] (v8) or [1, anchors, 5+classes] (v5)"
+                "output shape {shape:?} is not a YOLO output; expected [1, 4+classes, anchors] (v8) or [1, anchors, 5+classes] (v5), or raw v5 heads [1, 3, G, G, 5+classes] / [1, 3·(5+classes), G, G] (one per stride)"
             ));
         }
     };
@@ -97,6 +109,7 @@ pub fn layout_of(
     let guess = match choice {
         LayoutChoice::V8 => v8(a, b),
         LayoutChoice::V5 => v5(a, b),
+        LayoutChoice::V5Raw => None,
         LayoutChoice::Auto => match classes {
             Some(c) if a == 4 + c => v8(a, b),
             Some(c) if b == 5 + c => v5(a, b),
@@ -107,7 +120,7 @@ pub fn layout_of(
     };
     let layout = guess.ok_or_else(|| {
         format!(
-            "output shape {shape:?} fits neither [1, 4+classes, anchors] (v8) nor [1, anchors, 5+classes] (v5){}",
+            "output shape {shape:?} fits neither [1, 4+classes, anchors] (v8) nor [1, anchors, 5+classes] (v5){}; a model with raw v5 heads has one output per stride (layout = \"v5-raw\")",
             classes.map_or(String::new(), |c| format!(" with the {c} configured class names"))
         )
     })?;
@@ -120,6 +133,36 @@ pub fn layout_of(
         ));
     }
     Ok(layout)
+}
+
+/// Decides the layout from the shapes of all the model's outputs (in model order):
+/// `v5` / `v8` read the first output, `v5-raw` the rank-4/5 outputs with `anchors`
+/// (`detector.yolo.anchors`) on an `input_size` square input; `auto` takes raw heads
+/// when the first output has rank 4 or 5, else the first output alone.
+pub fn layout_of_outputs(
+    shapes: &[Vec<i64>],
+    input_size: u32,
+    choice: LayoutChoice,
+    classes: Option<usize>,
+    anchors: &[Vec<f32>],
+) -> Result<Layout, String> {
+    let Some(first) = shapes.first() else {
+        return Err("the model has no outputs".into());
+    };
+    let raw = choice == LayoutChoice::V5Raw
+        || (choice == LayoutChoice::Auto && matches!(first.len(), 4 | 5));
+    if !raw {
+        return layout_of(first, choice, classes);
+    }
+    raw_head::head_of(shapes, input_size, anchors, classes)
+        .map(Layout::V5Raw)
+        .map_err(|why| {
+            format!(
+                "outputs {shapes:?} fit no YOLO layout ({why}); expected one output \
+                 [1, 4+classes, anchors] (v8) or [1, anchors, 5+classes] (v5), or {}",
+                raw_head::expected_heads(input_size, anchors)
+            )
+        })
 }
 
 /// A decoded box before NMS, in image pixels.
@@ -155,67 +198,110 @@ pub struct DecodeParams<'a> {
     pub max_detections: usize,
 }
 
-/// Boxes above the threshold, mapped back through `letterbox`, after NMS.
-pub fn decode(
-    output: &[f32],
-    layout: Layout,
-    letterbox: &Letterbox,
-    params: &DecodeParams<'_>,
-    dropped: &mut Dropped,
-) -> Vec<Candidate> {
-    let mut cands = Vec::new();
-    if output.len() < layout.len() {
-        return cands;
+impl DecodeParams<'_> {
+    /// Whether class `c` passes the class filter.
+    pub(super) fn keeps(&self, c: usize) -> bool {
+        self.keep.is_empty() || self.keep.get(c).copied().unwrap_or(false)
     }
-    let keep = |c: usize| params.keep.is_empty() || params.keep.get(c).copied().unwrap_or(false);
-    let mut push = |cx: f32, cy: f32, w: f32, h: f32, class: usize, score: f32| {
+}
+
+/// A box whose class values hold a NaN.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct NanValue;
+
+/// The kept class (`c`: the `c`-th of `values`) with the highest value, `Ok(None)` when
+/// the class filter keeps none, `Err` when a value is NaN.
+pub(super) fn best_class(
+    values: impl Iterator<Item = f32>,
+    params: &DecodeParams<'_>,
+) -> Result<Option<(usize, f32)>, NanValue> {
+    let mut best = None;
+    let mut nan = false;
+    for (c, v) in values.enumerate() {
+        if v.is_nan() {
+            nan = true;
+        } else if params.keeps(c) && best.is_none_or(|(_, b)| v > b) {
+            best = Some((c, v));
+        }
+    }
+    if nan { Err(NanValue) } else { Ok(best) }
+}
+
+/// Collects the boxes of one frame: drops (and counts) non-finite and degenerate ones,
+/// maps the rest from input pixels back through the letterbox.
+pub(super) struct CandidateSink<'a> {
+    letterbox: &'a Letterbox,
+    dropped: &'a mut Dropped,
+    cands: Vec<Candidate>,
+}
+
+impl CandidateSink<'_> {
+    /// Counts a box whose values hold a NaN.
+    pub(super) fn non_finite(&mut self) {
+        self.dropped.non_finite += 1;
+    }
+
+    /// A box `cx, cy, w, h` in input pixels.
+    pub(super) fn push(&mut self, cx: f32, cy: f32, w: f32, h: f32, class: usize, score: f32) {
         if !(cx.is_finite()
             && cy.is_finite()
             && w.is_finite()
             && h.is_finite()
             && score.is_finite())
         {
-            dropped.non_finite += 1;
+            self.dropped.non_finite += 1;
             return;
         }
         if w <= 0.0 || h <= 0.0 {
-            dropped.degenerate += 1;
+            self.dropped.degenerate += 1;
             return;
         }
         let b = BoundingBox::from_centre(f64::from(cx), f64::from(cy), f64::from(w), f64::from(h));
-        let b = letterbox.to_image(&b);
+        let b = self.letterbox.to_image(&b);
         if !b.is_valid() {
-            dropped.degenerate += 1;
+            self.dropped.degenerate += 1;
             return;
         }
-        cands.push(Candidate {
+        self.cands.push(Candidate {
             class,
             score: score.min(1.0),
             bbox: b,
         });
+    }
+}
+
+/// Boxes above the threshold, mapped back through `letterbox`, after NMS.
+///
+/// `outputs` are the tensors of [`Layout::outputs`], in that order. Outputs shorter
+/// than the layout decode to nothing.
+pub fn decode(
+    outputs: &[&[f32]],
+    layout: &Layout,
+    letterbox: &Letterbox,
+    params: &DecodeParams<'_>,
+    dropped: &mut Dropped,
+) -> Vec<Candidate> {
+    let mut sink = CandidateSink {
+        letterbox,
+        dropped,
+        cands: Vec::new(),
     };
-    match layout {
+    let output = outputs.first().copied().unwrap_or_default();
+    match *layout {
+        Layout::V5Raw(ref head) => raw_head::decode_heads(outputs, head, params, &mut sink),
+        _ if output.len() < layout.output_len(0) => {}
         Layout::V8 { anchors, classes } => {
             let at = |f: usize, a: usize| output[f * anchors + a];
             for a in 0..anchors {
-                let mut best = (usize::MAX, f32::NEG_INFINITY);
-                let mut nan = false;
-                for c in 0..classes {
-                    let s = at(4 + c, a);
-                    if s.is_nan() {
-                        nan = true;
-                    } else if keep(c) && s > best.1 {
-                        best = (c, s);
+                let (class, score) = match best_class((0..classes).map(|c| at(4 + c, a)), params) {
+                    Err(NanValue) => {
+                        sink.non_finite();
+                        continue;
                     }
-                }
-                if nan {
-                    push(f32::NAN, 0.0, 0.0, 0.0, 0, f32::NAN);
-                    continue;
-                }
-                if best.0 == usize::MAX || best.1 < params.confidence {
-                    continue;
-                }
-                push(at(0, a), at(1, a), at(2, a), at(3, a), best.0, best.1);
+                    Ok(Some(best)) if best.1 >= params.confidence => best,
+                    Ok(_) => continue,
+                };
+                sink.push(at(0, a), at(1, a), at(2, a), at(3, a), class, score);
             }
         }
         Layout::V5 { anchors, classes } => {
@@ -224,34 +310,29 @@ pub fn decode(
                 let row = &output[a * f..(a + 1) * f];
                 let obj = row[4];
                 if obj.is_nan() {
-                    push(f32::NAN, 0.0, 0.0, 0.0, 0, f32::NAN);
+                    sink.non_finite();
                     continue;
                 }
                 if obj < params.confidence {
                     continue;
                 }
-                let mut best = (usize::MAX, f32::NEG_INFINITY);
-                let mut nan = false;
-                for (c, &p) in row[5..].iter().enumerate() {
-                    if p.is_nan() {
-                        nan = true;
-                    } else if keep(c) && p > best.1 {
-                        best = (c, p);
+                let (class, p) = match best_class(row[5..].iter().copied(), params) {
+                    Err(NanValue) => {
+                        sink.non_finite();
+                        continue;
                     }
-                }
-                if nan {
-                    push(f32::NAN, 0.0, 0.0, 0.0, 0, f32::NAN);
+                    Ok(Some(best)) => best,
+                    Ok(None) => continue,
+                };
+                let score = obj * p;
+                if score < params.confidence {
                     continue;
                 }
-                let score = obj * best.1;
-                if best.0 == usize::MAX || score < params.confidence {
-                    continue;
-                }
-                push(row[0], row[1], row[2], row[3], best.0, score);
+                sink.push(row[0], row[1], row[2], row[3], class, score);
             }
         }
     }
-    nms(cands, params.nms_iou, params.max_detections)
+    nms(sink.cands, params.nms_iou, params.max_detections)
 }
 
 /// Greedy per-class non-maximum suppression: highest score first, a box is dropped when
@@ -378,8 +459,8 @@ mod tests {
         );
         let mut d = Dropped::default();
         let a = decode(
-            &o8,
-            Layout::V8 {
+            &[&o8],
+            &Layout::V8 {
                 anchors: 50,
                 classes: 3,
             },
@@ -388,8 +469,8 @@ mod tests {
             &mut d,
         );
         let b = decode(
-            &o5,
-            Layout::V5 {
+            &[&o5],
+            &Layout::V5 {
                 anchors: 50,
                 classes: 3,
             },
@@ -409,8 +490,8 @@ mod tests {
         // Class filter: only bowls.
         let keep = [false, false, true];
         let c = decode(
-            &o8,
-            Layout::V8 {
+            &[&o8],
+            &Layout::V8 {
                 anchors: 50,
                 classes: 3,
             },
@@ -439,8 +520,8 @@ mod tests {
         );
         let mut d = Dropped::default();
         let r = decode(
-            &o8,
-            Layout::V8 {
+            &[&o8],
+            &Layout::V8 {
                 anchors: 10,
                 classes: 3,
             },
@@ -459,8 +540,8 @@ mod tests {
         // A too-short output decodes to nothing instead of reading out of bounds.
         assert!(
             decode(
-                &o8[..5],
-                Layout::V8 {
+                &[&o8[..5]],
+                &Layout::V8 {
                     anchors: 10,
                     classes: 3
                 },

@@ -2,15 +2,18 @@
 //! time; see [`runtime`]).
 //!
 //! Per frame: letterbox into the `[1, 3, S, S]` input ([`letterbox`]), run the session,
-//! decode the output by its shape ([`decode`]: v8 `[1, 4+C, A]`, v5 `[1, A, 5+C]`),
-//! threshold, class filter, NMS, boxes mapped back to the frame. The session is warmed
-//! up at start with one run on a grey input, which also fixes the output layout.
+//! decode the outputs by their shapes ([`decode`]: v8 `[1, 4+C, A]`, v5 `[1, A, 5+C]`,
+//! raw v5 heads `[1, 3, S/s, S/s, 5+C]` or `[1, 3·(5+C), S/s, S/s]` per stride `s`,
+//! [`raw_head`]), threshold, class filter, NMS, boxes mapped back to the frame. The
+//! session is warmed up at start with one run on a grey input, which also fixes the
+//! output layout.
 //!
 //! COCO exports (80 classes) get COCO's names when `class_names` is empty; the papers'
 //! objects are bottle (39), bowl (45) and orange (49) there (SPEC §3).
 
 pub mod decode;
 pub mod letterbox;
+pub mod raw_head;
 pub mod runtime;
 
 use std::path::Path;
@@ -21,7 +24,7 @@ use ort::session::builder::GraphOptimizationLevel;
 use ort::value::TensorRef;
 
 use super::{DetectError, Detection, Detector, DetectorStats, check_frame};
-use crate::vision::config::YoloConfig;
+use crate::vision::config::{MAX_RAW_LEVELS, YoloConfig};
 use crate::vision::frame::ImageFrame;
 use decode::{DecodeParams, Dropped, Layout};
 use letterbox::Resampler;
@@ -126,7 +129,8 @@ pub struct YoloDetector {
     session: Session,
     model: String,
     input_name: String,
-    output_name: String,
+    /// The decoded outputs, in the order of [`Layout::outputs`].
+    output_names: Vec<String>,
     input_size: u32,
     layout: Layout,
     names: Vec<String>,
@@ -213,32 +217,64 @@ impl YoloDetector {
                 )));
             }
         };
-        let Some(output) = session.outputs().first() else {
+        let all_names: Vec<String> = session
+            .outputs()
+            .iter()
+            .map(|o| o.name().to_string())
+            .collect();
+        if all_names.is_empty() {
             return Err(shape_error("has no outputs".into()));
-        };
-        let output_name = output.name().to_string();
+        }
 
-        // Warm-up: one run on a grey image; its output shape fixes the layout.
+        // Warm-up: one run on a grey image; its output shapes fix the layout.
         let s = input_size as usize;
         let grey = vec![letterbox::PAD_VALUE; 3 * s * s];
         let fail = inference_error(model);
-        let out_shape: Vec<i64> = {
+        let out_shapes: Vec<Vec<i64>> = {
             let tensor = TensorRef::from_array_view(([1usize, 3, s, s], &*grey))
                 .map_err(|e| fail(e.to_string()))?;
             let outputs = session
                 .run(ort::inputs![input_name.as_str() => tensor])
                 .map_err(|e| fail(e.to_string()))?;
-            let value = outputs
-                .get(&output_name)
-                .ok_or_else(|| shape_error(format!("output `{output_name}` missing")))?;
-            let (shape, _) = value.try_extract_tensor::<f32>().map_err(|e| {
-                shape_error(format!("output `{output_name}` is not an f32 tensor: {e}"))
-            })?;
-            shape.iter().copied().collect()
+            let mut shapes = Vec::with_capacity(all_names.len());
+            for (i, name) in all_names.iter().enumerate() {
+                let value = outputs
+                    .get(name)
+                    .ok_or_else(|| shape_error(format!("output `{name}` missing")))?;
+                match value.try_extract_tensor::<f32>() {
+                    Ok((shape, _)) => shapes.push(shape.iter().copied().collect()),
+                    // Only the first output must be a tensor of boxes; others that are
+                    // not f32 (rank 0 here) are never taken as raw heads.
+                    Err(_) if i > 0 => shapes.push(Vec::new()),
+                    Err(e) => {
+                        return Err(shape_error(format!(
+                            "output `{name}` is not an f32 tensor: {e}"
+                        )));
+                    }
+                }
+            }
+            shapes
         };
         let configured = (!config.class_names.is_empty()).then_some(config.class_names.len());
-        let layout =
-            decode::layout_of(&out_shape, config.layout, configured).map_err(shape_error)?;
+        let layout = decode::layout_of_outputs(
+            &out_shapes,
+            input_size,
+            config.layout,
+            configured,
+            &config.anchors,
+        )
+        .map_err(shape_error)?;
+        let output_names: Vec<String> = layout
+            .outputs()
+            .into_iter()
+            .filter_map(|i| all_names.get(i).cloned())
+            .collect();
+        if output_names.is_empty() || output_names.len() > MAX_RAW_LEVELS {
+            return Err(shape_error(format!(
+                "layout {layout:?} decodes {} outputs; 1 to {MAX_RAW_LEVELS} are supported",
+                output_names.len()
+            )));
+        }
         let names: Vec<String> = if !config.class_names.is_empty() {
             config.class_names.clone()
         } else if layout.classes() == COCO_CLASSES.len() {
@@ -263,7 +299,7 @@ impl YoloDetector {
             session,
             model: model.to_string(),
             input_name,
-            output_name,
+            output_names,
             input_size,
             layout,
             names,
@@ -279,8 +315,8 @@ impl YoloDetector {
     }
 
     /// The output layout found at warm-up.
-    pub fn layout(&self) -> Layout {
-        self.layout
+    pub fn layout(&self) -> &Layout {
+        &self.layout
     }
 
     /// Network input size (px).
@@ -324,29 +360,34 @@ impl Detector for YoloDetector {
             .run(ort::inputs![self.input_name.as_str() => tensor])
             .map_err(|e| fail(e.to_string()))?;
         let t2 = Instant::now();
-        let value = outputs
-            .get(&self.output_name)
-            .ok_or_else(|| DetectError::UnexpectedShape {
-                path: self.model.clone(),
-                why: format!("output `{}` missing", self.output_name),
-            })?;
-        let (shape, data) = value
-            .try_extract_tensor::<f32>()
-            .map_err(|e| fail(e.to_string()))?;
-        if data.len() < self.layout.len() {
-            return Err(DetectError::UnexpectedShape {
-                path: self.model.clone(),
-                why: format!(
-                    "output shape changed to {:?} after warm-up ({:?})",
-                    shape.iter().collect::<Vec<_>>(),
-                    self.layout
-                ),
-            });
+        // The decoded outputs' data, borrowed from `outputs` (no copy, no allocation).
+        let mut data: [&[f32]; MAX_RAW_LEVELS] = [&[]; MAX_RAW_LEVELS];
+        for (i, (name, slot)) in self.output_names.iter().zip(&mut data).enumerate() {
+            let value = outputs
+                .get(name)
+                .ok_or_else(|| DetectError::UnexpectedShape {
+                    path: self.model.clone(),
+                    why: format!("output `{name}` missing"),
+                })?;
+            let (shape, values) = value
+                .try_extract_tensor::<f32>()
+                .map_err(|e| fail(e.to_string()))?;
+            if values.len() < self.layout.output_len(i) {
+                return Err(DetectError::UnexpectedShape {
+                    path: self.model.clone(),
+                    why: format!(
+                        "output `{name}` shape changed to {:?} after warm-up ({:?})",
+                        shape.iter().collect::<Vec<_>>(),
+                        self.layout
+                    ),
+                });
+            }
+            *slot = values;
         }
         let mut dropped = Dropped::default();
         let cands = decode::decode(
-            data,
-            self.layout,
+            data.get(..self.output_names.len()).unwrap_or(&data),
+            &self.layout,
             &lb,
             &DecodeParams {
                 confidence: self.confidence,
