@@ -1,5 +1,6 @@
 //! The YOLO detector through ONNX Runtime: tiny constant-output models of both layouts
-//! (tests/data, made by tools/make_test_models.py), a model with a wrong output shape,
+//! and of raw YOLOv5 heads in both memory layouts (tests/data, made by
+//! tools/make_test_models.py), a model with a wrong output shape,
 //! and the shipped sim detector on fresh renders (recall and precision at IoU 0.5).
 //!
 //! These need the ONNX Runtime library (`pip install onnxruntime==1.31.1`, or
@@ -8,8 +9,10 @@
 use std::path::PathBuf;
 
 use graspd::config::Config;
-use graspd::vision::config::YoloConfig;
+use graspd::vision::config::{YoloConfig, YoloLayout};
 use graspd::vision::detect::yolo::YoloDetector;
+use graspd::vision::detect::yolo::decode::Layout;
+use graspd::vision::detect::yolo::raw_head::RawMemory;
 use graspd::vision::detect::yolo::runtime::{self, RuntimeError};
 use graspd::vision::detect::{DetectError, Detector};
 use graspd::vision::sim::scene::{MatchCounts, match_detections, random_world, render_labelled};
@@ -81,6 +84,73 @@ fn constant_v8_and_v5_models_give_the_same_boxes_through_ort() {
     }
 }
 
+/// Boxes equal up to float rounding of the logits (IoU within 10⁻⁵ of 1).
+fn near(a: &BoundingBox, b: &BoundingBox) -> bool {
+    a.iou(b) > 1.0 - 1e-5
+}
+
+#[test]
+fn raw_v5_head_models_decode_to_the_planted_boxes_through_ort() {
+    if runtime_available().is_none() {
+        return;
+    }
+    // Outputs in model order: stride 8, 16, 32 (permuted); stride 32, 8, 16 (channels).
+    for (model, memory, outputs) in [
+        ("yolo_v5_raw_permuted.onnx", RawMemory::Permuted, [0, 1, 2]),
+        ("yolo_v5_raw_channels.onnx", RawMemory::Channels, [1, 2, 0]),
+    ] {
+        for layout in [YoloLayout::Auto, YoloLayout::V5Raw] {
+            let c = YoloConfig {
+                layout,
+                ..config(model)
+            };
+            let mut d = YoloDetector::new(&c, &[]).expect("loads");
+            let Layout::V5Raw(head) = d.layout() else {
+                panic!("{model}: {:?}", d.layout());
+            };
+            let found: Vec<_> = head.levels.iter().map(|l| (l.stride, l.grid)).collect();
+            assert_eq!(found, [(8, 8), (16, 4), (32, 2)], "{model}");
+            assert!(head.levels.iter().all(|l| l.memory == memory), "{model}");
+            assert_eq!(d.layout().outputs(), outputs, "{model}");
+            let frame = ImageFrame::new_rgb8("top", 128, 96);
+            let dets = d.detect(&frame).expect("runs");
+            assert_eq!(dets.len(), 2, "{model}: {dets:?}");
+            assert_eq!(dets[0].class, "orange");
+            assert!((dets[0].score - 0.95 * 0.95).abs() < 1e-5, "{dets:?}");
+            assert!(
+                near(&dets[0].bbox, &BoundingBox::new(32.0, 32.0, 48.0, 48.0)),
+                "{model}: {dets:?}"
+            );
+            assert_eq!(dets[1].class, "bowl");
+            assert!((dets[1].score - 0.9 * 0.8).abs() < 1e-5, "{dets:?}");
+            assert!(
+                near(&dets[1].bbox, &BoundingBox::new(70.0, 38.0, 90.0, 50.0)),
+                "{model}: {dets:?}"
+            );
+            let s = d.stats();
+            assert_eq!((s.non_finite_boxes, s.degenerate_boxes), (1, 1), "{model}");
+            let mut only_bowls = YoloDetector::new(&c, &["bowl".into()]).expect("loads");
+            let dets = only_bowls.detect(&frame).expect("runs");
+            assert_eq!(dets.len(), 1, "{model}: {dets:?}");
+            assert_eq!(dets[0].class, "bowl");
+        }
+    }
+    // Raw heads asked to be read as one v8 tensor: named error listing the shape.
+    let c = YoloConfig {
+        layout: YoloLayout::V8,
+        ..config("yolo_v5_raw_permuted.onnx")
+    };
+    let e = YoloDetector::new(&c, &[]).err().expect("refused");
+    assert!(matches!(e, DetectError::UnexpectedShape { .. }), "{e}");
+    assert!(e.to_string().contains("[1, 3, 8, 8, 8]"), "{e}");
+    // Anchors of only two levels for three heads.
+    let mut c = config("yolo_v5_raw_channels.onnx");
+    c.anchors.pop();
+    let e = YoloDetector::new(&c, &[]).err().expect("refused");
+    assert!(matches!(e, DetectError::UnexpectedShape { .. }), "{e}");
+    assert!(e.to_string().contains("raw v5 heads"), "{e}");
+}
+
 #[test]
 fn unexpected_output_shape_is_a_named_error() {
     if runtime_available().is_none() {
@@ -91,6 +161,9 @@ fn unexpected_output_shape_is_a_named_error() {
         .expect("refused");
     assert!(matches!(e, DetectError::UnexpectedShape { .. }), "{e}");
     assert!(e.to_string().contains("yolo_bad_shape.onnx"), "{e}");
+    // One rank-4 output: not a set of raw heads; the message lists what was seen and expected.
+    assert!(e.to_string().contains("[[1, 3, 8, 8]]"), "{e}");
+    assert!(e.to_string().contains("raw v5 heads"), "{e}");
     // Right layout, wrong number of class names.
     let mut c = config("yolo_v8_const.onnx");
     c.class_names.push("cup".into());
