@@ -5,6 +5,9 @@
 //! - `yolo/post_sim_7x2000`, `yolo/post_coco_v8_84x8400`, `yolo/post_coco_v5_25200x85`:
 //!   decoding + threshold + NMS + mapping back of one output tensor (the sim model's
 //!   size and COCO exports at 640), with a handful of boxes above threshold;
+//! - `yolo/post_coco_v5raw_640_permuted`, `yolo/post_coco_v5raw_640_channels`: the same
+//!   for raw YOLOv5 heads at 640 (3 anchors × (80² + 40² + 20²) cells × 85 logits, as
+//!   `[1, 3, G, G, 85]` and `[1, 255, G, G]`), background objectness 0.01, 10 boxes;
 //! - `hsv/detect_640x480`: the colour detector on one frame.
 //!
 //! Inference itself needs ONNX Runtime and the model: `graspd detect --bench N`.
@@ -13,9 +16,12 @@ use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use graspd::config::Config;
+use graspd::vision::config::{YOLOV5_ANCHORS, YoloLayout};
 use graspd::vision::detect::Detector;
 use graspd::vision::detect::hsv::HsvDetector;
-use graspd::vision::detect::yolo::decode::{DecodeParams, Dropped, Layout, decode};
+use graspd::vision::detect::yolo::decode::{
+    DecodeParams, Dropped, Layout, decode, layout_of_outputs,
+};
 use graspd::vision::detect::yolo::letterbox::{Letterbox, Resampler};
 use graspd::vision::sim::{RenderOptions, SimRenderer, World};
 use graspd::vision::{CameraModel, ImageFrame};
@@ -51,6 +57,50 @@ fn v5_output(classes: usize, anchors: usize, hits: usize) -> Vec<f32> {
         out[a * f + 5 + h % classes] = 0.9;
     }
     out
+}
+
+/// Raw YOLOv5 heads at 640 with 80 classes, level order: the layout and its tensors.
+/// Every logit is logit(0.01); `hits` cells spread over the levels get objectness 0.95
+/// and one class 0.9 (box logits 0: the cell's centre, the anchor's size).
+fn v5_raw_outputs(permuted: bool, hits: usize) -> (Layout, Vec<Vec<f32>>) {
+    let f = 85usize;
+    let background = (0.01f32 / 0.99).ln();
+    let (obj, cls) = ((0.95f32 / 0.05).ln(), (0.9f32 / 0.1).ln());
+    let mut outs: Vec<Vec<f32>> = (0..3)
+        .map(|l| vec![background; 3 * (80usize >> l).pow(2) * f])
+        .collect();
+    for h in 0..hits {
+        let level = h % 3;
+        let g = 80usize >> level;
+        // Rows g/4 .. 3g/4: inside the 640×480 image (80 px of padding above and below).
+        let (a, cell) = (h % 3, (g / 4 + (h * 5) % (g / 2)) * g + (h * 11) % g);
+        let at = |k: usize| {
+            if permuted {
+                (a * g * g + cell) * f + k
+            } else {
+                (a * f + k) * g * g + cell
+            }
+        };
+        for k in 0..4 {
+            outs[level][at(k)] = 0.0;
+        }
+        outs[level][at(4)] = obj;
+        outs[level][at(5 + (h * 13) % 80)] = cls;
+    }
+    let shapes: Vec<Vec<i64>> = (0..3)
+        .map(|l| {
+            let g = 80i64 >> l;
+            if permuted {
+                vec![1, 3, g, g, 85]
+            } else {
+                vec![1, 255, g, g]
+            }
+        })
+        .collect();
+    let anchors: Vec<Vec<f32>> = YOLOV5_ANCHORS.iter().map(|l| l.to_vec()).collect();
+    let layout = layout_of_outputs(&shapes, 640, YoloLayout::V5Raw, Some(80), &anchors)
+        .expect("raw v5 heads");
+    (layout, outs)
 }
 
 fn benches(c: &mut Criterion) {
@@ -150,6 +200,26 @@ fn benches(c: &mut Criterion) {
             ))
         })
     });
+
+    for (name, permuted) in [("permuted", true), ("channels", false)] {
+        let (layout, outs) = v5_raw_outputs(permuted, 10);
+        let slices: Vec<&[f32]> = outs.iter().map(Vec::as_slice).collect();
+        let mut d = Dropped::default();
+        let found = decode(&slices, &layout, &lb640, &coco_params, &mut d).len();
+        assert_eq!(found, 10, "every planted box is decoded");
+        c.bench_function(&format!("yolo/post_coco_v5raw_640_{name}"), |b| {
+            b.iter(|| {
+                let mut d = Dropped::default();
+                black_box(decode(
+                    black_box(&slices),
+                    &layout,
+                    &lb640,
+                    &coco_params,
+                    &mut d,
+                ))
+            })
+        });
+    }
 
     let mut hsv = HsvDetector::new(&config.detector.hsv, &config.detector.classes).expect("hsv");
     c.bench_function("hsv/detect_640x480", |b| {

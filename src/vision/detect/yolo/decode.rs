@@ -211,20 +211,25 @@ pub(super) struct NanValue;
 
 /// The kept class (`c`: the `c`-th of `values`) with the highest value, `Ok(None)` when
 /// the class filter keeps none, `Err` when a value is NaN.
+#[inline]
 pub(super) fn best_class(
     values: impl Iterator<Item = f32>,
     params: &DecodeParams<'_>,
 ) -> Result<Option<(usize, f32)>, NanValue> {
-    let mut best = None;
+    let mut best = (usize::MAX, f32::NEG_INFINITY);
     let mut nan = false;
     for (c, v) in values.enumerate() {
         if v.is_nan() {
             nan = true;
-        } else if params.keeps(c) && best.is_none_or(|(_, b)| v > b) {
-            best = Some((c, v));
+        } else if params.keeps(c) && v > best.1 {
+            best = (c, v);
         }
     }
-    if nan { Err(NanValue) } else { Ok(best) }
+    if nan {
+        Err(NanValue)
+    } else {
+        Ok((best.0 != usize::MAX).then_some(best))
+    }
 }
 
 /// Collects the boxes of one frame: drops (and counts) non-finite and degenerate ones,
