@@ -2,31 +2,16 @@
 //! them: render a sim data set with known camera pose, calibrate from a config whose
 //! camera pose is wrong, compare with the truth; and the errors for bad input.
 
+mod cli_support;
+
+use cli_support::{SIM, graspd, path_arg};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
 
 use graspd::config::Config;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde_json::Value;
-
-const SIM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.toml");
-
-fn graspd(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_graspd"))
-        .args(args)
-        .output()
-        .expect("run graspd");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn path(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
 
 /// A rendered data set of one sim camera, made once per test binary.
 struct DataSet {
@@ -52,7 +37,7 @@ fn render(camera: &str, poses: usize, seed: u64) -> DataSet {
         "--seed",
         &seed.to_string(),
         "--out",
-        path(&images),
+        path_arg(&images),
     ]);
     assert!(ok, "render-extrinsics failed: {err}");
     let summary: Value = serde_json::from_str(out.trim()).expect("JSON summary");
@@ -93,16 +78,16 @@ fn calibrate(
         "calibrate",
         "extrinsics",
         "--config",
-        path(&data.wrong_config),
+        path_arg(&data.wrong_config),
         "--camera",
         camera,
         "--images",
-        path(&data.images),
+        path_arg(&data.images),
         "--poses",
-        path(poses),
+        path_arg(poses),
     ];
     if let Some(o) = out {
-        args.extend(["--out", path(o)]);
+        args.extend(["--out", path_arg(o)]);
     }
     graspd(&args)
 }

@@ -11,8 +11,11 @@
 //! area the boards covered (the extreme image corners) the lens is extrapolated, and the
 //! difference there is only printed (it reaches ~1 px with k3 free; see the README).
 
+mod cli_support;
+
+use cli_support::{SIM, graspd, path_arg};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::sync::OnceLock;
 
 use graspd::calibrate::zhang::{Intrinsics, distortion_field_difference_px, image_grid};
@@ -20,24 +23,6 @@ use graspd::config::Config;
 use graspd::vision::config::{CameraConfig, validate_camera};
 use nalgebra::Vector2;
 use serde::Deserialize;
-
-const SIM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.toml");
-
-fn graspd(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_graspd"))
-        .args(args)
-        .output()
-        .expect("run graspd");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 temp path")
-}
 
 /// A config whose `top` camera has strong barrel distortion and other intrinsics.
 fn strong_config(dir: &Path) -> PathBuf {
@@ -75,7 +60,7 @@ fn render(strong: bool, views: usize, seed: u64) -> RenderedSet {
         "calibrate",
         "render-intrinsics",
         "--config",
-        s(&config),
+        path_arg(&config),
         "--camera",
         "top",
         "--views",
@@ -83,7 +68,7 @@ fn render(strong: bool, views: usize, seed: u64) -> RenderedSet {
         "--seed",
         &seed.to_string(),
         "--out",
-        s(&images),
+        path_arg(&images),
     ]);
     assert!(ok, "render-intrinsics failed: {err}");
     assert!(out.contains("\"views\""), "{out}");
@@ -130,11 +115,11 @@ fn calibrate_and_check(set: &RenderedSet, label: &str) -> serde_json::Value {
         "--camera",
         "top",
         "--images",
-        s(&set.images),
+        path_arg(&set.images),
         "--config",
-        s(&set.config),
+        path_arg(&set.config),
         "--out",
-        s(&fragment),
+        path_arg(&fragment),
     ]);
     assert!(ok, "{label}: calibrate intrinsics failed: {err}");
     let summary: serde_json::Value = serde_json::from_str(out.trim()).expect("JSON summary");
@@ -250,7 +235,7 @@ fn skips_corrupt_and_boardless_images_and_says_so() {
         "--camera",
         "top",
         "--images",
-        s(dir.path()),
+        path_arg(dir.path()),
         "--config",
         SIM,
     ]);
@@ -279,7 +264,7 @@ fn refuses_bad_input_with_named_errors() {
         "--camera",
         "top",
         "--images",
-        s(&empty),
+        path_arg(&empty),
     ]);
     assert!(!ok);
     assert!(
@@ -303,7 +288,7 @@ fn refuses_bad_input_with_named_errors() {
         "--camera",
         "top",
         "--images",
-        s(&walls),
+        path_arg(&walls),
     ]);
     assert!(!ok);
     assert!(
@@ -325,7 +310,7 @@ fn refuses_bad_input_with_named_errors() {
         "--camera",
         "top",
         "--images",
-        s(&broken),
+        path_arg(&broken),
     ]);
     assert!(!ok);
     assert!(
@@ -340,7 +325,7 @@ fn refuses_bad_input_with_named_errors() {
         "--camera",
         "front",
         "--images",
-        s(&walls),
+        path_arg(&walls),
         "--config",
         SIM,
     ]);
@@ -359,7 +344,7 @@ fn refuses_bad_input_with_named_errors() {
         "--views",
         "2",
         "--out",
-        s(&dir.path().join("r")),
+        path_arg(&dir.path().join("r")),
     ]);
     assert!(!ok);
     assert!(err.contains("camera `front` is not in"), "{err}");
@@ -371,7 +356,7 @@ fn refuses_bad_input_with_named_errors() {
         "--camera",
         "top",
         "--images",
-        s(&walls),
+        path_arg(&walls),
         "--board",
         "7x7",
     ]);
@@ -385,7 +370,7 @@ fn refuses_bad_input_with_named_errors() {
         "--camera",
         "top",
         "--images",
-        s(&walls),
+        path_arg(&walls),
         "--config",
         SIM,
     ]);

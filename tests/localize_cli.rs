@@ -1,24 +1,12 @@
 //! `graspd localize` as a user runs it.
 
-use std::process::Command;
+mod cli_support;
+
+use cli_support::{SIM, graspd};
 
 use graspd::config::Config;
 use graspd::vision::Localizer;
 use nalgebra::Vector3;
-
-const SIM: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.toml");
-
-fn graspd(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_graspd"))
-        .args(args)
-        .output()
-        .expect("run graspd");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 fn boxes_of(p: Vector3<f64>) -> (String, String) {
     let config = Config::load(SIM.as_ref()).expect("sim config");
