@@ -74,3 +74,23 @@ pub fn setup_current_thread(config: &RealtimeConfig) -> Result<RealtimeReport, R
     }
     Ok(report)
 }
+
+/// Runs `control` on a new thread named `graspd-control`, set up first with `config`
+/// (pinning, priority, memory lock), for at most `max_ticks` ticks (`None` = until
+/// `stop`). The thread's result is the loop's end, or why the set-up was refused. The
+/// one place teach mode and the arm scenarios start the loop (the daemon's runner also
+/// reports the set-up over a channel before it runs the loop, so it spawns its own).
+pub fn spawn_control_thread<D: crate::robot::RobotDriver + 'static>(
+    config: &RealtimeConfig,
+    mut control: crate::control::ControlLoop<D>,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    max_ticks: Option<u64>,
+) -> std::io::Result<std::thread::JoinHandle<Result<crate::control::LoopEnd, RealtimeError>>> {
+    let config = config.clone();
+    std::thread::Builder::new()
+        .name("graspd-control".into())
+        .spawn(move || {
+            setup_current_thread(&config)?;
+            Ok(control.run(&stop, max_ticks))
+        })
+}

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use super::cartesian::Pose;
 use super::demo::{DemoError, DemoRecorder, Demonstration};
 use crate::config::Config;
-use crate::control::realtime::{RealtimeError, setup_current_thread};
+use crate::control::realtime::{RealtimeError, spawn_control_thread};
 use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{
     CartesianTarget, ControlCommand, ControlLoop, ImpedanceGains, LoopEnd, LoopError, LoopLink,
@@ -249,20 +249,18 @@ impl CompliantArm {
     /// driver's pacing paces the thread: use [`Pacing::Host`] or [`Pacing::Robot`].
     pub fn start<D: RobotDriver + 'static>(
         config: &Config,
-        mut control: ControlLoop<D>,
+        control: ControlLoop<D>,
         mut link: LoopLink,
         stop: Arc<AtomicBool>,
         max_ticks: Option<u64>,
     ) -> Result<Self, TeachError> {
-        let rt = config.control.realtime.clone();
-        let loop_stop = Arc::clone(&stop);
-        let handle = std::thread::Builder::new()
-            .name("graspd-control".into())
-            .spawn(move || -> Result<LoopEnd, RealtimeError> {
-                setup_current_thread(&rt)?;
-                Ok(control.run(&loop_stop, max_ticks))
-            })
-            .map_err(|e| TeachError::Thread(e.to_string()))?;
+        let handle = spawn_control_thread(
+            &config.control.realtime,
+            control,
+            Arc::clone(&stop),
+            max_ticks,
+        )
+        .map_err(|e| TeachError::Thread(e.to_string()))?;
         // Wait for the loop's first published pose, then hold there compliantly.
         while link.stats().ticks == 0 && !handle.is_finished() {
             std::thread::sleep(Duration::from_millis(1));

@@ -15,9 +15,9 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use crate::config::{Config, SimPacing};
-use crate::control::realtime::{RealtimeError, setup_current_thread};
+use crate::control::realtime::{RealtimeError, spawn_control_thread};
 use crate::control::stats::unit_quaternion_xyzw;
-use crate::control::{CartesianTarget, ControlCommand, ControlLoop, LoopEnd, LoopError, LoopStats};
+use crate::control::{CartesianTarget, ControlCommand, ControlLoop, LoopError, LoopStats};
 use crate::model::{JointVector, PandaModel};
 use crate::robot::{SimRobot, SimRobotOptions};
 
@@ -154,15 +154,13 @@ pub fn run_arm_scenario(
         }
         SimPacing::Realtime => {
             let stop = Arc::new(AtomicBool::new(false));
-            let rt = config.control.realtime.clone();
-            let loop_stop = Arc::clone(&stop);
-            let handle = std::thread::Builder::new()
-                .name("graspd-control".into())
-                .spawn(move || -> Result<LoopEnd, RealtimeError> {
-                    setup_current_thread(&rt)?;
-                    Ok(control.run(&loop_stop, Some(total_ticks)))
-                })
-                .map_err(|e| ScenarioError::Thread(e.to_string()))?;
+            let handle = spawn_control_thread(
+                &config.control.realtime,
+                control,
+                Arc::clone(&stop),
+                Some(total_ticks),
+            )
+            .map_err(|e| ScenarioError::Thread(e.to_string()))?;
             let mut sent = false;
             let mut last = LoopStats::default();
             while !handle.is_finished() {
