@@ -535,6 +535,7 @@ impl<D: RobotDriver> ControlLoop<D> {
             let read_error = read.as_ref().err().cloned();
             let stopping = stop.load(Ordering::Relaxed);
             self.tick(read, stopping);
+            self.stats.host_time_s = after_read as f64 * 1e-9;
             let done = clock::now_ns();
             let (lateness, skipped) = match pacing {
                 Pacing::Host => {

@@ -100,6 +100,10 @@ pub struct LoopStats {
     pub ticks: u64,
     /// Robot time of the last state (s).
     pub time_s: f64,
+    /// Host time (`CLOCK_MONOTONIC`, s) at which that state was read: with `time_s` it
+    /// maps host instants (camera capture times) to robot time exactly, also after a host
+    /// stall in which the sim robot's clock stood still. 0 before the first read.
+    pub host_time_s: f64,
     /// Deadlines missed in total.
     pub deadline_misses: u64,
     /// Longest run of consecutive misses.

@@ -2,58 +2,50 @@
 //! clock (the loop's state time, which the planner and the loop's streamed trajectory
 //! points use).
 //!
-//! Each planner step reads the loop's newest state, stamped with robot time `t_r`, at
-//! host time `h`. The state was read at host time `t_r + o` (o = the true offset) and is
-//! read back at least as late, so every sample `s = h − t_r` satisfies `s ≥ o`. The
-//! estimate is the lower envelope of the samples with a slow upward leak `λ`:
+//! The loop stamps each state it reads twice: with the robot's time `t_r` (the state's
+//! own time) and with the host time `h_r` at which `read_state` returned. The offset of
+//! that read is `o = h_r − t_r`, and robot time of a later host instant `h` is
 //!
-//! `ô_k = min(ô_{k−1} + λ·(h_k − h_{k−1}), s_k)`
+//! `t(h) = h − o = t_r + (h − h_r)`
 //!
-//! The leak (0.5 s per s) lets the estimate follow an offset that grows, e.g. a simulated
-//! robot whose clock falls behind when the loop skips late ticks (down to half speed); at
-//! 200 planner steps per second it lifts the estimate by at most 2.5 ms between samples,
-//! so the estimate stays within a few ms of the newest samples' minimum. Robot time of a
-//! host instant is then `h − ô`.
+//! i.e. the robot clock is assumed to run at host rate since its last state. The offset
+//! is exact at every read, so it follows at once a robot clock that stood still: the sim
+//! robot advances only with the loop's ticks, and after a host stall of `S` seconds its
+//! clock is `S` behind. (An earlier estimate from the planner's own read times, a lower
+//! envelope with a 0.5 s/s upward leak, needed `2S` to catch up; meanwhile the planner ran
+//! ahead of the robot and streamed trajectory points up to `S` into the robot's future.)
+//!
+//! For a real Franka `h_r` is later than the state's creation by the network and driver
+//! latency (≈ 0.1–0.3 ms), which is the same bias every camera measurement carries.
 
-/// Upward leak of the offset estimate (s of offset per s of host time).
-pub const OFFSET_LEAK: f64 = 0.5;
-
-/// The host → robot clock offset estimate.
+/// The host → robot clock offset of the newest state.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct RobotClock {
     offset: Option<f64>,
-    last_host: f64,
 }
 
 impl RobotClock {
-    /// No sample yet.
+    /// No state yet.
     pub fn new() -> Self {
         Self::default()
     }
 
-    /// One sample: robot time `robot_s` read at host time `host_s` (both s). Non-finite
-    /// samples are ignored.
-    pub fn observe(&mut self, host_s: f64, robot_s: f64) {
-        let sample = host_s - robot_s;
-        if !sample.is_finite() {
-            return;
+    /// One state: robot time `robot_s`, read by the loop at host time `host_read_s` (both
+    /// s). Non-finite stamps, and a state the loop never read (`host_read_s` ≤ 0), are
+    /// ignored: the previous offset stays.
+    pub fn observe(&mut self, host_read_s: f64, robot_s: f64) {
+        let offset = host_read_s - robot_s;
+        if host_read_s > 0.0 && offset.is_finite() {
+            self.offset = Some(offset);
         }
-        self.offset = Some(match self.offset {
-            None => sample,
-            Some(o) => {
-                let leaked = o + OFFSET_LEAK * (host_s - self.last_host).max(0.0);
-                leaked.min(sample)
-            }
-        });
-        self.last_host = host_s;
     }
 
-    /// The current offset estimate `ô` (s), once a sample was seen.
+    /// The current offset `o = h_r − t_r` (s), once a state was seen.
     pub fn offset(&self) -> Option<f64> {
         self.offset
     }
 
-    /// Robot time of host time `host_s`, once a sample was seen.
+    /// Robot time of host time `host_s`, once a state was seen.
     pub fn to_robot(&self, host_s: f64) -> Option<f64> {
         self.offset.map(|o| host_s - o)
     }
@@ -65,50 +57,40 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
-    fn takes_the_lower_envelope_and_follows_a_growing_offset() {
+    fn follows_a_robot_clock_that_stood_still_at_once() {
         let mut c = RobotClock::new();
         assert_eq!(c.to_robot(1.0), None);
-        // True offset 100 s, reading delays 0.2–0.9 ms.
-        for (k, delay) in [0.0009, 0.0002, 0.0005].iter().enumerate() {
-            let t_r = k as f64 * 0.005;
-            c.observe(100.0 + t_r + delay, t_r);
-        }
-        let o = c.offset().expect("sampled");
-        assert!((100.0..=100.0005 + 1e-9).contains(&o), "{o}");
-        // The robot clock falls 5 ms behind (skipped ticks): the estimate follows.
-        for k in 3..40 {
-            let h = 100.0 + k as f64 * 0.005;
-            c.observe(h + 0.0002, h - 100.0 - 0.005);
-        }
-        let o = c.offset().expect("sampled");
-        assert!((o - 100.0052).abs() < 1e-6, "{o}");
-        // A robot clock running at 80 % of the host's (a debug build's late loop).
-        let mut c = RobotClock::new();
-        for k in 0..400 {
-            let h = k as f64 * 0.005;
-            c.observe(h, 0.8 * h);
-        }
-        let o = c.offset().expect("sampled");
-        assert!((o - 0.2 * 399.0 * 0.005).abs() < 0.003, "{o}");
+        // Robot time 0.0 read at host 100.0005: offset 100.0005.
+        c.observe(100.0005, 0.0);
+        assert!((c.to_robot(100.0105).unwrap_or(f64::NAN) - 0.010).abs() < 1e-12);
+        // A 1.5 s host stall: the sim robot's clock stood still at 0.010 s, the next
+        // state (robot 0.011) is read at host 101.5115. The very next mapping is exact.
+        c.observe(101.5115, 0.011);
+        let t = c.to_robot(101.5125).unwrap_or(f64::NAN);
+        assert!((t - 0.012).abs() < 1e-12, "{t}");
+        // A state the loop never read, and non-finite stamps, change nothing.
+        let o = c.offset();
+        c.observe(0.0, 5.0);
         c.observe(f64::NAN, 1.0);
-        assert_eq!(c.offset(), Some(o));
+        c.observe(102.0, f64::INFINITY);
+        assert_eq!(c.offset(), o);
     }
 
     proptest! {
         #[test]
-        fn never_above_the_smallest_recent_sample(delays in proptest::collection::vec(0.0f64..0.002, 1..50)) {
+        fn maps_each_read_back_to_its_robot_time(
+            reads in proptest::collection::vec((0.0f64..1.0, 1e-4f64..0.01), 1..50),
+        ) {
+            // Host and robot advance by independent steps (stalls, skipped ticks).
             let mut c = RobotClock::new();
-            let mut min_sample = f64::INFINITY;
-            for (k, d) in delays.iter().enumerate() {
-                let t_r = k as f64 * 0.005;
-                let h = 7.0 + t_r + d;
-                c.observe(h, t_r);
-                min_sample = min_sample.min(h - t_r);
+            let (mut h, mut t) = (10.0, 0.0);
+            for (dh, dt) in reads {
+                h += dh + dt;
+                t += dt;
+                c.observe(h, t);
+                let back = c.to_robot(h).unwrap_or(f64::NAN);
+                prop_assert!((back - t).abs() < 1e-9, "{back} vs {t}");
             }
-            let o = c.offset().unwrap_or(f64::NAN);
-            // At or above the true offset 7 s and at most the leak above the envelope.
-            prop_assert!(o >= 7.0 - 1e-12);
-            prop_assert!(o <= min_sample + OFFSET_LEAK * 0.005 * delays.len() as f64 + 0.0021);
         }
     }
 }

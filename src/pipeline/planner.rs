@@ -226,7 +226,7 @@ impl PlannerStage {
             if stats.ticks == 0 {
                 continue; // the loop has not ticked yet
             }
-            robot_clock.observe(host, stats.time_s);
+            robot_clock.observe(stats.host_time_s, stats.time_s);
             let offset = robot_clock.offset().unwrap_or(0.0);
             let now = host - offset;
 
