@@ -181,7 +181,7 @@ pub struct Candidate {
 pub struct Dropped {
     /// NaN / infinite coordinates or score.
     pub non_finite: u64,
-    /// Width or height ≤ 0, or nothing left after clipping to the image.
+    /// Width or height ≤ 0, or nothing left after NMS and clipping to the image.
     pub degenerate: u64,
 }
 
@@ -262,7 +262,9 @@ impl CandidateSink<'_> {
             return;
         }
         let b = BoundingBox::from_centre(f64::from(cx), f64::from(cy), f64::from(w), f64::from(h));
-        let b = self.letterbox.to_image(&b);
+        // Not clipped yet: NMS compares the boxes as the network gave them (ultralytics'
+        // `non_max_suppression` runs before `scale_boxes` clips), clipping comes after.
+        let b = self.letterbox.to_image_unclipped(&b);
         if !b.is_valid() {
             self.dropped.degenerate += 1;
             return;
@@ -275,7 +277,8 @@ impl CandidateSink<'_> {
     }
 }
 
-/// Boxes above the threshold, mapped back through `letterbox`, after NMS.
+/// Boxes above the threshold (strictly, as ultralytics and YOLOv5 filter), mapped back
+/// through `letterbox` without clipping, NMS, then clipped to the image.
 ///
 /// `outputs` are the tensors of [`Layout::outputs`], in that order. Outputs shorter
 /// than the layout decode to nothing.
@@ -303,7 +306,7 @@ pub fn decode(
                         sink.non_finite();
                         continue;
                     }
-                    Ok(Some(best)) if best.1 >= params.confidence => best,
+                    Ok(Some(best)) if best.1 > params.confidence => best,
                     Ok(_) => continue,
                 };
                 sink.push(at(0, a), at(1, a), at(2, a), at(3, a), class, score);
@@ -318,7 +321,7 @@ pub fn decode(
                     sink.non_finite();
                     continue;
                 }
-                if obj < params.confidence {
+                if obj <= params.confidence {
                     continue;
                 }
                 let (class, p) = match best_class(row[5..].iter().copied(), params) {
@@ -330,14 +333,26 @@ pub fn decode(
                     Ok(None) => continue,
                 };
                 let score = obj * p;
-                if score < params.confidence {
+                if score <= params.confidence {
                     continue;
                 }
                 sink.push(row[0], row[1], row[2], row[3], class, score);
             }
         }
     }
-    nms(sink.cands, params.nms_iou, params.max_detections)
+    let CandidateSink { cands, dropped, .. } = sink;
+    let mut kept = nms(cands, params.nms_iou, params.max_detections);
+    // Clip after NMS (ultralytics' `scale_boxes` → `clip_boxes`); a box wholly outside the
+    // image (in the letterbox padding) has nothing left and is dropped here.
+    kept.retain_mut(|c| {
+        c.bbox = letterbox.clip(&c.bbox);
+        let valid = c.bbox.is_valid();
+        if !valid {
+            dropped.degenerate += 1;
+        }
+        valid
+    });
+    kept
 }
 
 /// Greedy per-class non-maximum suppression: highest score first, a box is dropped when
@@ -556,6 +571,34 @@ mod tests {
             )
             .is_empty()
         );
+    }
+
+    #[test]
+    fn nms_runs_on_unclipped_boxes_and_clips_after_as_ultralytics_does() {
+        // 640×480 into 320: scale 0.5, no padding in x. Box A reaches 50 input px past the
+        // left border (input x −50..30), box B is input x 0..30 at the same height.
+        // Unclipped IoU = 30/80 = 0.375 < 0.45: both are kept. Clipping first (the old
+        // order) made A = B (IoU 1) and suppressed B.
+        let lb = Letterbox::new(640, 480, 320);
+        let o8 = v8(
+            &[
+                ([-10.0, 160.0, 80.0, 40.0], [0.9, 0.0, 0.0]),
+                ([15.0, 160.0, 30.0, 40.0], [0.8, 0.0, 0.0]),
+                ([200.0, 160.0, 30.0, 40.0], [0.25, 0.0, 0.0]), // at the threshold: not kept
+            ],
+            10,
+        );
+        let mut d = Dropped::default();
+        let layout = Layout::V8 {
+            anchors: 10,
+            classes: 3,
+        };
+        let r = decode(&[&o8], &layout, &lb, &params(&[]), &mut d);
+        assert_eq!(r.len(), 2, "{r:?}");
+        // Both clipped after NMS: A's image x −100..60 becomes 0..60.
+        assert_eq!(r[0].bbox, BoundingBox::new(0.0, 200.0, 60.0, 280.0));
+        assert_eq!(r[1].bbox, BoundingBox::new(0.0, 200.0, 60.0, 280.0));
+        assert_eq!(d, Dropped::default());
     }
 
     #[test]

@@ -57,6 +57,12 @@ impl Letterbox {
 
     /// A box from network-input pixels back to image pixels, clipped to the image.
     pub fn to_image(&self, b: &BoundingBox) -> BoundingBox {
+        self.clip(&self.to_image_unclipped(b))
+    }
+
+    /// A box from network-input pixels back to image pixels, not clipped: it may reach
+    /// past the image's border (NMS runs on these, as ultralytics does).
+    pub fn to_image_unclipped(&self, b: &BoundingBox) -> BoundingBox {
         let f = |v: f64, pad: f64| (v - pad) / self.scale;
         BoundingBox::new(
             f(b.xmin, self.pad_x),
@@ -64,7 +70,11 @@ impl Letterbox {
             f(b.xmax, self.pad_x),
             f(b.ymax, self.pad_y),
         )
-        .clipped(f64::from(self.width), f64::from(self.height))
+    }
+
+    /// A box in image pixels clipped to the image.
+    pub fn clip(&self, b: &BoundingBox) -> BoundingBox {
+        b.clipped(f64::from(self.width), f64::from(self.height))
     }
 }
 

@@ -245,7 +245,7 @@ pub(super) fn decode_heads(
                     continue;
                 }
                 let obj = sigmoid(t_obj);
-                if obj < params.confidence {
+                if obj <= params.confidence {
                     continue;
                 }
                 // σ is monotone: the best class logit gives the best class probability.
@@ -259,7 +259,7 @@ pub(super) fn decode_heads(
                         Ok(None) => continue,
                     };
                 let score = obj * sigmoid(t_class);
-                if score < params.confidence {
+                if score <= params.confidence {
                     continue;
                 }
                 let (gx, gy) = ((cell % level.grid) as f32, (cell / level.grid) as f32);
