@@ -1,7 +1,7 @@
 //! Wall-clock and CPU time per frame of the particle filter on x and y at N = 32768 (update +
 //! resample + 1 s prediction), the same configurations as `tools/pf_numpy_bench.py` (which
 //! runs this for its side-by-side figure). CPU time is the thread's own, so it stays
-//! meaningful on a loaded machine. `cargo run --release --example pf_timing [FRAMES]`
+//! meaningful on a loaded machine. `cargo run --release --example pf_timing [FRAMES [default|paper]]`
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -31,7 +31,12 @@ fn main() {
         resampling: Resampling::Multinomial,
         ..default.clone()
     };
+    // An optional second argument runs one configuration only (e.g. under callgrind).
+    let only = std::env::args().nth(2);
     for (name, config) in [("default", default), ("paper", paper)] {
+        if only.as_deref().is_some_and(|o| o != name) {
+            continue;
+        }
         let p = PfParams::from_config(&config);
         let (mut fx, mut fy) = (ParticleFilter::new(p, 1), ParticleFilter::new(p, 2));
         fx.init(0.0, 0.1, config.r);

@@ -42,6 +42,7 @@ pub mod particle_filter;
 pub mod track_file;
 pub mod tracker;
 mod tracking_config;
+pub mod ziggurat;
 
 pub use tracker::{
     AxisFilter, AxisState, AxisTracker, Observation, Rejection, TrackEstimate, Tracker,

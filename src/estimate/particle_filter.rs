@@ -45,13 +45,14 @@
 //!
 //! All buffers are allocated in [`ParticleFilter::new`]; an update allocates nothing (the
 //! test `tests/tracking_alloc.rs` counts). Random numbers come from one `SmallRng` per axis
-//! seeded from the configuration: the same seed gives the same bits.
+//! seeded from the configuration: the same seed gives the same bits. Normal samples come
+//! from the crate's own ziggurat ([`super::ziggurat`]), inlined into the particle loop.
 
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
-use rand_distr::StandardNormal;
 
 use super::tracker::{AxisFilter, AxisState, AxisTracker};
+use super::ziggurat::Ziggurat;
 use super::{Likelihood, PfVariant, Resampling, TrackingConfig};
 
 /// Parameters of the particle filter, read from [`TrackingConfig`].
@@ -114,6 +115,8 @@ impl PfParams {
 pub struct ParticleFilter {
     p: PfParams,
     rng: SmallRng,
+    /// Normal samples for the process noise (module `ziggurat`).
+    zig: Ziggurat,
     s: Vec<f64>,
     v: Vec<f64>,
     a: Vec<f64>,
@@ -253,6 +256,7 @@ impl ParticleFilter {
                 ..params
             },
             rng: SmallRng::seed_from_u64(seed),
+            zig: Ziggurat::new(),
             s: buf(),
             v: buf(),
             a: buf(),
@@ -332,6 +336,7 @@ impl ParticleFilter {
         let marginal =
             (self.p.variant == PfVariant::Marginalized).then(|| self.marginal_step(dt, scale));
         let rng = &mut self.rng;
+        let zig = self.zig;
         let iter = self
             .s
             .iter_mut()
@@ -343,9 +348,9 @@ impl ParticleFilter {
                 let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
                 let half_dt2 = 0.5 * dt * dt;
                 for (((s, v), a), (wn, &w)) in iter {
-                    let n1: f64 = rng.sample(StandardNormal);
-                    let n2: f64 = rng.sample(StandardNormal);
-                    let n3: f64 = rng.sample(StandardNormal);
+                    let n1 = zig.sample(rng);
+                    let n2 = zig.sample(rng);
+                    let n3 = zig.sample(rng);
                     *s += *v * dt + *a * half_dt2 + sd1 * n1;
                     *v += *a * dt + sd2 * n2;
                     *a += sd3 * n3;
@@ -359,7 +364,7 @@ impl ParticleFilter {
             }
             Some((an, k, sd)) => {
                 for (((s, v), a), (wn, &w)) in iter {
-                    let n: f64 = rng.sample(StandardNormal);
+                    let n = zig.sample(rng);
                     let e = sd * n;
                     *s += an[0] * *v + an[1] * *a + e;
                     let va = *a + k[1] * e;
@@ -435,14 +440,10 @@ impl ParticleFilter {
         let (s2, v2, a2) = (&mut self.s2[..], &mut self.v2[..], &mut self.a2[..]);
         match self.p.resampling {
             Resampling::Systematic => {
-                // Search and copy in one pass (no index buffer).
+                // Search and copy in one pass (no index buffer), the same pointers and
+                // search as `systematic_indices` (tested equal).
                 let u0: f64 = self.rng.random::<f64>();
-                let n = s2.len();
-                systematic_for_each(&self.w, total, u0, n, |j, i| {
-                    s2[j] = s[i];
-                    v2[j] = v[i];
-                    a2[j] = a[i];
-                });
+                systematic_copy(&self.w, total, u0, [s, v, a], [s2, v2, a2]);
             }
             Resampling::Multinomial => {
                 let mut c = 0.0;
@@ -482,32 +483,76 @@ impl ParticleFilter {
 /// [`multinomial_indices`] finds it); a rounding shortfall at the end maps to the last particle.
 pub fn systematic_indices(weights: &[f64], total: f64, u0: f64, out: &mut [usize]) {
     let n = out.len();
-    systematic_for_each(weights, total, u0, n, |j, i| out[j] = i);
+    for (o, i) in out
+        .iter_mut()
+        .zip(SystematicSearch::new(weights, total, u0, n))
+    {
+        *o = i;
+    }
 }
 
-/// [`systematic_indices`] calling `pick(j, i)` for the `n` pointers in order.
-#[inline(always)]
-fn systematic_for_each(
-    weights: &[f64],
-    total: f64,
+/// The indices of [`systematic_indices`] one pointer at a time (empty for no weights).
+struct SystematicSearch<'a> {
+    weights: &'a [f64],
     u0: f64,
-    n: usize,
-    mut pick: impl FnMut(usize, usize),
-) {
-    if weights.is_empty() || n == 0 {
+    step: f64,
+    /// The next pointer's number `j` (as f64: exact up to 2⁵³).
+    j: f64,
+    i: usize,
+    /// `c_i`, the cumulative weight up to and including `i`.
+    c: f64,
+}
+
+impl<'a> SystematicSearch<'a> {
+    fn new(weights: &'a [f64], total: f64, u0: f64, n: usize) -> Self {
+        SystematicSearch {
+            weights,
+            u0,
+            step: total / n.max(1) as f64,
+            j: 0.0,
+            i: 0,
+            c: weights.first().copied().unwrap_or(0.0),
+        }
+    }
+}
+
+impl Iterator for SystematicSearch<'_> {
+    type Item = usize;
+
+    #[inline(always)]
+    fn next(&mut self) -> Option<usize> {
+        let last = self.weights.len().checked_sub(1)?;
+        let u = (self.u0 + self.j) * self.step;
+        self.j += 1.0;
+        while u >= self.c && self.i < last {
+            self.i += 1;
+            self.c += self.weights[self.i];
+        }
+        Some(self.i)
+    }
+}
+
+/// [`systematic_indices`] fused with the copy `dst[k][j] = src[k][i]` of the three state
+/// arrays (all as long as `weights`): the resampling step of the default filter, one pass,
+/// no index buffer.
+fn systematic_copy(weights: &[f64], total: f64, u0: f64, src: [&[f64]; 3], dst: [&mut [f64]; 3]) {
+    let n = weights.len();
+    if src.iter().any(|x| x.len() != n) || dst.iter().any(|x| x.len() != n) {
         return;
     }
-    let last = weights.len() - 1;
-    let step = total / n as f64;
-    let mut i = 0;
-    let mut c = weights[0];
-    for j in 0..n {
-        let u = (u0 + j as f64) * step;
-        while u >= c && i < last {
-            i += 1;
-            c += weights[i];
-        }
-        pick(j, i);
+    let [s, v, a] = src;
+    let [s2, v2, a2] = dst;
+    let search = SystematicSearch::new(weights, total, u0, n);
+    for (((s2, v2), a2), i) in s2
+        .iter_mut()
+        .zip(v2.iter_mut())
+        .zip(a2.iter_mut())
+        .zip(search)
+    {
+        // i < n, the length of each source.
+        *s2 = s[i];
+        *v2 = v[i];
+        *a2 = a[i];
     }
 }
 
@@ -756,6 +801,28 @@ mod tests {
                 proptest::prop_assert!(*ci as f64 <= (e + 1e-9).ceil(), "count {} vs N·w {}", ci, e);
             }
         }
+    }
+
+    #[test]
+    fn systematic_copy_picks_what_systematic_indices_picks() {
+        let w: Vec<f64> = (0..97)
+            .map(|k| ((k * 37 % 11) as f64).powi(2) + 0.01)
+            .collect();
+        let total: f64 = w.iter().sum();
+        let src: [Vec<f64>; 3] =
+            [0.0, 1000.0, 2000.0].map(|o| (0..97).map(|k| o + k as f64).collect());
+        let mut idx = vec![0; 97];
+        systematic_indices(&w, total, 0.37, &mut idx);
+        let mut dst = [vec![0.0; 97], vec![0.0; 97], vec![0.0; 97]];
+        let [d0, d1, d2] = &mut dst;
+        systematic_copy(&w, total, 0.37, [&src[0], &src[1], &src[2]], [d0, d1, d2]);
+        for (j, &i) in idx.iter().enumerate() {
+            assert_eq!(
+                [dst[0][j], dst[1][j], dst[2][j]],
+                [src[0][i], src[1][i], src[2][i]]
+            );
+        }
+        assert!(idx.windows(2).all(|p| p[0] <= p[1]) && idx.iter().any(|&i| i != idx[0]));
     }
 
     #[test]

@@ -1,0 +1,194 @@
+//! Standard normal samples by the ziggurat method (Marsaglia & Tsang, "The Ziggurat Method
+//! for Generating Random Variables", J. Stat. Softw. 5(8), 2000), 256 layers, with the
+//! layer index and the uniform taken from separate bits of one 64-bit draw (Doornik, "An
+//! Improved Ziggurat Method to Generate Normal Random Samples", 2005).
+//!
+//! The density `f(x) = exp(−x²/2)` (unnormalized) is covered by 256 layers of equal area
+//! `v`: layer `i` spans `|x| < x_i`, heights `f(x_i) .. f(x_{i+1})`, with `x_1 = r`,
+//! `x_0 = v / f(r)` (the base layer with the tail beyond `r`), `x_{i+1} = f⁻¹(v / x_i + f(x_i))`,
+//! `x_256 = 0`; `r = 3.654152885361009`, `v = 4.928673233992336e-3` (Marsaglia & Tsang's
+//! 256-layer constants). A sample: `i` from 8 bits, a sign bit, `u ∈ [0, 1)` from 53 bits,
+//! `x = u · x_i`; accepted at once when `x < x_{i+1}` (≈ 99 % of draws); otherwise the
+//! base layer samples the tail (Marsaglia 1964: `a = −ln U₁ / r`, `b = −ln U₂`, accept when
+//! `2b > a²`, return `r + a`) and the others test the wedge against `f` itself. Exact in
+//! distribution; the fast path is a table load, a multiply and a compare, where
+//! `rand_distr`'s `StandardNormal` (not inlined across crates) took ~56 instructions per
+//! sample in the particle filter's loop (callgrind).
+
+use std::sync::OnceLock;
+
+use rand::{Rng, RngCore};
+
+const LAYERS: usize = 256;
+const R: f64 = 3.654_152_885_361_009;
+const V: f64 = 4.928_673_233_992_336e-3;
+
+/// The layer edges `x_0 .. x_256` and `f` at them.
+struct Tables {
+    x: [f64; LAYERS + 1],
+    f: [f64; LAYERS + 1],
+}
+
+fn density(x: f64) -> f64 {
+    (-0.5 * x * x).exp()
+}
+
+fn tables() -> &'static Tables {
+    static TABLES: OnceLock<Tables> = OnceLock::new();
+    TABLES.get_or_init(|| {
+        let mut x = [0.0; LAYERS + 1];
+        x[0] = V / density(R);
+        x[1] = R;
+        for i in 1..LAYERS - 1 {
+            x[i + 1] = (-2.0 * (V / x[i] + density(x[i])).ln()).sqrt();
+        }
+        x[LAYERS] = 0.0;
+        let mut f = [0.0; LAYERS + 1];
+        for (fi, &xi) in f.iter_mut().zip(&x) {
+            *fi = density(xi);
+        }
+        Tables { x, f }
+    })
+}
+
+/// A standard normal sampler; [`Ziggurat::new`] builds the tables once per process.
+#[derive(Clone, Copy)]
+pub struct Ziggurat {
+    t: &'static Tables,
+}
+
+impl std::fmt::Debug for Ziggurat {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Ziggurat")
+    }
+}
+
+impl Default for Ziggurat {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Ziggurat {
+    /// The sampler (the first call in a process computes the 4 KB of tables).
+    pub fn new() -> Self {
+        Ziggurat { t: tables() }
+    }
+
+    /// One N(0, 1) sample.
+    #[inline(always)]
+    pub fn sample<G: RngCore + ?Sized>(&self, rng: &mut G) -> f64 {
+        loop {
+            let bits = rng.next_u64();
+            let i = (bits & 0xff) as usize;
+            let negative = bits & 0x100 != 0;
+            let u = (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+            // `i + 1 ≤ 256`: both indices are inside the 257-entry tables.
+            let x = u * self.t.x[i];
+            if x < self.t.x[i + 1] {
+                return if negative { -x } else { x };
+            }
+            if let Some(x) = self.slow(rng, i, x) {
+                return if negative { -x } else { x };
+            }
+        }
+    }
+
+    /// The ≈ 1 % of draws outside the layer's inner rectangle.
+    #[cold]
+    #[inline(never)]
+    fn slow<G: RngCore + ?Sized>(&self, rng: &mut G, i: usize, x: f64) -> Option<f64> {
+        if i == 0 {
+            loop {
+                // 1 − U ∈ (0, 1]: the logarithms stay finite.
+                let a = -(1.0 - rng.random::<f64>()).ln() / R;
+                let b = -(1.0 - rng.random::<f64>()).ln();
+                if 2.0 * b > a * a {
+                    return Some(R + a);
+                }
+            }
+        }
+        let y = self.t.f[i] + rng.random::<f64>() * (self.t.f[i + 1] - self.t.f[i]);
+        (y < density(x)).then_some(x)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand::rngs::SmallRng;
+
+    #[test]
+    fn the_layers_close_at_zero_with_equal_areas() {
+        let t = tables();
+        // The recursion must land near x = 0 at the top (the constants fit 256 layers).
+        assert!(
+            t.x[LAYERS - 1] > 0.0 && t.x[LAYERS - 1] < 0.3,
+            "{}",
+            t.x[LAYERS - 1]
+        );
+        assert!(t.x.windows(2).all(|w| w[0] > w[1]));
+        // Top layer: area x_255 · (1 − f(x_255)) equals v.
+        let top = t.x[LAYERS - 1] * (1.0 - t.f[LAYERS - 1]);
+        assert!((top - V).abs() < 1e-6 * V.max(1e-12) + 1e-9, "{top} vs {V}");
+    }
+
+    /// Φ(x) from erf's Taylor series (cancellation leaves ~1e-10 at |x| ≤ 5.7; beyond, Φ is
+    /// within 1e-8 of 0 or 1): far finer than the KS test's 2e-3.
+    fn phi(x: f64) -> f64 {
+        let z = x / std::f64::consts::SQRT_2;
+        if z.abs() > 4.0 {
+            return if z > 0.0 { 1.0 } else { 0.0 };
+        }
+        let (mut term, mut sum, mut n) = (z, z, 0.0);
+        while term.abs() > 1e-17 * sum.abs().max(1e-300) {
+            n += 1.0;
+            term *= -z * z / n;
+            sum += term / (2.0 * n + 1.0);
+        }
+        0.5 * (1.0 + 2.0 / std::f64::consts::PI.sqrt() * sum)
+    }
+
+    #[test]
+    fn samples_are_standard_normal() {
+        let z = Ziggurat::new();
+        let mut rng = SmallRng::seed_from_u64(42);
+        let n = 1_000_000;
+        let mut xs: Vec<f64> = (0..n).map(|_| z.sample(&mut rng)).collect();
+        let mean = xs.iter().sum::<f64>() / n as f64;
+        let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
+        let kurt = xs.iter().map(|x| (x - mean).powi(4)).sum::<f64>() / n as f64 / (var * var);
+        // Standard errors at n = 10⁶: mean 0.001, variance 0.0014, kurtosis 0.005.
+        assert!(mean.abs() < 0.005, "{mean}");
+        assert!((var - 1.0).abs() < 0.007, "{var}");
+        assert!((kurt - 3.0).abs() < 0.03, "{kurt}");
+        // Tails: P(|x| > 3) = 2.6998e-3, P(|x| > 4) = 6.334e-5 (binomial σ 5.2e-5 and 8e-6).
+        let beyond = |c: f64| xs.iter().filter(|x| x.abs() > c).count() as f64 / n as f64;
+        assert!((beyond(3.0) - 2.6998e-3).abs() < 2.6e-4, "{}", beyond(3.0));
+        assert!((beyond(4.0) - 6.334e-5).abs() < 4e-5, "{}", beyond(4.0));
+        assert!(xs.iter().any(|&x| x > R) && xs.iter().any(|&x| x < -R));
+        // Kolmogorov–Smirnov against Φ: critical value at α = 0.001 is 1.95/√n.
+        xs.sort_by(f64::total_cmp);
+        let d = xs
+            .iter()
+            .enumerate()
+            .map(|(k, &x)| {
+                let p = phi(x);
+                (p - k as f64 / n as f64)
+                    .abs()
+                    .max(((k + 1) as f64 / n as f64 - p).abs())
+            })
+            .fold(0.0, f64::max);
+        assert!(d < 1.95 / (n as f64).sqrt(), "KS distance {d}");
+    }
+
+    #[test]
+    fn same_seed_same_samples() {
+        let z = Ziggurat::new();
+        let (mut a, mut b) = (SmallRng::seed_from_u64(9), SmallRng::seed_from_u64(9));
+        for _ in 0..1000 {
+            assert_eq!(z.sample(&mut a).to_bits(), z.sample(&mut b).to_bits());
+        }
+    }
+}
