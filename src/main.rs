@@ -29,6 +29,8 @@ enum Command {
     /// Run the daemon (as the systemd service does) until SIGTERM; the exit status says why
     /// it ended (0 requested stop, 3 safety stop, 4 robot fault, 5 missed deadlines, …).
     Run(cli::run::RunArgs),
+    /// Talk to a running `graspd run`: status, pause, resume, stop, recover, set, get.
+    Ctl(cli::ctl::CtlArgs),
     /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
     Dmp(cli::dmp::DmpArgs),
     /// Teach mode: make the arm compliant and record a demonstration.
@@ -84,6 +86,7 @@ fn main() -> ExitCode {
         Command::Model(args) => cli::model::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
         Command::Run(args) => cli::run::run(&args),
+        Command::Ctl(args) => cli::ctl::run(&args),
         Command::Dmp(args) => cli::dmp::run(&args),
         Command::Teach(args) => cli::teach::run(&args),
         Command::Localize(args) => cli::localize::run(&args),

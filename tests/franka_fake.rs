@@ -32,6 +32,10 @@ const CMD_CONNECT: u32 = 0;
 const CMD_MOVE: u32 = 1;
 const CMD_STOP_MOVE: u32 = 2;
 const CMD_SET_COLLISION: u32 = 4;
+const CMD_AUTOMATIC_ERROR_RECOVERY: u32 = 12;
+// FCI v5 AutomaticErrorRecovery::Status values.
+const RECOVERY_SUCCESS: u8 = 0;
+const RECOVERY_MANUAL_REQUIRED: u8 = 2;
 // FCI v5 Move::Status values.
 const MOVE_MOTION_STARTED: u8 = 1;
 const MOVE_PREEMPTED: u8 = 2;
@@ -55,6 +59,9 @@ enum Event {
     ReflexAfter(u64),
     /// After this many ms of motion: close TCP and stop streaming.
     DropAfter(u64),
+    /// After this many ms of motion the robot reports that it received only half of the
+    /// last 100 commands (`control_command_success_rate` 0.5).
+    LoseCommandsAfter(u64),
 }
 
 #[derive(Default)]
@@ -63,8 +70,10 @@ struct Record {
     connect_versions: Vec<u16>,
     /// Torques of the robot commands received during the motion, in order.
     torques: Vec<[f64; 7]>,
-    /// Commands received after the event fired.
+    /// Commands received after the event fired (before any recovery).
     after_event: u64,
+    /// Torques received after a granted error recovery.
+    after_recovery: Vec<[f64; 7]>,
     /// Every `SetCollisionBehavior` payload: the eight threshold arrays (52 values) in
     /// libfranka's order (torque lower/upper while accelerating, then at nominal speed,
     /// then the same for the Cartesian force).
@@ -93,6 +102,10 @@ struct Shared {
     event_fired: AtomicBool,
     states_sent: AtomicU64,
     record: Mutex<Record>,
+    /// Error recoveries refused (manual recovery required) before one is granted.
+    refuse_recoveries: AtomicU32,
+    recovery_requests: AtomicU32,
+    recovered: AtomicBool,
 }
 
 struct FakeFci {
@@ -119,6 +132,9 @@ impl FakeFci {
             event_fired: AtomicBool::new(false),
             states_sent: AtomicU64::new(0),
             record: Mutex::new(Record::default()),
+            refuse_recoveries: AtomicU32::new(0),
+            recovery_requests: AtomicU32::new(0),
+            recovered: AtomicBool::new(false),
         });
         let s = Arc::clone(&shared);
         std::thread::spawn(move || {
@@ -253,6 +269,23 @@ fn read_requests(shared: &Shared, s: &mut Session) -> bool {
                     s.client = Some(SocketAddr::from(([127, 0, 0, 1], udp_port)));
                 }
             }
+            CMD_AUTOMATIC_ERROR_RECOVERY => {
+                shared.recovery_requests.fetch_add(1, Ordering::Relaxed);
+                let refuse = shared
+                    .refuse_recoveries
+                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
+                    .is_ok();
+                if refuse {
+                    respond(&mut s.tcp, command, command_id, &[RECOVERY_MANUAL_REQUIRED]);
+                } else {
+                    s.reflex = false;
+                    s.dq = [0.0; 7];
+                    s.tau_d = [0.0; 7];
+                    s.modes = (MG_IDLE, CTRL_OTHER, MODE_IDLE);
+                    shared.recovered.store(true, Ordering::Relaxed);
+                    respond(&mut s.tcp, command, command_id, &[RECOVERY_SUCCESS]);
+                }
+            }
             CMD_SET_COLLISION => {
                 shared.collision_sets.fetch_add(1, Ordering::Relaxed);
                 let values = payload
@@ -297,7 +330,12 @@ fn receive_commands(shared: &Shared, s: &mut Session) {
         };
         let tau = f64s_to_f64(&cmd.control.tau_J_d);
         let mut r = shared.record.lock().expect("record");
-        if shared.event_fired.load(Ordering::Relaxed) {
+        if shared.recovered.load(Ordering::Relaxed) {
+            if s.modes.1 == CTRL_EXTERNAL {
+                r.after_recovery.push(tau);
+                s.tau_d = tau;
+            }
+        } else if shared.event_fired.load(Ordering::Relaxed) {
             r.after_event += 1;
         } else if s.modes.1 == CTRL_EXTERNAL {
             r.torques.push(tau);
@@ -310,7 +348,13 @@ fn receive_commands(shared: &Shared, s: &mut Session) {
 fn motion_event(shared: &Shared, s: &mut Session) -> bool {
     let Some(id) = s.move_id else { return true };
     s.motion_ms += 1;
+    if shared.event_fired.load(Ordering::Relaxed) {
+        return true; // each event fires once
+    }
     match shared.event {
+        Event::LoseCommandsAfter(ms) if s.motion_ms == ms => {
+            shared.event_fired.store(true, Ordering::Relaxed);
+        }
         Event::ReflexAfter(ms) if s.motion_ms == ms => {
             shared.event_fired.store(true, Ordering::Relaxed);
             s.reflex = true;
@@ -360,6 +404,14 @@ fn step_and_send(shared: &Shared, s: &mut Session) {
         ..v5::RobotState::default()
     };
     s.message_id += 1;
+    // The share of the last 100 commands received: all of them while a motion runs (the
+    // loopback loses none), half once commands are "lost"; 0 without a motion (libfranka).
+    let rate = match (s.modes.1 == CTRL_EXTERNAL, shared.event) {
+        (false, _) => 0.0,
+        (true, Event::LoseCommandsAfter(_)) if shared.event_fired.load(Ordering::Relaxed) => 0.5,
+        (true, _) => 1.0,
+    };
+    state.control_command_success_rate = zerocopy::little_endian::F64::new(rate);
     if s.reflex {
         state.reflex_reason[JOINT_VELOCITY_VIOLATION] = 1;
         state.errors[JOINT_VELOCITY_VIOLATION] = 1;
@@ -781,4 +833,114 @@ fn graspd_run_with_no_robot_says_what_to_check() {
         "{stderr}"
     );
     assert!(stderr.contains("FCI is activated in Desk"), "{stderr}");
+}
+
+/// Issue 18 point 1: after a reflex the loop holds (no command, no new motion), a
+/// recovery the robot refuses changes nothing, and only a granted recovery on request
+/// starts a new motion.
+#[test]
+fn a_reflex_holds_until_a_recovery_is_requested_then_motion_resumes() {
+    let _s = serial();
+    let fake = FakeFci::start(5, Event::ReflexAfter(400));
+    fake.shared.refuse_recoveries.store(1, Ordering::Relaxed);
+    let cfg = config(&fake.addr);
+    let driver = FrankaDriver::connect(&cfg.robot.franka, &model()).expect("connects");
+    let (mut control, mut link) =
+        ControlLoop::new(&cfg.control, &cfg.robot, model(), driver).expect("loop");
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = Arc::clone(&stop);
+    let thread = std::thread::spawn(move || control.run_supervised(&flag));
+    let wait = |link: &mut graspd::control::LoopLink,
+                what: &str,
+                cond: &dyn Fn(&graspd::control::LoopStats) -> bool| {
+        let started = Instant::now();
+        loop {
+            let s = link.stats();
+            if cond(&s) {
+                return s;
+            }
+            assert!(started.elapsed() < Duration::from_secs(30), "{what}: {s:?}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    };
+    let faulted = wait(&mut link, "the reflex", &|s| s.mode == LoopMode::Faulted);
+    assert_eq!(faulted.rest_reason, Some(RestReason::Driver("reflex")));
+    // Held: nothing is sent, no new motion starts, the loop does not tick.
+    std::thread::sleep(Duration::from_millis(300));
+    assert_eq!(link.stats().ticks, faulted.ticks);
+    assert_eq!(fake.shared.moves.load(Ordering::Relaxed), 1);
+    assert!(fake.record().after_event <= 1);
+    assert_eq!(
+        fake.shared.recovery_requests.load(Ordering::Relaxed),
+        0,
+        "not without a request"
+    );
+
+    // The robot refuses the first recovery: still faulted, still no motion.
+    let n = link.request_recovery();
+    let refused = wait(&mut link, "the refusal", &|s| s.recover_attempts >= n);
+    assert!(
+        refused
+            .recover_refused
+            .is_some_and(|r| r.contains("fault persists")),
+        "{refused:?}"
+    );
+    assert_eq!(refused.mode, LoopMode::Faulted);
+    assert_eq!(fake.shared.moves.load(Ordering::Relaxed), 1);
+
+    // Granted: a new motion, torques flow again.
+    let n = link.request_recovery();
+    let recovered = wait(&mut link, "the recovery", &|s| s.recover_attempts >= n);
+    assert_eq!(recovered.recover_refused, None, "{recovered:?}");
+    assert_eq!(recovered.recoveries, 1);
+    assert_eq!(fake.shared.recovery_requests.load(Ordering::Relaxed), 2);
+    wait(&mut link, "ticks after the recovery", &|s| {
+        s.ticks > faulted.ticks + 500
+    });
+    let after = link.stats();
+    assert_eq!(after.mode, LoopMode::Tracking);
+    assert_eq!(after.rest_reason, None);
+    assert_eq!(after.last_fault, Some(RestReason::Driver("reflex")));
+    assert_eq!(
+        fake.shared.moves.load(Ordering::Relaxed),
+        2,
+        "one new motion"
+    );
+    assert!(fake.record().after_recovery.len() > 400);
+    stop.store(true, Ordering::Relaxed);
+    assert_eq!(
+        thread.join().expect("control thread"),
+        LoopEnd::StoppedAtRest
+    );
+}
+
+/// Issue 18 point 3: the robot's `control_command_success_rate` is read; falling below
+/// `control.safety.min_command_success_rate` brings the arm to rest.
+#[test]
+fn lost_commands_bring_the_arm_to_rest() {
+    let _s = serial();
+    let fake = FakeFci::start(5, Event::LoseCommandsAfter(600));
+    let cfg = config(&fake.addr);
+    let driver = FrankaDriver::connect(&cfg.robot.franka, &model()).expect("connects");
+    let (mut control, mut link) =
+        ControlLoop::new(&cfg.control, &cfg.robot, model(), driver).expect("loop");
+    let stop = AtomicBool::new(false);
+    control.run(&stop, Some(500));
+    let before = link.stats();
+    assert_eq!(before.command_success_rate, Some(1.0));
+    assert_eq!(before.mode, LoopMode::Tracking);
+    control.run(&stop, Some(800));
+    let s = link.stats();
+    assert_eq!(s.command_success_rate, Some(0.5));
+    assert_eq!(s.command_success_min, Some(0.5));
+    assert!(s.command_success_low_ticks > 0);
+    assert!(
+        matches!(
+            s.rest_reason,
+            Some(RestReason::Safety(
+                graspd::control::safety::SafetyViolation::CommandsLost { .. }
+            ))
+        ),
+        "{s:?}"
+    );
 }

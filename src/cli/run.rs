@@ -5,22 +5,31 @@
 //! backends, tells systemd READY, pets the watchdog while the loop ticks, logs a status
 //! line every `service.stats_interval_s` (loop statistics, frame and detection rate per
 //! camera, tracker state, task step), and on SIGTERM/SIGINT (or after `--duration`) stops
-//! the planner, brings the arm to rest and exits 0.
+//! the planner, brings the arm to rest and exits. The exit status says why it ended
+//! ([`graspd::service::exit_code`]): 0 for a requested stop with no fault outstanding,
+//! 3/4/5 when a safety stop, robot fault or deadline-miss stop was still outstanding,
+//! 6 when a stage failed. After a fault it holds the arm and waits for `graspd ctl
+//! recover` (`service.on_fault = "hold"`), or exits with the fault's code (`"exit"`).
 
 use std::path::PathBuf;
-use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+#[cfg(not(feature = "hardware"))]
+use anyhow::bail;
+use anyhow::{Context, Result};
 use graspd::bounds::{self, Bounds};
 use graspd::config::RobotBackend;
-use graspd::control::{LoopEnd, LoopMode, LoopStats};
+use graspd::control::{LoopMode, LoopStats};
 use graspd::model::JointVector;
 use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tasks};
-use graspd::robot::{Pacing, RobotDriver, SimRobot, SimRobotOptions};
+use graspd::robot::{Pacing, RobotDriver, ScriptedFaults, SimRobot, SimRobotOptions};
 use graspd::service;
+use graspd::service::stop_signal::StopSignals;
 
 use super::common::{load_config, load_model};
+use super::{run_control, run_outcome};
 
 /// `run --duration`: 1 ms to a year.
 pub const RUN_DURATION_S: Bounds = Bounds::new(0.001, 31_536_000.0, "s");
@@ -158,7 +167,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
             let mut options = SimRobotOptions::from_config(&config.sim, home);
             // The daemon always runs in real time.
             options.pacing = Pacing::Host;
-            Box::new(SimRobot::new(model.clone(), options))
+            let sim = SimRobot::new(model.clone(), options);
+            if config.sim.faults.any() {
+                tracing::warn!(faults = ?config.sim.faults, "[sim.faults]: scripted robot faults");
+                Box::new(ScriptedFaults::new(sim, config.sim.faults.clone()))
+            } else {
+                Box::new(sim)
+            }
         }
         RobotBackend::Franka => franka_driver(
             &config,
@@ -182,7 +197,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         );
         return Ok(());
     }
-    let stop = service::stop_flag().context("installing the SIGTERM handler")?;
+    let signals = StopSignals::install().context("installing the SIGTERM and SIGINT handlers")?;
     let planner = tasks::planner_from_config(&config);
     let hand = hardware_gripper(&config)?;
     let (parts, notes) = backends::parts_with_gripper(&config, model, driver, planner, hand)?;
@@ -190,6 +205,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
         tracing::warn!("{note}");
     }
     let mut pipeline = Pipeline::start(&config, parts)?;
+    let ctl_stop = Arc::new(AtomicBool::new(false));
+    let _control = run_control::start(&config, &pipeline, Arc::clone(&ctl_stop))?;
     service::notify_ready("pipeline running");
     tracing::info!(
         planner = ?config.pipeline.planner,
@@ -197,6 +214,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
     );
 
     let started = Instant::now();
+    // Colour only on a terminal (not under journald, not with NO_COLOR).
+    let colour = std::io::IsTerminal::is_terminal(&std::io::stderr())
+        && std::env::var_os("NO_COLOR").is_none()
+        && std::env::var_os("JOURNAL_STREAM").is_none();
+    let shared = pipeline.shared();
     let watchdog = service::watchdog_period();
     let mut last_pet = Instant::now();
     let mut last_log = Instant::now();
@@ -221,7 +243,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
         if let Some(period) = watchdog
             && last_pet.elapsed() >= period
-            && s.ticks > last_ticks
+            && (s.ticks > last_ticks || s.mode == LoopMode::Faulted)
         {
             service::notify_watchdog();
             last_pet = Instant::now();
@@ -229,13 +251,22 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
         if last_log.elapsed() >= log_every {
             let snapshot = pipeline.snapshot();
-            tracing::info!("status: {}", snapshot.status_line(previous.as_ref()));
+            tracing::info!(
+                "status: {}",
+                snapshot.status_words(previous.as_ref(), colour)
+            );
             previous = Some(snapshot);
             last_log = Instant::now();
         }
         hangup.log_if_received();
-        if stop.load(Ordering::Relaxed) {
-            pipeline.request_stop("SIGTERM");
+        if let Some(signal) = signals.received() {
+            pipeline.request_stop(signal);
+        }
+        if ctl_stop.load(Ordering::Relaxed) {
+            pipeline.request_stop("graspd ctl stop");
+        }
+        if let Some(why) = run_outcome::exit_on_fault(config.service.on_fault, &s) {
+            pipeline.request_stop(&why);
         }
         if args
             .duration
@@ -256,22 +287,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let s = end.loop_stats;
     tracing::info!("status: {}", end.snapshot.status_line(previous.as_ref()));
     log_stats(&s);
-    if !end.panicked.is_empty() {
-        bail!("stage threads panicked: {}", end.panicked.join(", "));
-    }
-    if let Some(stage) = failure {
-        bail!("the {stage} thread ended unexpectedly (the arm was brought to rest)");
-    }
-    match end.loop_end {
-        Some(LoopEnd::StoppedAtRest) => {
-            tracing::info!(
-                reason = ?s.rest_reason,
-                "arm at rest; exiting (mode {:?})",
-                if s.mode == LoopMode::Stopped { LoopMode::Holding } else { s.mode }
-            );
-            Ok(())
-        }
-        Some(other) => bail!("control loop ended: {other:?}"),
-        None => bail!("the control thread panicked"),
-    }
+    tracing::info!("summary: {}", shared.outcomes().describe());
+    tracing::info!("summary: {}", run_outcome::loop_summary(&s));
+    run_outcome::run_result(&end, failure)
 }

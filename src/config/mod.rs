@@ -5,6 +5,7 @@
 //! (see [`ConfigError`]). `config/sim.toml` is embedded as the default
 //! ([`EMBEDDED_SIM_CONFIG`]).
 
+mod live;
 mod locate;
 mod schema;
 mod validate;
@@ -12,6 +13,7 @@ mod validate;
 #[cfg(test)]
 mod tests;
 
+pub use live::LIVE_KEYS;
 pub use schema::*;
 
 use std::path::Path;

@@ -10,7 +10,7 @@ pub use crate::control::config::{
     ControlConfig, ImpedanceConfig, RealtimeConfig, SafetyConfig, SimMissPolicy,
 };
 pub use crate::robot::config::{RobotBackend, RobotConfig, SimConfig, SimPacing};
-pub use crate::service::config::ServiceConfig;
+pub use crate::service::config::{OnFault, ServiceConfig};
 use crate::vision::config::{CameraConfig, CaptureConfig, DetectorConfig, LocalizationConfig};
 
 /// The whole configuration of one `graspd` process.

@@ -168,6 +168,18 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
             "is 0; must be at least 1".into(),
         )?;
     }
+    in_range(
+        "control.safety.min_command_success_rate",
+        s.min_command_success_rate,
+        0.0,
+        1.0,
+    )?;
+    in_range(
+        "control.safety.warn_command_success_rate",
+        s.warn_command_success_rate,
+        s.min_command_success_rate,
+        1.0,
+    )?;
     positive("control.safety.rest_damping", s.rest_damping)?;
     in_range("control.safety.rest_damping", s.rest_damping, 0.0, 100.0)?;
     non_negative("control.safety.rest_stiffness", s.rest_stiffness)?;
@@ -197,6 +209,12 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
             format!("is {}; allowed 100 to 100000 µs", rt.miss_threshold_us),
         )?;
     }
+    if !(1..=1000).contains(&rt.compute_budget_us) {
+        problem(
+            "control.realtime.compute_budget_us",
+            format!("is {}; allowed 1 to 1000 µs", rt.compute_budget_us),
+        )?;
+    }
 
     let sim = &c.sim;
     for (i, &f) in sim.viscous_friction.iter().enumerate() {
@@ -204,6 +222,17 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
     }
     in_range("sim.joint_noise_std", sim.joint_noise_std, 0.0, 0.01)?;
     in_range("sim.torque_noise_std", sim.torque_noise_std, 0.0, 5.0)?;
+    let faults = &sim.faults;
+    if let Some(t) = faults.driver_fault_at_s {
+        non_negative("sim.faults.driver_fault_at_s", t)?;
+    }
+    non_negative(
+        "sim.faults.driver_fault_persists_s",
+        faults.driver_fault_persists_s,
+    )?;
+    if let Some(t) = faults.non_finite_state_at_s {
+        non_negative("sim.faults.non_finite_state_at_s", t)?;
+    }
 
     bounded(
         "service.stats_interval_s",

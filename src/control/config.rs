@@ -81,6 +81,13 @@ pub struct SafetyConfig {
     pub rest_damping: f64,
     /// Joint stiffness (Nm/rad) holding the rest posture once still.
     pub rest_stiffness: f64,
+    /// The status warns while the robot's `control_command_success_rate` (share of the last
+    /// 100 commands it received) is below this: 0.95 = 5 of 100 commands lost.
+    pub warn_command_success_rate: f64,
+    /// The loop brings the arm to rest when that rate falls below this: 0.8 = 20 of the
+    /// last 100 commands lost, the count at which the Panda itself stops when they are
+    /// consecutive (`communication_constraints_violation`), so our stop comes first.
+    pub min_command_success_rate: f64,
 }
 
 impl Default for SafetyConfig {
@@ -96,6 +103,8 @@ impl Default for SafetyConfig {
             sim_missed_deadlines: SimMissPolicy::Report,
             rest_damping: 10.0,
             rest_stiffness: 40.0,
+            warn_command_success_rate: 0.95,
+            min_command_success_rate: 0.8,
         }
     }
 }
@@ -129,6 +138,10 @@ pub struct RealtimeConfig {
     pub spin_us: u32,
     /// A tick whose work ends later than this after its deadline (µs) counts as missed.
     pub miss_threshold_us: u32,
+    /// Compute budget of one tick (µs, read state → command out) reported against: with
+    /// the real robot the network round trip and the robot's own cycle share the 1 ms, so
+    /// Franka's limit leaves about 300 µs for the controller (issue 18).
+    pub compute_budget_us: u32,
 }
 
 impl Default for RealtimeConfig {
@@ -140,6 +153,7 @@ impl Default for RealtimeConfig {
             lock_memory: true,
             spin_us: 200,
             miss_threshold_us: 1000,
+            compute_budget_us: 300,
         }
     }
 }

@@ -33,7 +33,7 @@ use super::config::ImpedanceConfig;
 use crate::model::{JointVector, ModelTerms};
 
 /// Stiffness and damping of the impedance law.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ImpedanceGains {
     /// Kt (N/m).
     pub translational_stiffness: f64,
@@ -257,6 +257,15 @@ impl ImpedanceController {
             self.desired_acceleration = Vector6::zeros();
             self.following = true;
             false
+        }
+    }
+
+    /// Replaces the configured gains (`graspd ctl set`); the gains in use move to them
+    /// through the same first-order filter as a new target's (module doc), so the torque
+    /// never jumps. Invalid gains are ignored.
+    pub fn set_configured_gains(&mut self, gains: &ImpedanceGains) {
+        if gains.is_valid() {
+            self.configured = *gains;
         }
     }
 

@@ -20,7 +20,11 @@
 //! safety violation, any driver
 //! error, a stop request or a `Rest` command, the loop switches to the
 //! [`RestController`]: it brakes the arm to rest and holds it there. After a fault
-//! it stays there; after a commanded rest, a new `Track` command resumes.
+//! it stays there until a recovery request finds the cause gone ([`recovery`]: the
+//! arm at rest, the state inside the limits, deadlines met, and — after the driver gave
+//! up — the robot's own error recovery); after a commanded rest, a new `Track` command
+//! resumes. Live settings (gains, thresholds) and recovery requests travel with every
+//! command message ([`CommandMessage`]).
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -33,6 +37,7 @@ use super::handoff::{HandoffReader, HandoffWriter, handoff};
 use super::impedance::{CartesianTarget, ImpedanceController};
 use super::rest::RestController;
 use super::safety::{CommandFilter, SafetyViolation, Workspace, check_state, check_target};
+use super::settings::LoopSettings;
 use super::stats::{LatencyHistogram, LoopMode, LoopStats, RestReason};
 use crate::model::{Frame, JointLimits, JointVector, ModelTerms, PandaModel};
 use crate::robot::RobotConfig;
@@ -83,13 +88,22 @@ pub struct TrajectoryPoint {
 /// Longest extrapolation of a streamed trajectory point (s).
 pub const FOLLOW_HORIZON_S: f64 = 0.05;
 
-/// A command with its sequence number; the loop acts on each new number once.
+/// A command with its sequence number; the loop acts on each new number once. Every
+/// message also carries the live settings and the count of recovery requests, so neither
+/// is lost when a newer command replaces a message the loop has not read yet.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CommandMessage {
     /// Increases with every new command.
     pub seq: u64,
     /// The command.
     pub command: ControlCommand,
+    /// The loop's live settings ([`LoopSettings`]).
+    pub settings: LoopSettings,
+    /// Increases with every settings change; the loop applies each revision once.
+    pub settings_rev: u64,
+    /// Recovery requests made so far; the loop answers each new one once
+    /// ([`LoopStats::recover_attempts`]).
+    pub recover_requests: u64,
 }
 
 /// The planner's ends of the loop's handoffs.
@@ -98,17 +112,33 @@ pub struct LoopLink {
     pub commands: HandoffWriter<CommandMessage>,
     /// Statistics and state from the loop.
     pub stats: HandoffReader<LoopStats>,
-    seq: u64,
+    last: CommandMessage,
 }
 
 impl LoopLink {
     /// Sends a command (wait-free).
     pub fn send(&mut self, command: ControlCommand) {
-        self.seq += 1;
-        self.commands.write(CommandMessage {
-            seq: self.seq,
-            command,
-        });
+        self.last.seq += 1;
+        self.last.command = command;
+        self.commands.write(self.last);
+    }
+    /// Changes the live settings (wait-free); the last command is re-sent under its own
+    /// sequence number, so the loop does not act on it twice.
+    pub fn set_settings(&mut self, settings: LoopSettings) {
+        self.last.settings = settings;
+        self.last.settings_rev += 1;
+        self.commands.write(self.last);
+    }
+    /// The live settings last sent.
+    pub fn settings(&self) -> LoopSettings {
+        self.last.settings
+    }
+    /// Asks the loop to leave the rest state of a fault (wait-free); its answer is
+    /// [`LoopStats::recover_attempts`] reaching the returned count.
+    pub fn request_recovery(&mut self) -> u64 {
+        self.last.recover_requests += 1;
+        self.commands.write(self.last);
+        self.last.recover_requests
     }
     /// The newest statistics.
     pub fn stats(&mut self) -> LoopStats {
@@ -172,6 +202,18 @@ pub struct ControlLoop<D: RobotDriver> {
     stop_ticks: u64,
     pose_tap: Option<crossbeam_channel::Sender<PoseSample>>,
     follow: Option<TrajectoryPoint>,
+    /// Revision of the live settings applied last.
+    settings_rev: u64,
+    /// Recovery requests answered so far.
+    recover_requests: u64,
+    /// Whether the last state passed [`check_state`].
+    state_ok: bool,
+    min_success_rate: f64,
+    warn_success_rate: f64,
+    compute_budget_ns: u64,
+    /// Ticks since the last `run` started (the success-rate watch waits 100 of them: the
+    /// rate covers the last 100 commands of a motion).
+    run_ticks: u64,
 }
 
 /// One sample of the controlled frame's pose, sent every tick to an optional
@@ -215,9 +257,13 @@ impl<D: RobotDriver> ControlLoop<D> {
             pose.translation.vector,
             pose.rotation,
         );
+        let settings = LoopSettings::from_config(control);
         let initial = CommandMessage {
             seq: 0,
             command: ControlCommand::Hold,
+            settings,
+            settings_rev: 0,
+            recover_requests: 0,
         };
         let (cmd_w, cmd_r) = handoff(initial);
         let (stats_w, stats_r) = handoff(LoopStats::default());
@@ -245,6 +291,8 @@ impl<D: RobotDriver> ControlLoop<D> {
             compute: LatencyHistogram::new(),
             stats: LoopStats {
                 mode: LoopMode::Tracking,
+                gains: settings.gains,
+                compute_budget_us: rt.compute_budget_us,
                 ..LoopStats::default()
             },
             consecutive_misses: 0,
@@ -254,13 +302,20 @@ impl<D: RobotDriver> ControlLoop<D> {
             stop_ticks: 0,
             pose_tap: None,
             follow: None,
+            settings_rev: 0,
+            recover_requests: 0,
+            state_ok: true,
+            min_success_rate: s.min_command_success_rate,
+            warn_success_rate: s.warn_command_success_rate,
+            compute_budget_ns: u64::from(rt.compute_budget_us) * 1000,
+            run_ticks: 0,
         };
         Ok((
             this,
             LoopLink {
                 commands: cmd_w,
                 stats: stats_r,
-                seq: 0,
+                last: initial,
             },
         ))
     }
@@ -276,6 +331,9 @@ impl<D: RobotDriver> ControlLoop<D> {
     }
 
     fn enter_rest(&mut self, reason: RestReason) {
+        if matches!(reason, RestReason::Safety(_) | RestReason::Driver(_)) {
+            self.stats.last_fault = Some(reason);
+        }
         if matches!(self.stats.mode, LoopMode::Tracking) {
             self.rest.reset();
             self.stats.mode = LoopMode::Resting;
@@ -295,6 +353,11 @@ impl<D: RobotDriver> ControlLoop<D> {
             return;
         }
         let msg = *self.commands.read();
+        self.apply_settings(&msg);
+        if msg.recover_requests != self.recover_requests {
+            self.recover_requests = msg.recover_requests;
+            self.recover_in_tick(state);
+        }
         if msg.seq == self.stats.command_seq {
             return;
         }
@@ -393,8 +456,12 @@ impl<D: RobotDriver> ControlLoop<D> {
         };
         let state = state.and_then(|s| {
             match check_state(&s, &self.limits, self.margin, self.velocity_fraction) {
-                Ok(()) => Some(s),
+                Ok(()) => {
+                    self.state_ok = true;
+                    Some(s)
+                }
                 Err(v) => {
+                    self.state_ok = false;
                     self.enter_rest(RestReason::Safety(v));
                     // A non-finite state cannot be controlled from; a limit violation still can (rest).
                     if matches!(v, SafetyViolation::NonFinite { .. }) {
@@ -408,6 +475,7 @@ impl<D: RobotDriver> ControlLoop<D> {
         if stop {
             self.enter_rest(RestReason::StopRequested);
         }
+        self.watch_command_success();
         let desired = match state {
             Some(s) => {
                 self.take_command(&s);
@@ -452,6 +520,7 @@ impl<D: RobotDriver> ControlLoop<D> {
         self.stats.dq = s.dq.into();
         self.stats.tau = (*tau).into();
         self.stats.safety = *self.filter.counters();
+        self.stats.gains = *self.impedance.current_gains();
         if let Some(terms) = &self.last_terms {
             let p = terms.pose.translation.vector;
             let o = terms.pose.rotation;
@@ -466,6 +535,9 @@ impl<D: RobotDriver> ControlLoop<D> {
     fn count_timing(&mut self, lateness_ns: u64, compute_ns: u64, skipped: u64) {
         self.latency.record(lateness_ns);
         self.compute.record(compute_ns);
+        if compute_ns > self.compute_budget_ns {
+            self.stats.compute_over_budget += 1;
+        }
         if lateness_ns > self.miss_threshold_ns || skipped > 0 {
             let misses = skipped.max(1);
             self.stats.deadline_misses += misses;
@@ -522,6 +594,7 @@ impl<D: RobotDriver> ControlLoop<D> {
         let mut deadline = clock::now_ns() + PERIOD_NS;
         let mut previous_read = 0u64;
         let mut ticks = 0u64;
+        self.run_ticks = 0;
         let end = loop {
             if max_ticks.is_some_and(|m| ticks >= m) {
                 break LoopEnd::TickLimit;
@@ -558,6 +631,7 @@ impl<D: RobotDriver> ControlLoop<D> {
             self.count_timing(lateness, done - start, skipped);
             self.publish();
             ticks += 1;
+            self.run_ticks += 1;
             if self.consecutive_driver_errors >= MAX_DRIVER_ERRORS {
                 break LoopEnd::DriverFailed(
                     read_error.unwrap_or(DriverError::ConnectionLost(String::new())),
@@ -583,6 +657,8 @@ impl<D: RobotDriver> ControlLoop<D> {
     }
 }
 
+mod recovery;
+
 /// Angle (rad) of the rotation between two orientations, in [0, π].
 fn angle_between(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
     let d = a.coords.dot(&b.coords).abs().min(1.0);
@@ -599,6 +675,7 @@ impl DriverError {
             DriverError::CommandRejected(_) => "command_rejected",
             DriverError::MotionAborted { .. } => "motion_aborted",
             DriverError::Protocol(_) => "protocol",
+            DriverError::FaultPersists { .. } => "fault_persists",
             DriverError::Injected { .. } => "injected",
         }
     }

@@ -80,6 +80,18 @@ pub enum SafetyViolation {
         /// How many in a row.
         consecutive: u32,
     },
+    /// The robot received too few of the last 100 commands (lost packets).
+    #[error(
+        "the robot received only {:.0} % of the last 100 commands (minimum {:.0} %)",
+        rate * 100.0,
+        min * 100.0
+    )]
+    CommandsLost {
+        /// Its `control_command_success_rate`.
+        rate: f64,
+        /// `control.safety.min_command_success_rate`.
+        min: f64,
+    },
 }
 
 /// Checks the measured state: finite, away from position limits, below velocity limits.
@@ -256,6 +268,12 @@ impl CommandFilter {
         limit_rate(&mut tau, &self.previous, self.max_delta, &mut self.counters);
         self.previous = tau;
         (tau, violation)
+    }
+
+    /// Rate-limits from zero again: after the robot's motion ended (a fault) and a new one
+    /// starts, the robot's last commanded torque is zero.
+    pub fn restart_from_zero(&mut self) {
+        self.previous = JointVector::zeros();
     }
 
     /// The last command that left the filter.

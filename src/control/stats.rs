@@ -76,6 +76,9 @@ pub enum LoopMode {
     Resting,
     /// Holding the arm still where it came to rest.
     Holding,
+    /// Not commanding: the robot's motion ended on a driver fault (the robot holds itself);
+    /// the loop waits for a recovery request (`graspd ctl recover`) or a stop.
+    Faulted,
     /// The loop has ended.
     Stopped,
 }
@@ -140,6 +143,27 @@ pub struct LoopStats {
     pub follow_filtered: u64,
     /// Pose samples the tap channel had no room for.
     pub pose_samples_dropped: u64,
+    /// The impedance gains in use this tick (ramping toward the configured ones).
+    pub gains: ImpedanceGains,
+    /// The reason of the last fault stop (kept after a recovery; `rest_reason` is cleared).
+    pub last_fault: Option<RestReason>,
+    /// Recovery requests the loop has answered (`graspd ctl recover`).
+    pub recover_attempts: u64,
+    /// Successful recoveries.
+    pub recoveries: u64,
+    /// Why the last recovery request was refused (`None` after a success).
+    pub recover_refused: Option<&'static str>,
+    /// The robot's `control_command_success_rate` (share of the last 100 commands it
+    /// received), when the driver reports one.
+    pub command_success_rate: Option<f64>,
+    /// Lowest command success rate seen while commanding.
+    pub command_success_min: Option<f64>,
+    /// Ticks on which that rate was below `control.safety.warn_command_success_rate`.
+    pub command_success_low_ticks: u64,
+    /// Ticks whose compute time exceeded `control.realtime.compute_budget_us`.
+    pub compute_over_budget: u64,
+    /// `control.realtime.compute_budget_us`.
+    pub compute_budget_us: u32,
 }
 
 /// The unit quaternion of an `[x, y, z, w]` array, the order the loop publishes

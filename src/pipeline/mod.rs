@@ -18,10 +18,14 @@
 //!   time limits); [`threads`]: starting a placed stage thread.
 //! - [`channel`]: drop-oldest channels; [`clock`]: host ↔ robot clock mapping.
 //! - [`capture`], [`inference`], [`estimation`], [`planner`]: the stage bodies;
-//!   [`tasks`]: the planner `pipeline.planner` names (the plans are in `crate::plan`).
+//!   [`tasks`]: the planner `pipeline.planner` names (the plans are in `crate::plan`);
+//!   [`operator`]: a person's requests (pause, resume, recover, live settings) to the
+//!   planner thread; [`status_json`]: the state `graspd ctl status` returns.
 //! - The shared simulated world (snapshots for the sim cameras, the sim hand) is
 //!   `crate::sim::world_thread`; [`open_cameras`]: the configured cameras of `[capture]`.
-//! - [`status`]: counters, events and the status line; [`runner`]: [`Pipeline`], which
+//! - [`status`]: counters, events and the status line ([`status_words`]: the short one a
+//!   person reads); [`outcomes`]: objects placed and faults, for the end-of-run summary;
+//!   [`runner`]: [`Pipeline`], which
 //!   starts and stops it all; [`backends`]: the parts from the configuration.
 
 pub mod backends;
@@ -32,9 +36,13 @@ pub mod config;
 pub mod estimation;
 pub mod inference;
 pub mod open_cameras;
+pub mod operator;
+pub mod outcomes;
 pub mod planner;
 pub mod runner;
 pub mod status;
+pub mod status_json;
+pub mod status_words;
 pub mod tasks;
 pub mod threads;
 

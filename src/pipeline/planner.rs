@@ -25,6 +25,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use nalgebra::Vector3;
 
 use super::clock::RobotClock;
+use super::operator::OperatorState;
 use super::status::{EventKind, Shared, Throttle};
 use crate::control::clock;
 use crate::control::handoff::HandoffReader;
@@ -182,6 +183,8 @@ pub struct PlannerStage {
     pub rate_hz: f64,
     /// `pipeline.stale_after_s`.
     pub stale_after_s: f64,
+    /// A person's requests ([`super::operator`]); `None` = none are taken.
+    pub operator: Option<crossbeam_channel::Receiver<super::operator::OperatorRequest>>,
 }
 
 /// What the planner thread hands back when it stops.
@@ -211,6 +214,7 @@ impl PlannerStage {
         let mut last_status = TaskStatus::Waiting;
         let mut status_since = clock::now_ns() as f64 * 1e-9;
         let mut paused = false;
+        let mut operator = OperatorState::new(self.operator.take());
         let mut blocked_reported = false;
         let mut last_target: Option<Vector3<f64>> = None;
         while !stop.load(Ordering::Relaxed) {
@@ -227,8 +231,15 @@ impl PlannerStage {
                 continue; // the loop has not ticked yet
             }
             robot_clock.observe(host, stats.time_s);
+            operator.poll(
+                &mut self.link,
+                &stats,
+                &last_status,
+                &mut paused,
+                &shared,
+                host,
+            );
             let offset = robot_clock.offset().unwrap_or(0.0);
-            let now = host - offset;
 
             if !paused && let Some(why) = fault_reason(&stats) {
                 paused = true;
@@ -237,17 +248,26 @@ impl PlannerStage {
                     EventKind::LoopFault,
                     format!(
                         "the control loop brought the arm to rest: {why}; it holds the arm there \
-                         and the planner is no longer stepped (restart graspd after checking the cause)"
+                         and the planner is no longer stepped (after checking the cause, \
+                         `graspd ctl recover` goes on)"
                     ),
                 );
                 shared.update_planner(|p| p.paused = Some(why));
             }
-            if paused {
+            let held = paused || operator.is_paused();
+            operator.clock(held, host);
+            if held {
                 continue;
             }
+            // Task time: robot time with the time the planner was held taken out.
+            let offset = offset + operator.shift_s();
+            let now = host - offset;
 
             match self.gripper.state() {
-                Ok(s) => gripper_state = s,
+                Ok(s) => {
+                    shared.update_planner(|p| p.gripper = Some(s));
+                    gripper_state = s;
+                }
                 Err(e) => {
                     if gripper_throttle.allow(host).is_some() {
                         shared.event(
@@ -338,9 +358,9 @@ impl PlannerStage {
                     }
                     continue;
                 }
-                let result = match action {
+                let result = match operator.to_robot_time(action) {
                     PlannerAction::Control(c) => {
-                        self.link.send(*c);
+                        self.link.send(c);
                         if let Some(t) = target_of(action) {
                             last_target = Some(t);
                         }
@@ -367,7 +387,10 @@ impl PlannerStage {
                     );
                 }
             }
-            if status != last_status {
+            let changed = status != last_status;
+            operator.after_step(changed, &status, &shared);
+            if changed {
+                shared.task_ended(&status);
                 shared.event(
                     "planner",
                     EventKind::TaskStep,

@@ -25,6 +25,7 @@ use super::capture::{CameraSource, run_capture};
 use super::channel::drop_oldest;
 use super::estimation::{ClassTrackers, run_estimation};
 use super::inference::InferenceStage;
+use super::operator::{Operator, operator_channel};
 use super::planner::{PlannerEnd, PlannerStage};
 use super::status::{EventKind, PipelineSnapshot, Shared};
 use super::threads::spawn_stage;
@@ -151,6 +152,7 @@ pub struct Pipeline {
     stages: Vec<(String, JoinHandle<()>)>,
     realtime: RealtimeReport,
     panicked: Vec<String>,
+    operator: Operator,
 }
 
 fn spawn_err(stage: &str) -> impl FnOnce(std::io::Error) -> PipelineError + '_ {
@@ -221,6 +223,7 @@ impl Pipeline {
             None => Vec::new(),
         };
         let shared = Arc::new(Shared::new(&names, clock::now_ns()));
+        let (operator, operator_rx) = operator_channel();
         let planner_stop = Arc::new(AtomicBool::new(false));
         let loop_stop = Arc::new(AtomicBool::new(false));
         let stage_stop = Arc::new(AtomicBool::new(false));
@@ -239,7 +242,7 @@ impl Pipeline {
                 if !ok {
                     return (LoopEnd::TickLimit, *control.stats());
                 }
-                let end = control.run(&stop, None);
+                let end = control.run_supervised(&stop);
                 (end, *control.stats())
             })
             .map_err(spawn_err("control"))?;
@@ -270,6 +273,7 @@ impl Pipeline {
             stages: Vec::new(),
             realtime,
             panicked: Vec::new(),
+            operator,
         };
         // From here on an error drops `pipeline`, which stops what was started.
 
@@ -304,6 +308,7 @@ impl Pipeline {
             tracks: track_r,
             rate_hz: p.planner_rate_hz,
             stale_after_s: p.stale_after_s,
+            operator: Some(operator_rx),
         };
         let s = Arc::clone(&shared);
         let h = spawn_stage("planner", threads.planner, move || {
@@ -382,6 +387,16 @@ impl Pipeline {
     /// What the control thread's real-time setup achieved.
     pub fn realtime_report(&self) -> &RealtimeReport {
         &self.realtime
+    }
+
+    /// Where a person's requests go (`graspd ctl`, [`super::operator`]).
+    pub fn operator(&self) -> Operator {
+        self.operator.clone()
+    }
+
+    /// The counters and events the stages share (for reporting threads).
+    pub fn shared(&self) -> Arc<Shared> {
+        Arc::clone(&self.shared)
     }
 
     /// The counters and events now.

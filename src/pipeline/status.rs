@@ -9,8 +9,10 @@ use std::collections::VecDeque;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
+use super::outcomes::RunOutcomes;
 use crate::control::LoopStats;
 use crate::control::stats::{LatencyHistogram, LatencySummary};
+use crate::gripper::GripperState;
 use crate::object::ObjectClass;
 use crate::plan::task::{ObjectTrack, TaskStatus};
 
@@ -44,6 +46,10 @@ pub enum EventKind {
     StageEnded,
     /// A stop was requested.
     Stopping,
+    /// A person's request through `graspd ctl` (pause, resume, settings, a refused recovery).
+    Operator,
+    /// The loop left the rest state of a fault on request.
+    Recovered,
 }
 
 impl EventKind {
@@ -55,6 +61,8 @@ impl EventKind {
                 | EventKind::EstimateFresh
                 | EventKind::TaskStep
                 | EventKind::Stopping
+                | EventKind::Operator
+                | EventKind::Recovered
         )
     }
 }
@@ -160,6 +168,7 @@ pub struct Shared {
     loop_stats: Mutex<LoopStats>,
     events: Mutex<VecDeque<PipelineEvent>>,
     events_total: AtomicU64,
+    outcomes: Mutex<RunOutcomes>,
 }
 
 /// The planner thread's state.
@@ -171,6 +180,12 @@ pub struct PlannerReport {
     pub object_stale: bool,
     /// Why the planner is no longer stepped (a loop fault), if it is not.
     pub paused: Option<String>,
+    /// A person paused the task (`graspd ctl pause`).
+    pub operator_paused: bool,
+    /// A pause waits for the current step to end.
+    pub pause_pending: bool,
+    /// The hand's last reported state.
+    pub gripper: Option<GripperState>,
 }
 
 impl Shared {
@@ -194,15 +209,23 @@ impl Shared {
                 status: TaskStatus::Waiting,
                 object_stale: false,
                 paused: None,
+                operator_paused: false,
+                pause_pending: false,
+                gripper: None,
             }),
             loop_stats: Mutex::new(LoopStats::default()),
             events: Mutex::new(VecDeque::with_capacity(EVENTS_KEPT)),
             events_total: AtomicU64::new(0),
+            outcomes: Mutex::new(RunOutcomes::default()),
         }
     }
 
     /// Records an event and logs it (faults as warnings).
     pub fn event(&self, stage: &'static str, kind: EventKind, message: String) {
+        self.outcomes
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .record_event(kind, &message);
         if kind.is_fault() {
             tracing::warn!(stage, kind = ?kind, "{message}");
         } else {
@@ -219,6 +242,24 @@ impl Shared {
             message,
         });
         self.events_total.fetch_add(1, Ordering::Relaxed);
+    }
+
+    /// Records how a task ended (`Done` or `Aborted`; other statuses are ignored).
+    pub fn task_ended(&self, status: &TaskStatus) {
+        let mut o = self.outcomes.lock().unwrap_or_else(|p| p.into_inner());
+        match status {
+            TaskStatus::Done => o.placed += 1,
+            TaskStatus::Aborted(why) => o.aborted.add(why),
+            TaskStatus::Waiting | TaskStatus::Running(_) => {}
+        }
+    }
+
+    /// What the run achieved so far.
+    pub fn outcomes(&self) -> RunOutcomes {
+        self.outcomes
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .clone()
     }
 
     /// Publishes the loop's newest statistics (the planner thread's copy).

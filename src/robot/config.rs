@@ -74,6 +74,8 @@ pub struct SimConfig {
     pub joint_noise_std: f64,
     /// Standard deviation of the measured-torque noise (Nm).
     pub torque_noise_std: f64,
+    /// Scripted faults of the simulated robot (`graspd run` only; off by default).
+    pub faults: super::SimFaultsConfig,
 }
 
 impl Default for SimConfig {
@@ -84,6 +86,7 @@ impl Default for SimConfig {
             viscous_friction: [0.0; 7],
             joint_noise_std: 0.0,
             torque_noise_std: 0.0,
+            faults: super::SimFaultsConfig::default(),
         }
     }
 }

@@ -84,6 +84,12 @@ pub enum DriverError {
     /// The robot sent something the client could not decode.
     #[error("robot protocol error: {0}; check that robot.franka.version matches the robot")]
     Protocol(String),
+    /// [`RobotDriver::recover`] was refused: the cause of the fault is still there.
+    #[error("recovery refused, the fault persists: {reason}")]
+    FaultPersists {
+        /// What the robot (or the driver) said.
+        reason: String,
+    },
     /// An error injected by a test wrapper.
     #[error("injected driver fault at tick {tick}")]
     Injected {
@@ -102,6 +108,21 @@ pub trait RobotDriver: Send {
     fn read_state(&mut self) -> Result<RobotState, DriverError>;
     /// Sends one torque command (Nm, gravity excluded: the robot adds it).
     fn send_torque(&mut self, tau: &JointVector) -> Result<(), DriverError>;
+    /// Clears a fault of the robot after the driver failed (libfranka's
+    /// `automaticErrorRecovery` on the real robot), so that the next `send_torque` starts
+    /// a new motion. Blocking: never called inside a tick, only by the control thread
+    /// while the loop is not running. `Err` while the cause persists (the robot refuses,
+    /// or the fault is still there). The default is for drivers whose errors are all
+    /// transient (nothing is latched, so nothing needs clearing).
+    fn recover(&mut self) -> Result<(), DriverError> {
+        Ok(())
+    }
+    /// The share of the last 100 commands the robot received, in `[0, 1]` (the Franka
+    /// robot state's `control_command_success_rate`); `None` when the robot does not report
+    /// it (the simulation loses no command). Read once a tick: must not allocate or block.
+    fn command_success_rate(&self) -> Option<f64> {
+        None
+    }
 }
 
 impl<D: RobotDriver + ?Sized> RobotDriver for Box<D> {
@@ -116,5 +137,11 @@ impl<D: RobotDriver + ?Sized> RobotDriver for Box<D> {
     }
     fn send_torque(&mut self, tau: &JointVector) -> Result<(), DriverError> {
         (**self).send_torque(tau)
+    }
+    fn recover(&mut self) -> Result<(), DriverError> {
+        (**self).recover()
+    }
+    fn command_success_rate(&self) -> Option<f64> {
+        (**self).command_success_rate()
     }
 }

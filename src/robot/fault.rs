@@ -66,4 +66,10 @@ impl<D: RobotDriver> RobotDriver for FaultInjector<D> {
     fn send_torque(&mut self, tau: &JointVector) -> Result<(), DriverError> {
         self.inner.send_torque(tau)
     }
+    fn recover(&mut self) -> Result<(), DriverError> {
+        self.inner.recover()
+    }
+    fn command_success_rate(&self) -> Option<f64> {
+        self.inner.command_success_rate()
+    }
 }

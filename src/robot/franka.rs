@@ -35,6 +35,19 @@
 //! itself. Connection and version errors at connect ([`FrankaConnectError`]) say which robot
 //! system needs which client: FCI v5 = Franka Emika Robot (Panda) on the 4.x system image
 //! (libfranka 0.9.2), FCI v10 = Franka Research 3 (libfranka 0.21.2).
+//!
+//! # Recovery
+//! [`RobotDriver::recover`] (on a person's request, `graspd ctl recover`, while the loop
+//! waits in [`crate::control::LoopMode::Faulted`]) runs the robot's `automaticErrorRecovery`
+//! and then reads a state that must carry no error; only then is the driver idle again and
+//! the next `send_torque` starts a new motion. A refusal (user stop pressed, manual
+//! recovery needed in Desk, errors still set) is [`DriverError::FaultPersists`].
+//!
+//! # Lost commands
+//! Every state carries `control_command_success_rate`, the share of the last 100 commands
+//! the robot received; while a motion runs the driver reports it to the loop
+//! ([`RobotDriver::command_success_rate`]), which warns and stops on
+//! `control.safety.{warn,min}_command_success_rate`.
 
 use std::time::Duration;
 
@@ -233,6 +246,8 @@ pub struct FrankaDriver {
     first_time_ms: Option<u64>,
     /// The command `send_torque` produced, sent at the next `read_state`.
     pending: Option<ControllerCommand>,
+    /// `control_command_success_rate` of the last state.
+    success_rate: f64,
     disagreements: Vec<ModelDisagreement>,
 }
 
@@ -298,6 +313,7 @@ impl FrankaDriver {
             last_tau_d: [0.0; 7],
             first_time_ms: None,
             pending: None,
+            success_rate: 0.0,
             disagreements: Vec::new(),
         };
         if cfg.model_check {
@@ -388,6 +404,7 @@ impl FrankaDriver {
 
     fn convert(&mut self, s: &franka::RobotState) -> RobotState {
         self.last_tau_d = s.tau_J_d;
+        self.success_rate = s.control_command_success_rate;
         let now = s.time.as_millis();
         let first = *self.first_time_ms.get_or_insert(now);
         RobotState {
@@ -512,6 +529,33 @@ impl RobotDriver for FrankaDriver {
             torque_command_finished: 0,
         });
         Ok(())
+    }
+
+    fn recover(&mut self) -> Result<(), DriverError> {
+        if !matches!(self.phase, Phase::Failed(_)) {
+            return Ok(()); // nothing latched
+        }
+        let persists = |e: FrankaError| DriverError::FaultPersists {
+            reason: e.to_string(),
+        };
+        self.robot.automatic_error_recovery().map_err(persists)?;
+        let state = self.robot.read_once().map_err(persists)?;
+        if state.current_errors.any() {
+            return Err(DriverError::FaultPersists {
+                reason: format!(
+                    "the robot still reports {}",
+                    state.current_errors.names().join(", ")
+                ),
+            });
+        }
+        self.convert(&state);
+        self.phase = Phase::Idle;
+        self.pending = None;
+        Ok(())
+    }
+
+    fn command_success_rate(&self) -> Option<f64> {
+        matches!(self.phase, Phase::Active { .. }).then_some(self.success_rate)
     }
 }
 

@@ -2,13 +2,16 @@
 //! `tracing` (journald when its socket exists, else stderr), `sd_notify` READY /
 //! WATCHDOG / STOPPING, and SIGTERM/SIGINT turned into a flag the loops watch.
 //! [`hangup`]: SIGHUP logged and ignored; [`instance_lock`]: one graspd per robot;
-//! [`exit_code`]: what `graspd run`'s exit status means; [`preflight`]: the host checks
-//! of `graspd doctor`.
+//! [`exit_code`]: what `graspd run`'s exit status means; [`stop_signal`]: which signal
+//! stopped it; [`control_socket`]: `graspd ctl`'s Unix-domain socket; [`preflight`]: the
+//! host checks of `graspd doctor`.
 
+pub mod control_socket;
 pub mod exit_code;
 pub mod hangup;
 pub mod instance_lock;
 pub mod preflight;
+pub mod stop_signal;
 
 pub mod config;
 
@@ -42,7 +45,15 @@ pub fn init_logging(level: &str) {
             .try_init(),
         None => tracing_subscriber::registry()
             .with(filter)
-            .with(tracing_subscriber::fmt::layer().with_writer(std::io::stderr))
+            .with(
+                tracing_subscriber::fmt::layer()
+                    .with_writer(std::io::stderr)
+                    // Colour codes only on a terminal.
+                    .with_ansi(
+                        std::io::IsTerminal::is_terminal(&std::io::stderr())
+                            && std::env::var_os("NO_COLOR").is_none(),
+                    ),
+            )
             .try_init(),
     };
     let _ = result; // already initialised (tests, or a second call)

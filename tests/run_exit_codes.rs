@@ -1,0 +1,91 @@
+//! `graspd run`'s exit status says why it ended (issue 14 point 3; the codes are
+//! `graspd::service::exit_code`): a requested stop exits 0, a safety stop 3, a robot
+//! driver fault 4 — the faults scripted through `[sim.faults]` with
+//! `service.on_fault = "exit"` (the default, `hold`, stays up: tests/graspd_ctl.rs).
+
+mod cli_support;
+
+use std::time::Duration;
+
+use cli_support::{Daemon, sim_config_with};
+use graspd::service::exit_code;
+use toml::Value;
+
+const LONG: Duration = Duration::from_secs(120);
+
+/// The shipped sim config with the arm holding still (idle planner) and a deadline-miss
+/// limit a loaded 2-core machine cannot reach by itself: these tests are about the other
+/// stop reasons.
+fn config(extra: &[(&str, Value)]) -> String {
+    let mut settings = vec![
+        ("pipeline.planner", Value::from("idle")),
+        (
+            "control.safety.max_consecutive_misses",
+            Value::from(100_000),
+        ),
+    ];
+    settings.extend(extra.iter().cloned());
+    sim_config_with(&settings)
+}
+
+#[test]
+fn duration_elapsed_exits_zero() {
+    let (code, log) = Daemon::start(&config(&[]), &["--duration", "2"]).wait(LONG);
+    assert_eq!(code, Some(i32::from(exit_code::REQUESTED_STOP)), "{log}");
+    assert!(log.contains("stopping (--duration elapsed)"), "{log}");
+    assert!(log.contains("arm at rest"), "{log}");
+}
+
+#[test]
+fn sigint_is_logged_as_sigint_and_exits_zero() {
+    let mut d = Daemon::start(&config(&[]), &[]);
+    d.wait_for_log("graspd running", LONG);
+    d.signal(libc::SIGINT);
+    let (code, log) = d.wait(LONG);
+    assert_eq!(code, Some(0), "{log}");
+    assert!(log.contains("stopping (SIGINT)"), "{log}");
+    assert!(!log.contains("stopping (SIGTERM)"), "{log}");
+}
+
+#[test]
+fn a_safety_stop_exits_three() {
+    let cfg = config(&[
+        ("service.on_fault", Value::from("exit")),
+        ("sim.faults.non_finite_state_at_s", Value::from(1.0)),
+    ]);
+    let (code, log) = Daemon::start(&cfg, &[]).wait(LONG);
+    assert_eq!(code, Some(i32::from(exit_code::SAFETY_STOP)), "{log}");
+    assert!(log.contains("safety: non-finite q at index 3"), "{log}");
+    assert!(log.contains("exit status 3"), "{log}");
+}
+
+#[test]
+fn a_driver_fault_exits_four() {
+    let cfg = config(&[
+        ("service.on_fault", Value::from("exit")),
+        ("sim.faults.driver_fault_at_s", Value::from(1.0)),
+    ]);
+    let (code, log) = Daemon::start(&cfg, &[]).wait(LONG);
+    assert_eq!(code, Some(i32::from(exit_code::DRIVER_ERROR)), "{log}");
+    assert!(log.contains("driver error `injected`"), "{log}");
+}
+
+#[test]
+fn a_bad_flag_is_a_usage_error() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["run", "--no-such-flag"])
+        .output()
+        .expect("run graspd");
+    assert_eq!(out.status.code(), Some(i32::from(exit_code::USAGE_ERROR)));
+}
+
+#[test]
+fn a_bad_config_is_a_startup_error() {
+    let cfg = config(&[(
+        "control.impedance.translational_stiffness",
+        Value::from(-1.0),
+    )]);
+    let (code, log) = Daemon::start(&cfg, &[]).wait(LONG);
+    assert_eq!(code, Some(i32::from(exit_code::STARTUP_ERROR)), "{log}");
+    assert!(log.contains("translational_stiffness"), "{log}");
+}
