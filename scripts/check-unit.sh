@@ -1,6 +1,8 @@
 #!/bin/sh
-# Checks systemd/graspd.service with systemd-analyze: `verify` must be clean and
-# `security` must rate the exposure at most 4.0 ("OK" or better).
+# Checks systemd/graspd.service: `RestartPreventExitStatus=` lists every robot-fault exit
+# code of src/service/exit_code.rs (a fault waits for a person, never a restart into motion);
+# with systemd-analyze, `verify` must be clean and `security` must rate the exposure at
+# most 4.0 ("OK" or better).
 #
 # The unit names the installed binary /usr/local/bin/graspd; here it is replaced by the
 # built one (BIN, default target/release/graspd) so `verify` can check it exists and runs.
@@ -10,6 +12,24 @@ set -eu
 here=$(cd "$(dirname "$0")/.." && pwd)
 bin=${BIN:-$here/target/release/graspd}
 max=${MAX_EXPOSURE:-4.0}
+# The fault codes, read from the source (`pub const SAFETY_STOP: u8 = 3;` ...).
+prevented=$(sed -n 's/^RestartPreventExitStatus=//p' "$here/systemd/graspd.service")
+for name in SAFETY_STOP DRIVER_ERROR DEADLINE_MISSES ROBOT_LOCKED; do
+    code=$(sed -n "s/^pub const $name: u8 = \([0-9]*\);/\1/p" "$here/src/service/exit_code.rs")
+    if [ -z "$code" ]; then
+        echo "no $name in src/service/exit_code.rs" >&2
+        exit 1
+    fi
+    case " $prevented " in
+    *" $code "*) ;;
+    *)
+        echo "RestartPreventExitStatus=$prevented lacks $code ($name): the unit would restart into motion after a robot fault" >&2
+        exit 1
+        ;;
+    esac
+done
+echo "restart: never after $prevented"
+
 if ! command -v systemd-analyze >/dev/null 2>&1; then
     echo "skipped: no systemd-analyze" >&2
     exit 77

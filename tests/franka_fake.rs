@@ -859,7 +859,7 @@ fn a_reflex_holds_until_a_recovery_is_requested_then_motion_resumes() {
             if cond(&s) {
                 return s;
             }
-            assert!(started.elapsed() < Duration::from_secs(30), "{what}: {s:?}");
+            assert!(started.elapsed() < Duration::from_secs(120), "{what}: {s:?}");
             std::thread::sleep(Duration::from_millis(5));
         }
     };

@@ -24,3 +24,42 @@ fn the_unit_verifies_cleanly_and_rates_at_most_4() {
         "{stdout}"
     );
 }
+
+/// The values of every `KEY=` line of the unit's `[Service]` section, split on spaces.
+fn service_values(unit: &str, key: &str) -> Vec<String> {
+    let prefix = format!("{key}=");
+    unit.lines()
+        .filter_map(|l| l.trim().strip_prefix(prefix.as_str()))
+        .flat_map(|v| v.split_whitespace().map(str::to_string))
+        .collect()
+}
+
+/// Issue 18 point 1: a robot fault never restarts the daemon into motion. Every exit code
+/// that means a fault or a robot someone else drives (`graspd::service::exit_code`: safety
+/// stop, driver error or reflex, missed deadlines, locked) is in `RestartPreventExitStatus=`,
+/// and the others are not (a requested stop is no failure; after a start-up error, e.g. the
+/// robot not reachable yet, or a failed camera or detector thread the robot itself is not
+/// in a fault, so `Restart=on-failure` tries again, at most `StartLimitBurst` times).
+#[test]
+fn the_unit_never_restarts_after_a_robot_fault() {
+    use graspd::service::exit_code::*;
+    let unit = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/systemd/graspd.service"
+    ))
+    .expect("systemd/graspd.service");
+    assert_eq!(service_values(&unit, "Restart"), ["on-failure"]);
+    let prevented = service_values(&unit, "RestartPreventExitStatus");
+    for code in [SAFETY_STOP, DRIVER_ERROR, DEADLINE_MISSES, ROBOT_LOCKED] {
+        assert!(
+            prevented.contains(&code.to_string()),
+            "exit code {code} restarts the unit: RestartPreventExitStatus={prevented:?}"
+        );
+    }
+    for code in [REQUESTED_STOP, STARTUP_ERROR, USAGE_ERROR, STAGE_FAILED] {
+        assert!(
+            !prevented.contains(&code.to_string()),
+            "exit code {code} should not be in RestartPreventExitStatus={prevented:?}"
+        );
+    }
+}
