@@ -841,6 +841,8 @@ fn graspd_run_with_no_robot_says_what_to_check() {
 #[test]
 fn a_reflex_holds_until_a_recovery_is_requested_then_motion_resumes() {
     let _s = serial();
+    // The driver's warnings (a refused recovery says why) appear with a failure.
+    let _ = tracing_subscriber::fmt().with_test_writer().try_init();
     let fake = FakeFci::start(5, Event::ReflexAfter(400));
     fake.shared.refuse_recoveries.store(1, Ordering::Relaxed);
     let cfg = config(&fake.addr);
@@ -859,7 +861,10 @@ fn a_reflex_holds_until_a_recovery_is_requested_then_motion_resumes() {
             if cond(&s) {
                 return s;
             }
-            assert!(started.elapsed() < Duration::from_secs(120), "{what}: {s:?}");
+            assert!(
+                started.elapsed() < Duration::from_secs(120),
+                "{what}: {s:?}"
+            );
             std::thread::sleep(Duration::from_millis(5));
         }
     };

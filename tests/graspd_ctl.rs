@@ -101,6 +101,15 @@ fn status_pause_resume_set_and_stop() {
     let dir = tempfile::tempdir().expect("temp dir");
     let (daemon, socket) = start(dir.path(), &[]);
 
+    // Owner and group may talk to the daemon, nobody else.
+    let mode = std::fs::metadata(&socket)
+        .expect("the socket")
+        .permissions();
+    assert_eq!(
+        std::os::unix::fs::PermissionsExt::mode(&mode) & 0o777,
+        0o660,
+        "socket mode"
+    );
     let s = status(&socket);
     assert_eq!(s["ok"], true);
     assert_eq!(s["loop"]["mode"], "Tracking", "{s}");
@@ -178,6 +187,10 @@ fn status_pause_resume_set_and_stop() {
     let (code, log) = daemon.wait(LONG);
     assert_eq!(code, Some(0), "{log}");
     assert!(log.contains("stopping (graspd ctl stop)"), "{log}");
+    assert!(
+        log.contains("arm at rest; exiting (exit status 0)"),
+        "{log}"
+    );
     assert!(!socket.exists(), "the socket is removed at exit");
 }
 

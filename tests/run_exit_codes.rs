@@ -89,3 +89,28 @@ fn a_bad_config_is_a_startup_error() {
     assert_eq!(code, Some(i32::from(exit_code::STARTUP_ERROR)), "{log}");
     assert!(log.contains("translational_stiffness"), "{log}");
 }
+
+/// With `service.on_fault = "hold"` (the default) the daemon stays up after the fault
+/// scripted by `fault_key` and holds the arm; a SIGTERM then still exits with the fault's
+/// code (the fault was never recovered), which the unit does not restart.
+fn held_fault_then_sigterm(fault_key: &str) -> (Option<i32>, String) {
+    let mut d = Daemon::start(&config(&[(fault_key, Value::from(1.0))]), &[]);
+    d.wait_for_log("the control loop brought the arm to rest", LONG);
+    d.signal(libc::SIGTERM);
+    d.wait(LONG)
+}
+
+#[test]
+fn a_held_driver_fault_stopped_by_sigterm_exits_four() {
+    let (code, log) = held_fault_then_sigterm("sim.faults.driver_fault_at_s");
+    assert_eq!(code, Some(i32::from(exit_code::DRIVER_ERROR)), "{log}");
+    assert!(log.contains("stopping (SIGTERM)"), "{log}");
+}
+
+#[test]
+fn a_held_safety_stop_stopped_by_sigterm_exits_three() {
+    let (code, log) = held_fault_then_sigterm("sim.faults.non_finite_state_at_s");
+    assert_eq!(code, Some(i32::from(exit_code::SAFETY_STOP)), "{log}");
+    assert!(log.contains("stopping (SIGTERM)"), "{log}");
+    assert!(log.contains("stopped with a fault outstanding"), "{log}");
+}

@@ -39,9 +39,11 @@
 //! # Recovery
 //! [`RobotDriver::recover`] (on a person's request, `graspd ctl recover`, while the loop
 //! waits in [`crate::control::LoopMode::Faulted`]) runs the robot's `automaticErrorRecovery`
-//! and then reads a state that must carry no error; only then is the driver idle again and
-//! the next `send_torque` starts a new motion. A refusal (user stop pressed, manual
-//! recovery needed in Desk, errors still set) is [`DriverError::FaultPersists`].
+//! and then reads states until one carries no error (at most 100 ms of them: the newest
+//! state queued when the robot answers may predate the recovery); only then is the driver
+//! idle again and the next `send_torque` starts a new motion. A refusal (user stop
+//! pressed, manual recovery needed in Desk, errors still set) is
+//! [`DriverError::FaultPersists`].
 //!
 //! # Lost commands
 //! Every state carries `control_command_success_rate`, the share of the last 100 commands
@@ -474,6 +476,10 @@ impl FrankaDriver {
     }
 }
 
+/// States read after a granted error recovery before the errors still set count as a
+/// fault that persists: 100 states, 100 ms at the robot's 1 kHz.
+const RECOVERY_STATES: u32 = 100;
+
 impl RobotDriver for FrankaDriver {
     fn name(&self) -> &str {
         &self.name
@@ -539,7 +545,15 @@ impl RobotDriver for FrankaDriver {
             reason: e.to_string(),
         };
         self.robot.automatic_error_recovery().map_err(persists)?;
-        let state = self.robot.read_once().map_err(persists)?;
+        // The newest state queued when the robot answers may still predate the recovery:
+        // read fresh ones (each `read_once` waits for a newer message) until one is clear.
+        let mut state = self.robot.read_once().map_err(persists)?;
+        for _ in 1..RECOVERY_STATES {
+            if !state.current_errors.any() {
+                break;
+            }
+            state = self.robot.read_once().map_err(persists)?;
+        }
         if state.current_errors.any() {
             return Err(DriverError::FaultPersists {
                 reason: format!(
