@@ -24,6 +24,7 @@ pub mod object;
 pub mod pipeline;
 pub mod plan;
 pub mod problem;
+pub mod record;
 pub mod robot;
 pub mod service;
 pub mod sim;

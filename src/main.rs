@@ -29,6 +29,9 @@ enum Command {
     /// Run the daemon (as the systemd service does) until SIGTERM; the exit status says why
     /// it ended (0 requested stop, 3 safety stop, 4 robot fault, 5 missed deadlines, …).
     Run(cli::run::RunArgs),
+    /// Summarize a recording (`run --record`, `sim --record`): duration, topics, message
+    /// counts and rates, task events.
+    Replay(cli::replay::ReplayArgs),
     /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
     Dmp(cli::dmp::DmpArgs),
     /// Teach mode: make the arm compliant and record a demonstration.
@@ -84,6 +87,7 @@ fn main() -> ExitCode {
         Command::Model(args) => cli::model::run(&args),
         Command::Sim(args) => cli::sim::run(&args),
         Command::Run(args) => cli::run::run(&args),
+        Command::Replay(args) => cli::replay::run(&args),
         Command::Dmp(args) => cli::dmp::run(&args),
         Command::Teach(args) => cli::teach::run(&args),
         Command::Localize(args) => cli::localize::run(&args),

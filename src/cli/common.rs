@@ -26,3 +26,34 @@ pub fn load_model(config: &Config) -> Result<PandaModel> {
         None => Ok(PandaModel::embedded()?),
     }
 }
+
+/// Starts `graspd run --record`'s recorder on `pipeline`'s taps, beside the planner's core.
+pub fn start_recorder(
+    path: &Path,
+    config: &Config,
+    pipeline: &graspd::pipeline::Pipeline,
+    taps: graspd::pipeline::tap::TapReceivers,
+) -> Result<graspd::pipeline::recorder::Recorder> {
+    use graspd::pipeline::recorder::{Recorder, RecorderInputs};
+    let inputs = RecorderInputs {
+        cameras: config.cameras.clone(),
+        model: load_model(config)?,
+        placement: config.threads.planner,
+    };
+    let recorder = Recorder::start(path, inputs, pipeline.shared(), taps)?;
+    tracing::info!("recording to {}", path.display());
+    Ok(recorder)
+}
+
+/// Closes the recording; a failed recording is logged (the run itself went on).
+pub fn finish_recorder(path: &Path, recorder: graspd::pipeline::recorder::Recorder) {
+    match recorder.finish(path) {
+        Ok(end) => tracing::info!(
+            "recorded {} messages to {} (graspd replay {} summarizes it)",
+            end.messages,
+            end.path.display(),
+            end.path.display()
+        ),
+        Err(e) => tracing::error!("{e}"),
+    }
+}

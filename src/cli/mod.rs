@@ -11,6 +11,7 @@ pub mod doctor;
 pub mod localize;
 pub mod model;
 pub mod render;
+pub mod replay;
 pub mod run;
 pub mod sim;
 mod sim_batch;

@@ -16,7 +16,7 @@ use graspd::bounds::{self, Bounds};
 use graspd::config::RobotBackend;
 use graspd::control::{LoopEnd, LoopMode, LoopStats};
 use graspd::model::JointVector;
-use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tasks};
+use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tap, tasks};
 use graspd::robot::{Pacing, RobotDriver, SimRobot, SimRobotOptions};
 use graspd::service;
 
@@ -39,6 +39,10 @@ pub struct RunArgs {
     /// Connect to the robot, read and print its state, and exit without moving it.
     #[arg(long)]
     pub dry_run: bool,
+    /// Record the run into this MCAP file (arm, cameras, boxes, tracks, loop statistics,
+    /// events; opens in Foxglove and PlotJuggler; `graspd replay FILE` summarizes it).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
 }
 
 fn log_stats(s: &LoopStats) {
@@ -189,7 +193,20 @@ pub fn run(args: &RunArgs) -> Result<()> {
     for note in &notes {
         tracing::warn!("{note}");
     }
-    let mut pipeline = Pipeline::start(&config, parts)?;
+    let (taps, tap_ends) = match &args.record {
+        Some(_) => {
+            let (t, r) = tap::taps(graspd::record::IMAGE_HZ);
+            (t, Some(r))
+        }
+        None => (tap::TapSenders::off(), None),
+    };
+    let mut pipeline = Pipeline::start_tapped(&config, parts, taps)?;
+    let recorder = match (&args.record, tap_ends) {
+        (Some(path), Some(ends)) => Some(super::common::start_recorder(
+            path, &config, &pipeline, ends,
+        )?),
+        _ => None,
+    };
     service::notify_ready("pipeline running");
     tracing::info!(
         planner = ?config.pipeline.planner,
@@ -253,6 +270,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     service::notify_stopping();
     let end = pipeline.finish();
+    if let (Some(path), Some(recorder)) = (&args.record, recorder) {
+        super::common::finish_recorder(path, recorder);
+    }
     let s = end.loop_stats;
     tracing::info!("status: {}", end.snapshot.status_line(previous.as_ref()));
     log_stats(&s);

@@ -458,6 +458,9 @@ impl<D: RobotDriver> ControlLoop<D> {
             self.stats.position = p.into();
             self.stats.orientation = [o.i, o.j, o.k, o.w];
             let target = self.impedance.commanded();
+            let t = &target.orientation;
+            self.stats.target_position = target.position.into();
+            self.stats.target_orientation = [t.i, t.j, t.k, t.w];
             self.stats.position_error_m = (p - target.position).norm();
             self.stats.orientation_error_rad = angle_between(&o, &target.orientation);
         }

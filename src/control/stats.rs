@@ -123,6 +123,11 @@ pub struct LoopStats {
     pub position: [f64; 3],
     /// Controlled frame orientation (x, y, z, w).
     pub orientation: [f64; 4],
+    /// The set-point last commanded (m, base frame; the impedance law's smoothing moves
+    /// toward it): the "desired" pose of recordings.
+    pub target_position: [f64; 3],
+    /// Its orientation (x, y, z, w).
+    pub target_orientation: [f64; 4],
     /// Distance of the frame from the commanded target (m).
     pub position_error_m: f64,
     /// Angle between the frame and the commanded orientation (rad).

@@ -23,6 +23,7 @@ use std::time::Duration;
 use super::channel::DropOldestReceiver;
 use super::inference::DetectionBatch;
 use super::status::{Shared, TrackerSummary};
+use super::tap::{PREDICTION_S, TrackSample, TrackTap, TrackView};
 use crate::control::clock;
 use crate::control::handoff::HandoffWriter;
 use crate::estimate::{FilterKind, Observation, Tracker, TrackingConfig, build_tracker};
@@ -124,6 +125,38 @@ impl ClassTrackers {
         }
     }
 
+    /// Per class `batch` measures and its tracker has an estimate: the measurement minus
+    /// the tracker's prediction at the batch's time (call before [`apply`](Self::apply)).
+    pub fn innovations(
+        &self,
+        batch: &DetectionBatch,
+    ) -> Vec<(ObjectClass, nalgebra::Vector3<f64>)> {
+        self.trackers
+            .iter()
+            .filter_map(|(class, tracker)| {
+                let m = batch.measurements.iter().find(|m| m.class == *class)?;
+                let predicted = tracker.predict(batch.t)?;
+                Some((*class, m.position - predicted.position))
+            })
+            .collect()
+    }
+
+    /// Every class with an estimate, with its prediction [`PREDICTION_S`] ahead.
+    pub fn views(&self) -> Vec<TrackView> {
+        self.trackers
+            .iter()
+            .filter_map(|(class, tracker)| {
+                let e = tracker.estimate()?;
+                Some(TrackView {
+                    class: *class,
+                    position: e.position,
+                    velocity: e.velocity,
+                    predicted: tracker.predict(e.t + PREDICTION_S).map(|p| p.position),
+                })
+            })
+            .collect()
+    }
+
     /// The trackers' state for the status line.
     pub fn summary(&self, target: Option<ObjectTrack>) -> TrackerSummary {
         let mut tracked = [false; 3];
@@ -155,12 +188,26 @@ pub fn run_estimation(
     stale_after_s: f64,
     shared: Arc<Shared>,
     stop: Arc<AtomicBool>,
+    tap: TrackTap,
 ) {
     while !stop.load(Ordering::Relaxed) {
         match batches.recv_timeout(POLL) {
             Ok(Some(batch)) => {
                 shared.batches.fetch_add(1, Ordering::Relaxed);
+                let innovations = if tap.is_on() {
+                    trackers.innovations(&batch)
+                } else {
+                    Vec::new()
+                };
                 trackers.apply(&batch);
+                if tap.is_on() {
+                    tap.offer(TrackSample {
+                        t: batch.t,
+                        innovations,
+                        tracks: trackers.views(),
+                        target: trackers.target,
+                    });
+                }
             }
             Ok(None) => {}
             Err(_) => break,

@@ -27,6 +27,7 @@ use nalgebra::Vector3;
 
 use super::channel::{DropOldestReceiver, DropOldestSender, recv_any};
 use super::status::{EventKind, Shared, Throttle};
+use super::tap::VisionTap;
 use crate::control::clock;
 use crate::object::ObjectClass;
 use crate::vision::config::LocalizationMethod;
@@ -189,6 +190,8 @@ pub struct InferenceStage {
     pub camera_timeout_s: f64,
     /// Batches to the estimation thread.
     pub out: DropOldestSender<DetectionBatch>,
+    /// Detected groups (and decimated images) to a recorder.
+    pub tap: VisionTap,
 }
 
 /// How long the thread waits for a frame before checking the cameras and the stop flag.
@@ -296,6 +299,7 @@ impl InferenceStage {
             let Some(detections) = self.detect_set(&set, &shared, &mut throttle) else {
                 continue;
             };
+            self.tap.offer(&set, &detections);
             let per_camera: Vec<&[Detection]> = detections.iter().map(Vec::as_slice).collect();
             let (measurements, failed) =
                 localize_classes(&self.localizer, &per_camera, &self.allowed, &mut points);

@@ -33,8 +33,10 @@ pub mod estimation;
 pub mod inference;
 pub mod open_cameras;
 pub mod planner;
+pub mod recorder;
 pub mod runner;
 pub mod status;
+pub mod tap;
 pub mod tasks;
 pub mod threads;
 

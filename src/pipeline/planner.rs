@@ -26,6 +26,7 @@ use nalgebra::Vector3;
 
 use super::clock::RobotClock;
 use super::status::{EventKind, Shared, Throttle};
+use super::tap::{PlannerSample, PlannerTap};
 use crate::control::clock;
 use crate::control::handoff::HandoffReader;
 use crate::control::{CartesianTarget, ControlCommand, LoopLink, LoopMode, LoopStats, RestReason};
@@ -182,6 +183,8 @@ pub struct PlannerStage {
     pub rate_hz: f64,
     /// `pipeline.stale_after_s`.
     pub stale_after_s: f64,
+    /// The hand's state and the meeting point to a recorder.
+    pub tap: PlannerTap,
 }
 
 /// What the planner thread hands back when it stops.
@@ -323,6 +326,11 @@ impl PlannerStage {
             };
             actions.clear();
             let status = self.planner.step(&input, &mut actions);
+            self.tap.offer(PlannerSample {
+                t: host,
+                gripper: gripper_state,
+                meeting_point: self.planner.meeting_point(),
+            });
             shared.planner_steps.fetch_add(1, Ordering::Relaxed);
             for action in &actions {
                 if !guard.allows(action, &arm, gripper_state.holding) {

@@ -27,6 +27,7 @@ use super::estimation::{ClassTrackers, run_estimation};
 use super::inference::InferenceStage;
 use super::planner::{PlannerEnd, PlannerStage};
 use super::status::{EventKind, PipelineSnapshot, Shared};
+use super::tap::{TapSenders, TrackTap, VisionTap};
 use super::threads::spawn_stage;
 use crate::config::Config;
 use crate::control::clock;
@@ -194,6 +195,21 @@ fn run_world(mut parts: SimWorldParts, rate_hz: f64, shared: Arc<Shared>, stop: 
 impl Pipeline {
     /// Starts every stage (see the module doc for the order).
     pub fn start(config: &Config, parts: PipelineParts) -> Result<Self, PipelineError> {
+        Self::start_tapped(config, parts, TapSenders::off())
+    }
+
+    /// [`start`](Self::start), the stages offering their data to `taps` (a recorder's:
+    /// [`super::tap::taps`]).
+    pub fn start_tapped(
+        config: &Config,
+        parts: PipelineParts,
+        taps: TapSenders,
+    ) -> Result<Self, PipelineError> {
+        let TapSenders {
+            vision: vision_tap,
+            tracks: track_tap,
+            planner: planner_tap,
+        } = taps;
         let p = &config.pipeline;
         let threads = &config.threads;
         let PipelineParts {
@@ -290,7 +306,7 @@ impl Pipeline {
         // 3–5. Capture (one thread per camera), inference, estimation.
         let (track_w, track_r) = handoff(None);
         match vision {
-            Some(v) => pipeline.start_vision(config, v, track_w)?,
+            Some(v) => pipeline.start_vision(config, v, track_w, vision_tap, track_tap)?,
             None => tracing::warn!(
                 "no [[cameras]] configured: running without vision (the planner gets no object)"
             ),
@@ -304,6 +320,7 @@ impl Pipeline {
             tracks: track_r,
             rate_hz: p.planner_rate_hz,
             stale_after_s: p.stale_after_s,
+            tap: planner_tap,
         };
         let s = Arc::clone(&shared);
         let h = spawn_stage("planner", threads.planner, move || {
@@ -319,6 +336,8 @@ impl Pipeline {
         config: &Config,
         vision: VisionParts,
         track_w: HandoffWriter<Option<ObjectTrack>>,
+        vision_tap: VisionTap,
+        track_tap: TrackTap,
     ) -> Result<(), PipelineError> {
         let (p, threads) = (&config.pipeline, &config.threads);
         let shared = Arc::clone(&self.shared);
@@ -358,6 +377,7 @@ impl Pipeline {
             pair_tolerance_s: p.pair_tolerance_s,
             camera_timeout_s: p.camera_timeout_s,
             out: batch_tx,
+            tap: vision_tap,
         };
         let (s, st) = (Arc::clone(&shared), Arc::clone(&stage_stop));
         let h = spawn_stage("inference", threads.inference, move || inference.run(s, st))
@@ -371,7 +391,7 @@ impl Pipeline {
             p.stale_after_s,
         );
         let h = spawn_stage("estimation", threads.estimation, move || {
-            run_estimation(trackers, batch_rx, track_w, stale, s, st);
+            run_estimation(trackers, batch_rx, track_w, stale, s, st, track_tap);
         })
         .map_err(spawn_err("estimation"))?;
         self.stages.push(("estimation".into(), h));
@@ -382,6 +402,11 @@ impl Pipeline {
     /// What the control thread's real-time setup achieved.
     pub fn realtime_report(&self) -> &RealtimeReport {
         &self.realtime
+    }
+
+    /// The counters, events and loop statistics the stages share (a recorder samples them).
+    pub fn shared(&self) -> Arc<Shared> {
+        Arc::clone(&self.shared)
     }
 
     /// The counters and events now.

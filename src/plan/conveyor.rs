@@ -259,6 +259,13 @@ impl ConveyorGrasp {
 }
 
 impl TaskPlanner for ConveyorGrasp {
+    fn meeting_point(&self) -> Option<Vector3<f64>> {
+        if !matches!(self.step, Step::Approach | Step::Descend) {
+            return None;
+        }
+        self.planned_meeting.map(|(p, _)| p)
+    }
+
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         let now = input.now_s;
         if input.loop_stats.ticks > 0 {

@@ -115,6 +115,10 @@ impl TaskSequencer {
 }
 
 impl TaskPlanner for TaskSequencer {
+    fn meeting_point(&self) -> Option<Vector3<f64>> {
+        self.current.as_ref()?.meeting_point()
+    }
+
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         if self.home.is_none() && input.loop_stats.ticks > 0 {
             self.home = Some(input.loop_stats.pose());

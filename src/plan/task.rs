@@ -86,6 +86,12 @@ pub enum TaskStatus {
 pub trait TaskPlanner: Send {
     /// One step: reads `input`, pushes actions into `actions` (cleared by the caller).
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus;
+
+    /// Where the planner means to meet a moving object (m, base frame), while it goes
+    /// there; `None` for planners that do not meet objects (for recordings and views).
+    fn meeting_point(&self) -> Option<Vector3<f64>> {
+        None
+    }
 }
 
 /// The command a planner sends when it gives up: rise `rise_m` straight up from where

@@ -1,0 +1,342 @@
+//! The recorder thread of `graspd run --record FILE`: drains the stages' taps
+//! ([`super::tap`]), samples the loop's statistics the planner thread copies into
+//! [`Shared`], and writes everything into an MCAP file ([`crate::record`]; the topics and
+//! rates are tabled there). It is an ordinary thread placed beside the other non-real-time
+//! stages; the 1 kHz loop does no I/O for it.
+//!
+//! Times: every message is logged at its own time on the host's monotonic clock (capture
+//! time for images, boxes and tracks; sampling time for the arm) shifted to UNIX time by
+//! the offset between the two clocks at start, so a viewer shows wall-clock times.
+//!
+//! The covariance ellipsoids of `/scene/objects` are 3 standard deviations of each
+//! tracker's innovations (running mean of their squares per axis, weight
+//! [`INNOVATION_WEIGHT`]): the trackers do not expose a covariance of their own, and the
+//! innovation spread is what the estimate's error looks like from the measurements.
+
+use std::collections::VecDeque;
+use std::io::BufWriter;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+
+use nalgebra::Vector3;
+
+use super::config::ThreadPlacement;
+use super::status::Shared;
+use super::tap::{PlannerSample, TapReceivers, TrackSample, VisionSample};
+use super::threads::spawn_stage;
+use crate::control::clock;
+use crate::model::PandaModel;
+use crate::record::{self, McapError, ObjectView, TopicWriter};
+use crate::vision::config::CameraConfig;
+
+/// Weight of a new innovation in the running mean of squares (per axis).
+pub const INNOVATION_WEIGHT: f64 = 0.1;
+/// Seconds of set-points kept in the `/scene/plan` trail.
+pub const TRAIL_S: f64 = 3.0;
+
+/// Why a recording failed.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RecordError {
+    /// The file could not be created.
+    #[error("cannot create the recording {path}: {source}")]
+    Create {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// Writing failed (disk full, …); the recording ends there.
+    #[error("writing the recording {path}: {source}")]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// What failed.
+        #[source]
+        source: McapError,
+    },
+    /// The thread could not be started.
+    #[error("cannot start the recorder thread: {0}")]
+    Spawn(std::io::Error),
+    /// The thread panicked.
+    #[error("the recorder thread panicked; {0} may be cut off")]
+    Panicked(PathBuf),
+}
+
+/// What a finished recording holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordEnd {
+    /// The file.
+    pub path: PathBuf,
+    /// Messages written.
+    pub messages: u64,
+}
+
+/// The running recorder.
+pub struct Recorder {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<Result<RecordEnd, RecordError>>,
+}
+
+/// What the recorder needs besides the taps.
+pub struct RecorderInputs {
+    /// The cameras (`[[cameras]]`: poses and intrinsics for frames, frustums, calibrations).
+    pub cameras: Vec<CameraConfig>,
+    /// The arm's model (link frames from the joint angles).
+    pub model: PandaModel,
+    /// Where the thread runs (no real-time priority).
+    pub placement: ThreadPlacement,
+}
+
+impl Recorder {
+    /// Creates `path` and starts the thread.
+    pub fn start(
+        path: &Path,
+        inputs: RecorderInputs,
+        shared: Arc<Shared>,
+        taps: TapReceivers,
+    ) -> Result<Self, RecordError> {
+        let file = std::fs::File::create(path).map_err(|source| RecordError::Create {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let path = path.to_path_buf();
+        let writer =
+            TopicWriter::new(BufWriter::new(file)).map_err(|source| RecordError::Write {
+                path: path.clone(),
+                source,
+            })?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let st = Arc::clone(&stop);
+        let placement = ThreadPlacement {
+            priority: None,
+            ..inputs.placement
+        };
+        let handle = spawn_stage("recorder", placement, move || {
+            let mut sampler = Sampler::new(writer, inputs, shared);
+            let result = sampler.run(&taps, &st).and_then(|()| sampler.finish());
+            result
+                .map(|messages| RecordEnd {
+                    path: path.clone(),
+                    messages,
+                })
+                .map_err(|source| {
+                    tracing::error!(
+                        "recording {}: {source}; the rest is not recorded",
+                        path.display()
+                    );
+                    RecordError::Write { path, source }
+                })
+        })
+        .map_err(RecordError::Spawn)?;
+        Ok(Recorder { stop, handle })
+    }
+
+    /// Drains what is left, writes the summary and closes the file.
+    pub fn finish(self, path: &Path) -> Result<RecordEnd, RecordError> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle
+            .join()
+            .map_err(|_| RecordError::Panicked(path.to_path_buf()))?
+    }
+}
+
+/// A rate: the next due time (ns).
+struct Every {
+    period_ns: u64,
+    next: u64,
+}
+
+impl Every {
+    fn new(hz: f64, now: u64) -> Self {
+        Every {
+            period_ns: (1e9 / hz) as u64,
+            next: now,
+        }
+    }
+    /// Whether it is due at `now` (and schedules the next time: the average rate holds
+    /// through jitter; after a long stall it restarts from now).
+    fn due(&mut self, now: u64) -> bool {
+        if now < self.next {
+            return false;
+        }
+        self.next = (self.next + self.period_ns).max(now);
+        true
+    }
+}
+
+struct Sampler<W: std::io::Write> {
+    out: TopicWriter<W>,
+    cameras: Vec<CameraConfig>,
+    model: PandaModel,
+    shared: Arc<Shared>,
+    /// UNIX ns − monotonic ns.
+    offset_ns: i128,
+    arm: Every,
+    frames: Every,
+    loop_stats: Every,
+    fixed: Every,
+    plan: Every,
+    events: Every,
+    events_seen: u64,
+    trail: VecDeque<(u64, Vector3<f64>)>,
+    meeting: Option<Vector3<f64>>,
+    variance: [Option<[f64; 3]>; 3],
+}
+
+impl<W: std::io::Write> Sampler<W> {
+    fn new(out: TopicWriter<W>, inputs: RecorderInputs, shared: Arc<Shared>) -> Self {
+        let now = clock::now_ns();
+        let unix = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as i128);
+        Sampler {
+            out,
+            cameras: inputs.cameras,
+            model: inputs.model,
+            shared,
+            offset_ns: unix - now as i128,
+            arm: Every::new(record::ARM_STATE_HZ, now),
+            frames: Every::new(record::ARM_FRAMES_HZ, now),
+            loop_stats: Every::new(record::LOOP_STATS_HZ, now),
+            fixed: Every::new(record::STATIC_HZ, now),
+            plan: Every::new(record::PLAN_HZ, now),
+            events: Every::new(5.0, now),
+            events_seen: 0,
+            trail: VecDeque::new(),
+            meeting: None,
+            variance: [None; 3],
+        }
+    }
+
+    fn unix(&self, mono_ns: u64) -> u64 {
+        (mono_ns as i128 + self.offset_ns).max(0) as u64
+    }
+
+    fn unix_s(&self, mono_s: f64) -> u64 {
+        self.unix((mono_s.max(0.0) * 1e9) as u64)
+    }
+
+    fn run(&mut self, taps: &TapReceivers, stop: &AtomicBool) -> Result<(), McapError> {
+        loop {
+            let stopping = stop.load(Ordering::Relaxed);
+            for v in taps.vision.try_iter() {
+                self.vision(&v)?;
+            }
+            for t in taps.tracks.try_iter() {
+                self.tracks(&t)?;
+            }
+            for p in taps.planner.try_iter() {
+                self.planner(&p)?;
+            }
+            let now = clock::now_ns();
+            self.sample(now, stopping)?;
+            if stopping {
+                return Ok(());
+            }
+            clock::sleep_until_ns(self.arm.next.min(now + 10_000_000), 0);
+        }
+    }
+
+    fn finish(self) -> Result<u64, McapError> {
+        let n = self.out.message_count();
+        self.out.finish()?;
+        Ok(n)
+    }
+
+    fn vision(&mut self, v: &VisionSample) -> Result<(), McapError> {
+        for c in &v.cameras {
+            let ns = self.unix_s(c.t);
+            if let Some(frame) = &c.image {
+                self.out.image(ns, frame)?;
+            }
+            self.out.detections(ns, &c.camera, &c.detections)?;
+        }
+        Ok(())
+    }
+
+    fn tracks(&mut self, t: &TrackSample) -> Result<(), McapError> {
+        let ns = self.unix_s(t.t);
+        for (class, d) in &t.innovations {
+            let squares = [d.x * d.x, d.y * d.y, d.z * d.z];
+            let slot = &mut self.variance[class.index()];
+            *slot = Some(match slot {
+                None => squares,
+                Some(v) => std::array::from_fn(|k| {
+                    (1.0 - INNOVATION_WEIGHT) * v[k] + INNOVATION_WEIGHT * squares[k]
+                }),
+            });
+            self.out.innovation(ns, *class, d)?;
+        }
+        let views: Vec<ObjectView> = t
+            .tracks
+            .iter()
+            .map(|v| ObjectView {
+                class: v.class,
+                position: v.position,
+                velocity: v.velocity,
+                predicted: v.predicted,
+                variance: self.variance[v.class.index()],
+                target: t.target == Some(v.class),
+            })
+            .collect();
+        self.out.objects(ns, &views)
+    }
+
+    fn planner(&mut self, p: &PlannerSample) -> Result<(), McapError> {
+        self.meeting = p.meeting_point;
+        self.out.gripper(self.unix_s(p.t), &p.gripper)
+    }
+
+    fn sample(&mut self, now: u64, stopping: bool) -> Result<(), McapError> {
+        let ns = self.unix(now);
+        let stats = self.shared.loop_stats();
+        if stats.ticks > 0 {
+            if self.arm.due(now) {
+                self.out.arm_state(ns, &stats)?;
+                let target = Vector3::from(stats.target_position);
+                if self
+                    .trail
+                    .back()
+                    .is_none_or(|(_, last)| (last - target).norm() > 1e-3)
+                {
+                    self.trail.push_back((now, target));
+                }
+                let keep_from = now.saturating_sub((TRAIL_S * 1e9) as u64);
+                while self.trail.front().is_some_and(|(t, _)| *t < keep_from) {
+                    self.trail.pop_front();
+                }
+            }
+            if self.frames.due(now) {
+                self.out.arm_frames(ns, &stats, &self.model)?;
+            }
+            if self.loop_stats.due(now) {
+                self.out.loop_stats(ns, &stats)?;
+            }
+            if self.plan.due(now) {
+                let trail: Vec<Vector3<f64>> = self.trail.iter().map(|(_, p)| *p).collect();
+                self.out.plan(ns, self.meeting, &trail)?;
+            }
+        }
+        if self.fixed.due(now) {
+            self.out.arm_scene(ns)?;
+            self.out.cameras(ns, &self.cameras)?;
+        }
+        if self.events.due(now) || stopping {
+            let snapshot = self.shared.snapshot();
+            let first = snapshot.events_total - snapshot.events.len() as u64;
+            for (k, e) in snapshot.events.iter().enumerate() {
+                if first + k as u64 >= self.events_seen {
+                    let t = self.unix_s(e.time_s);
+                    self.out
+                        .event(t, e.stage, &format!("{:?}", e.kind), &e.message)?;
+                }
+            }
+            self.events_seen = snapshot.events_total;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,305 @@
+//! The recording taps: what the inference, estimation and planner threads offer a
+//! recorder ([`super::recorder`]), through bounded channels with `try_send` (a full
+//! channel drops the sample: a slow recorder never slows a stage). A tap that is off
+//! (no recorder) costs one branch.
+//!
+//! The 1 kHz loop has no tap: the recorder samples the loop's statistics the planner
+//! thread already copies into [`super::status::Shared`] (`LoopStats`, every planner step).
+
+use crossbeam_channel::{Receiver, Sender, TrySendError};
+use nalgebra::Vector3;
+
+use crate::gripper::GripperState;
+use crate::object::ObjectClass;
+use crate::vision::{Detection, ImageFrame};
+
+/// Samples a channel holds before dropping (a few seconds of the fastest tap).
+const CAPACITY: usize = 256;
+
+/// One camera's part of a detected frame group.
+#[derive(Debug, Clone)]
+pub struct CameraSample {
+    /// The camera's name.
+    pub camera: String,
+    /// Capture time (s, host monotonic).
+    pub t: f64,
+    /// The detector's boxes.
+    pub detections: Vec<Detection>,
+    /// The frame itself, when an image is due ([`VisionTap`]'s decimation).
+    pub image: Option<ImageFrame>,
+}
+
+/// A frame group after detection (camera rate).
+#[derive(Debug, Clone)]
+pub struct VisionSample {
+    /// One per camera, in `[[cameras]]` order.
+    pub cameras: Vec<CameraSample>,
+}
+
+/// What one tracker shows after an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrackView {
+    /// The class.
+    pub class: ObjectClass,
+    /// Estimated position (m, base frame).
+    pub position: Vector3<f64>,
+    /// Estimated velocity (m/s).
+    pub velocity: Vector3<f64>,
+    /// The tracker's prediction [`PREDICTION_S`] ahead of its estimate.
+    pub predicted: Option<Vector3<f64>>,
+}
+
+/// Horizon of the recorded prediction (s; paper B's 1 s).
+pub const PREDICTION_S: f64 = 1.0;
+
+/// The trackers after one detection batch.
+#[derive(Debug, Clone)]
+pub struct TrackSample {
+    /// The batch's capture time (s, host monotonic).
+    pub t: f64,
+    /// Per measured class: measurement − the tracker's prediction at `t` (m).
+    pub innovations: Vec<(ObjectClass, Vector3<f64>)>,
+    /// Every class with an estimate.
+    pub tracks: Vec<TrackView>,
+    /// The planner's target class.
+    pub target: Option<ObjectClass>,
+}
+
+/// The planner thread's state (decimated to [`PlannerTap::RATE_HZ`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlannerSample {
+    /// Host monotonic time (s).
+    pub t: f64,
+    /// The hand.
+    pub gripper: GripperState,
+    /// The planned meeting point (m, base frame), while the planner has one.
+    pub meeting_point: Option<Vector3<f64>>,
+}
+
+fn offer<T>(tx: &Option<Sender<T>>, sample: T) {
+    if let Some(tx) = tx {
+        match tx.try_send(sample) {
+            Ok(()) | Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {}
+        }
+    }
+}
+
+/// The inference thread's tap: every detected group, with the images decimated.
+pub struct VisionTap {
+    tx: Option<Sender<VisionSample>>,
+    image_period_s: f64,
+    last_image: Vec<f64>,
+}
+
+impl VisionTap {
+    /// Whether a recorder listens.
+    pub fn is_on(&self) -> bool {
+        self.tx.is_some()
+    }
+
+    /// Offers a detected group (`frames[k]`, `detections[k]`: camera `k`'s).
+    pub fn offer(&mut self, frames: &[ImageFrame], detections: &[Vec<Detection>]) {
+        if self.tx.is_none() {
+            return;
+        }
+        if self.last_image.len() < frames.len() {
+            self.last_image.resize(frames.len(), f64::NEG_INFINITY);
+        }
+        let cameras = frames
+            .iter()
+            .zip(detections)
+            .enumerate()
+            .map(|(k, (frame, detections))| {
+                let t = frame.capture_time.as_secs_f64();
+                let due = t - self.last_image[k] >= self.image_period_s;
+                if due {
+                    self.last_image[k] = t;
+                }
+                CameraSample {
+                    camera: frame.camera.clone(),
+                    t,
+                    detections: detections.clone(),
+                    image: due.then(|| frame.clone()),
+                }
+            })
+            .collect();
+        offer(&self.tx, VisionSample { cameras });
+    }
+}
+
+/// The estimation thread's tap.
+pub struct TrackTap {
+    tx: Option<Sender<TrackSample>>,
+}
+
+impl TrackTap {
+    /// Whether a recorder listens.
+    pub fn is_on(&self) -> bool {
+        self.tx.is_some()
+    }
+    /// Offers the trackers' state after a batch.
+    pub fn offer(&self, sample: TrackSample) {
+        offer(&self.tx, sample);
+    }
+}
+
+/// The planner thread's tap.
+pub struct PlannerTap {
+    tx: Option<Sender<PlannerSample>>,
+    last: f64,
+}
+
+impl PlannerTap {
+    /// Samples per second at most.
+    pub const RATE_HZ: f64 = 50.0;
+
+    /// Whether a recorder listens.
+    pub fn is_on(&self) -> bool {
+        self.tx.is_some()
+    }
+    /// Offers the planner's state at host time `t` (dropped when the last offer is newer
+    /// than `1 / RATE_HZ`).
+    pub fn offer(&mut self, sample: PlannerSample) {
+        if self.tx.is_none() || sample.t - self.last < 1.0 / Self::RATE_HZ {
+            return;
+        }
+        self.last = sample.t;
+        offer(&self.tx, sample);
+    }
+}
+
+/// The stages' ends of the taps.
+pub struct TapSenders {
+    /// Inference.
+    pub vision: VisionTap,
+    /// Estimation.
+    pub tracks: TrackTap,
+    /// Planner.
+    pub planner: PlannerTap,
+}
+
+impl TapSenders {
+    /// Taps that are off (no recorder).
+    pub fn off() -> Self {
+        TapSenders {
+            vision: VisionTap {
+                tx: None,
+                image_period_s: f64::INFINITY,
+                last_image: Vec::new(),
+            },
+            tracks: TrackTap { tx: None },
+            planner: PlannerTap {
+                tx: None,
+                last: f64::NEG_INFINITY,
+            },
+        }
+    }
+}
+
+/// The recorder's ends.
+pub struct TapReceivers {
+    /// Detected frame groups.
+    pub vision: Receiver<VisionSample>,
+    /// Tracker updates.
+    pub tracks: Receiver<TrackSample>,
+    /// Planner state.
+    pub planner: Receiver<PlannerSample>,
+}
+
+/// Taps that are on; images pass at most `image_hz` per camera.
+pub fn taps(image_hz: f64) -> (TapSenders, TapReceivers) {
+    let (vtx, vrx) = crossbeam_channel::bounded(CAPACITY);
+    let (ttx, trx) = crossbeam_channel::bounded(CAPACITY);
+    let (ptx, prx) = crossbeam_channel::bounded(CAPACITY);
+    let period = if image_hz > 0.0 && image_hz.is_finite() {
+        1.0 / image_hz
+    } else {
+        f64::INFINITY
+    };
+    (
+        TapSenders {
+            vision: VisionTap {
+                tx: Some(vtx),
+                // A little under the period: frames at exactly the rate are not skipped
+                // for jitter of their stamps.
+                image_period_s: period * 0.9,
+                last_image: Vec::new(),
+            },
+            tracks: TrackTap { tx: Some(ttx) },
+            planner: PlannerTap {
+                tx: Some(ptx),
+                last: f64::NEG_INFINITY,
+            },
+        },
+        TapReceivers {
+            vision: vrx,
+            tracks: trx,
+            planner: prx,
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    fn frame(camera: &str, t: f64) -> ImageFrame {
+        let mut f = ImageFrame::new_rgb8(camera, 2, 2);
+        f.capture_time = Duration::from_secs_f64(t);
+        f
+    }
+
+    #[test]
+    fn images_are_decimated_per_camera_and_boxes_pass_every_frame() {
+        let (mut tx, rx) = taps(5.0);
+        for k in 0..30 {
+            let t = 10.0 + k as f64 / 30.0;
+            tx.vision.offer(
+                &[frame("top", t), frame("side", t)],
+                &[Vec::new(), Vec::new()],
+            );
+        }
+        let samples: Vec<VisionSample> = rx.vision.try_iter().collect();
+        assert_eq!(samples.len(), 30);
+        let images = |k: usize| {
+            samples
+                .iter()
+                .filter(|s| s.cameras[k].image.is_some())
+                .count()
+        };
+        // 1 s at 30 fps, 5 images a second: 5 (the first frame counts).
+        assert_eq!((images(0), images(1)), (5, 5));
+    }
+
+    #[test]
+    fn taps_that_are_off_send_nothing_and_a_full_tap_drops() {
+        let mut off = TapSenders::off();
+        assert!(!off.vision.is_on() && !off.tracks.is_on() && !off.planner.is_on());
+        off.vision.offer(&[frame("top", 1.0)], &[Vec::new()]);
+        let (mut tx, rx) = taps(5.0);
+        let g = GripperState {
+            opening: 1.0,
+            moving: false,
+            holding: false,
+        };
+        for k in 0..(CAPACITY * 2) {
+            tx.planner.offer(PlannerSample {
+                t: k as f64,
+                gripper: g,
+                meeting_point: None,
+            });
+        }
+        assert_eq!(rx.planner.try_iter().count(), CAPACITY);
+        // Decimation: two offers 1 ms apart pass once.
+        let (mut tx, rx) = taps(5.0);
+        for t in [1.0, 1.001] {
+            tx.planner.offer(PlannerSample {
+                t,
+                gripper: g,
+                meeting_point: None,
+            });
+        }
+        assert_eq!(rx.planner.try_iter().count(), 1);
+    }
+}
