@@ -6,6 +6,8 @@ cd "$(dirname "$0")/.."
 
 echo "== test dependencies: ONNX Runtime (loaded at run time by ort, from the PyPI wheel)"
 python3 -m pip install --quiet --disable-pip-version-check onnxruntime==1.31.1
+echo "== test dependencies: the MCAP reader (tests/record.rs reads recordings back with it)"
+python3 -m pip install --quiet --disable-pip-version-check mcap==1.6.0
 
 echo "== default build: all tests (unit, integration, benches in test mode), then doctests"
 cargo test --release --locked --all-targets

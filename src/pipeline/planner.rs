@@ -229,6 +229,14 @@ impl PlannerStage {
             if stats.ticks == 0 {
                 continue; // the loop has not ticked yet
             }
+            if self.tap.due(host) {
+                self.tap.offer(PlannerSample {
+                    t: host,
+                    loop_stats: stats,
+                    gripper: gripper_state,
+                    meeting_point: self.planner.meeting_point(),
+                });
+            }
             robot_clock.observe(host, stats.time_s);
             let offset = robot_clock.offset().unwrap_or(0.0);
             let now = host - offset;
@@ -326,11 +334,6 @@ impl PlannerStage {
             };
             actions.clear();
             let status = self.planner.step(&input, &mut actions);
-            self.tap.offer(PlannerSample {
-                t: host,
-                gripper: gripper_state,
-                meeting_point: self.planner.meeting_point(),
-            });
             shared.planner_steps.fetch_add(1, Ordering::Relaxed);
             for action in &actions {
                 if !guard.allows(action, &arm, gripper_state.holding) {

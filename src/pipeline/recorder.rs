@@ -1,11 +1,11 @@
 //! The recorder thread of `graspd run --record FILE`: drains the stages' taps
-//! ([`super::tap`]), samples the loop's statistics the planner thread copies into
-//! [`Shared`], and writes everything into an MCAP file ([`crate::record`]; the topics and
+//! ([`super::tap`]: the loop's statistics come with the planner's samples), collects the
+//! pipeline's events from [`Shared`], and writes everything into an MCAP file ([`crate::record`]; the topics and
 //! rates are tabled there). It is an ordinary thread placed beside the other non-real-time
 //! stages; the 1 kHz loop does no I/O for it.
 //!
 //! Times: every message is logged at its own time on the host's monotonic clock (capture
-//! time for images, boxes and tracks; sampling time for the arm) shifted to UNIX time by
+//! time for images, boxes and tracks; the planner's sampling time for the arm) shifted to UNIX time by
 //! the offset between the two clocks at start, so a viewer shows wall-clock times.
 //!
 //! The covariance ellipsoids of `/scene/objects` are 3 standard deviations of each
@@ -24,7 +24,7 @@ use nalgebra::Vector3;
 
 use super::config::ThreadPlacement;
 use super::status::Shared;
-use super::tap::{PlannerSample, TapReceivers, TrackSample, VisionSample};
+use super::tap::{Decimator, PlannerSample, TapReceivers, TrackSample, VisionSample};
 use super::threads::spawn_stage;
 use crate::control::clock;
 use crate::model::PandaModel;
@@ -35,6 +35,10 @@ use crate::vision::config::CameraConfig;
 pub const INNOVATION_WEIGHT: f64 = 0.1;
 /// Seconds of set-points kept in the `/scene/plan` trail.
 pub const TRAIL_S: f64 = 3.0;
+/// How often the pipeline's events are collected (Hz).
+const EVENTS_HZ: f64 = 5.0;
+/// The thread's pause between rounds (ns): the taps buffer meanwhile.
+const POLL_NS: u64 = 10_000_000;
 
 /// Why a recording failed.
 #[derive(Debug, thiserror::Error)]
@@ -144,30 +148,6 @@ impl Recorder {
     }
 }
 
-/// A rate: the next due time (ns).
-struct Every {
-    period_ns: u64,
-    next: u64,
-}
-
-impl Every {
-    fn new(hz: f64, now: u64) -> Self {
-        Every {
-            period_ns: (1e9 / hz) as u64,
-            next: now,
-        }
-    }
-    /// Whether it is due at `now` (and schedules the next time: the average rate holds
-    /// through jitter; after a long stall it restarts from now).
-    fn due(&mut self, now: u64) -> bool {
-        if now < self.next {
-            return false;
-        }
-        self.next = (self.next + self.period_ns).max(now);
-        true
-    }
-}
-
 struct Sampler<W: std::io::Write> {
     out: TopicWriter<W>,
     cameras: Vec<CameraConfig>,
@@ -175,14 +155,14 @@ struct Sampler<W: std::io::Write> {
     shared: Arc<Shared>,
     /// UNIX ns − monotonic ns.
     offset_ns: i128,
-    arm: Every,
-    frames: Every,
-    loop_stats: Every,
-    fixed: Every,
-    plan: Every,
-    events: Every,
+    frames: Decimator,
+    gripper: Decimator,
+    loop_stats: Decimator,
+    fixed: Decimator,
+    plan: Decimator,
+    events: Decimator,
     events_seen: u64,
-    trail: VecDeque<(u64, Vector3<f64>)>,
+    trail: VecDeque<(f64, Vector3<f64>)>,
     meeting: Option<Vector3<f64>>,
     variance: [Option<[f64; 3]>; 3],
 }
@@ -199,12 +179,12 @@ impl<W: std::io::Write> Sampler<W> {
             model: inputs.model,
             shared,
             offset_ns: unix - now as i128,
-            arm: Every::new(record::ARM_STATE_HZ, now),
-            frames: Every::new(record::ARM_FRAMES_HZ, now),
-            loop_stats: Every::new(record::LOOP_STATS_HZ, now),
-            fixed: Every::new(record::STATIC_HZ, now),
-            plan: Every::new(record::PLAN_HZ, now),
-            events: Every::new(5.0, now),
+            frames: Decimator::new(record::ARM_FRAMES_HZ),
+            gripper: Decimator::new(record::GRIPPER_HZ),
+            loop_stats: Decimator::new(record::LOOP_STATS_HZ),
+            fixed: Decimator::new(record::STATIC_HZ),
+            plan: Decimator::new(record::PLAN_HZ),
+            events: Decimator::new(EVENTS_HZ),
             events_seen: 0,
             trail: VecDeque::new(),
             meeting: None,
@@ -237,7 +217,7 @@ impl<W: std::io::Write> Sampler<W> {
             if stopping {
                 return Ok(());
             }
-            clock::sleep_until_ns(self.arm.next.min(now + 10_000_000), 0);
+            clock::sleep_until_ns(now + POLL_NS, 0);
         }
     }
 
@@ -286,46 +266,49 @@ impl<W: std::io::Write> Sampler<W> {
         self.out.objects(ns, &views)
     }
 
+    /// The arm (every sample: [`record::ARM_STATE_HZ`]), its frames, the hand, the loop's
+    /// statistics and the plan, each at its rate of sample time.
     fn planner(&mut self, p: &PlannerSample) -> Result<(), McapError> {
+        let ns = self.unix_s(p.t);
+        let stats = &p.loop_stats;
         self.meeting = p.meeting_point;
-        self.out.gripper(self.unix_s(p.t), &p.gripper)
+        self.out.arm_state(ns, stats)?;
+        let target = Vector3::from(stats.target_position);
+        if self
+            .trail
+            .back()
+            .is_none_or(|(_, last)| (last - target).norm() > 1e-3)
+        {
+            self.trail.push_back((p.t, target));
+        }
+        while self.trail.front().is_some_and(|(t, _)| *t < p.t - TRAIL_S) {
+            self.trail.pop_front();
+        }
+        if self.frames.due(p.t) {
+            self.out.arm_frames(ns, stats, &self.model)?;
+        }
+        if self.gripper.due(p.t) {
+            self.out.gripper(ns, &p.gripper)?;
+        }
+        if self.loop_stats.due(p.t) {
+            self.out.loop_stats(ns, stats)?;
+        }
+        if self.plan.due(p.t) {
+            let trail: Vec<Vector3<f64>> = self.trail.iter().map(|(_, p)| *p).collect();
+            self.out.plan(ns, self.meeting, &trail)?;
+        }
+        Ok(())
     }
 
+    /// The cameras and the arm's shape ([`record::STATIC_HZ`]) and the new events.
     fn sample(&mut self, now: u64, stopping: bool) -> Result<(), McapError> {
         let ns = self.unix(now);
-        let stats = self.shared.loop_stats();
-        if stats.ticks > 0 {
-            if self.arm.due(now) {
-                self.out.arm_state(ns, &stats)?;
-                let target = Vector3::from(stats.target_position);
-                if self
-                    .trail
-                    .back()
-                    .is_none_or(|(_, last)| (last - target).norm() > 1e-3)
-                {
-                    self.trail.push_back((now, target));
-                }
-                let keep_from = now.saturating_sub((TRAIL_S * 1e9) as u64);
-                while self.trail.front().is_some_and(|(t, _)| *t < keep_from) {
-                    self.trail.pop_front();
-                }
-            }
-            if self.frames.due(now) {
-                self.out.arm_frames(ns, &stats, &self.model)?;
-            }
-            if self.loop_stats.due(now) {
-                self.out.loop_stats(ns, &stats)?;
-            }
-            if self.plan.due(now) {
-                let trail: Vec<Vector3<f64>> = self.trail.iter().map(|(_, p)| *p).collect();
-                self.out.plan(ns, self.meeting, &trail)?;
-            }
-        }
-        if self.fixed.due(now) {
+        let t = now as f64 * 1e-9;
+        if self.fixed.due(t) {
             self.out.arm_scene(ns)?;
             self.out.cameras(ns, &self.cameras)?;
         }
-        if self.events.due(now) || stopping {
+        if self.events.due(t) || stopping {
             let snapshot = self.shared.snapshot();
             let first = snapshot.events_total - snapshot.events.len() as u64;
             for (k, e) in snapshot.events.iter().enumerate() {

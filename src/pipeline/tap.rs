@@ -3,12 +3,18 @@
 //! channel drops the sample: a slow recorder never slows a stage). A tap that is off
 //! (no recorder) costs one branch.
 //!
-//! The 1 kHz loop has no tap: the recorder samples the loop's statistics the planner
-//! thread already copies into [`super::status::Shared`] (`LoopStats`, every planner step).
+//! The 1 kHz loop has no tap: the planner thread, which reads the loop's statistics
+//! (`LoopStats`: joint state, torques, TCP and its target, latency) through the loop's
+//! handoff at every step, offers them at [`PlannerTap::RATE_HZ`].
+//!
+//! Decimation keeps a grid: a sample passes when its time reaches the next grid time
+//! (less a quarter period of slack for jitter), and the grid advances one period, so the
+//! average rate is the nominal one whenever the source is faster.
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use nalgebra::Vector3;
 
+use crate::control::LoopStats;
 use crate::gripper::GripperState;
 use crate::object::ObjectClass;
 use crate::vision::{Detection, ImageFrame};
@@ -70,10 +76,46 @@ pub struct TrackSample {
 pub struct PlannerSample {
     /// Host monotonic time (s).
     pub t: f64,
+    /// The loop's newest statistics.
+    pub loop_stats: LoopStats,
     /// The hand.
     pub gripper: GripperState,
     /// The planned meeting point (m, base frame), while the planner has one.
     pub meeting_point: Option<Vector3<f64>>,
+}
+
+/// A rate limiter on a time grid (see the module doc).
+#[derive(Debug, Clone, Copy)]
+pub struct Decimator {
+    period_s: f64,
+    next: f64,
+}
+
+impl Decimator {
+    /// At most `hz` a second (`hz` ≤ 0 or not finite: never).
+    pub fn new(hz: f64) -> Self {
+        Decimator {
+            period_s: if hz > 0.0 && hz.is_finite() {
+                1.0 / hz
+            } else {
+                f64::INFINITY
+            },
+            next: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Whether a sample at `t` (s) passes.
+    pub fn due(&mut self, t: f64) -> bool {
+        if !self.period_s.is_finite() || !t.is_finite() || t + 0.25 * self.period_s < self.next {
+            return false;
+        }
+        self.next = if t - self.next > self.period_s {
+            t + self.period_s
+        } else {
+            self.next + self.period_s
+        };
+        true
+    }
 }
 
 fn offer<T>(tx: &Option<Sender<T>>, sample: T) {
@@ -87,8 +129,8 @@ fn offer<T>(tx: &Option<Sender<T>>, sample: T) {
 /// The inference thread's tap: every detected group, with the images decimated.
 pub struct VisionTap {
     tx: Option<Sender<VisionSample>>,
-    image_period_s: f64,
-    last_image: Vec<f64>,
+    image_hz: f64,
+    images: Vec<Decimator>,
 }
 
 impl VisionTap {
@@ -102,8 +144,9 @@ impl VisionTap {
         if self.tx.is_none() {
             return;
         }
-        if self.last_image.len() < frames.len() {
-            self.last_image.resize(frames.len(), f64::NEG_INFINITY);
+        if self.images.len() < frames.len() {
+            self.images
+                .resize(frames.len(), Decimator::new(self.image_hz));
         }
         let cameras = frames
             .iter()
@@ -111,10 +154,7 @@ impl VisionTap {
             .enumerate()
             .map(|(k, (frame, detections))| {
                 let t = frame.capture_time.as_secs_f64();
-                let due = t - self.last_image[k] >= self.image_period_s;
-                if due {
-                    self.last_image[k] = t;
-                }
+                let due = self.images[k].due(t);
                 CameraSample {
                     camera: frame.camera.clone(),
                     t,
@@ -146,24 +186,23 @@ impl TrackTap {
 /// The planner thread's tap.
 pub struct PlannerTap {
     tx: Option<Sender<PlannerSample>>,
-    last: f64,
+    rate: Decimator,
 }
 
 impl PlannerTap {
-    /// Samples per second at most.
-    pub const RATE_HZ: f64 = 50.0;
+    /// Samples per second at most (the recording's arm-state rate).
+    pub const RATE_HZ: f64 = crate::record::ARM_STATE_HZ;
 
     /// Whether a recorder listens.
     pub fn is_on(&self) -> bool {
         self.tx.is_some()
     }
-    /// Offers the planner's state at host time `t` (dropped when the last offer is newer
-    /// than `1 / RATE_HZ`).
+    /// Whether a sample at host time `t` (s) would pass (build it only then).
+    pub fn due(&mut self, t: f64) -> bool {
+        self.tx.is_some() && self.rate.due(t)
+    }
+    /// Offers the planner's state (call when [`due`](Self::due)).
     pub fn offer(&mut self, sample: PlannerSample) {
-        if self.tx.is_none() || sample.t - self.last < 1.0 / Self::RATE_HZ {
-            return;
-        }
-        self.last = sample.t;
         offer(&self.tx, sample);
     }
 }
@@ -184,13 +223,13 @@ impl TapSenders {
         TapSenders {
             vision: VisionTap {
                 tx: None,
-                image_period_s: f64::INFINITY,
-                last_image: Vec::new(),
+                image_hz: 0.0,
+                images: Vec::new(),
             },
             tracks: TrackTap { tx: None },
             planner: PlannerTap {
                 tx: None,
-                last: f64::NEG_INFINITY,
+                rate: Decimator::new(0.0),
             },
         }
     }
@@ -211,24 +250,17 @@ pub fn taps(image_hz: f64) -> (TapSenders, TapReceivers) {
     let (vtx, vrx) = crossbeam_channel::bounded(CAPACITY);
     let (ttx, trx) = crossbeam_channel::bounded(CAPACITY);
     let (ptx, prx) = crossbeam_channel::bounded(CAPACITY);
-    let period = if image_hz > 0.0 && image_hz.is_finite() {
-        1.0 / image_hz
-    } else {
-        f64::INFINITY
-    };
     (
         TapSenders {
             vision: VisionTap {
                 tx: Some(vtx),
-                // A little under the period: frames at exactly the rate are not skipped
-                // for jitter of their stamps.
-                image_period_s: period * 0.9,
-                last_image: Vec::new(),
+                image_hz,
+                images: Vec::new(),
             },
             tracks: TrackTap { tx: Some(ttx) },
             planner: PlannerTap {
                 tx: Some(ptx),
-                last: f64::NEG_INFINITY,
+                rate: Decimator::new(PlannerTap::RATE_HZ),
             },
         },
         TapReceivers {
@@ -273,33 +305,44 @@ mod tests {
     }
 
     #[test]
+    fn a_decimator_keeps_the_nominal_rate_through_jitter_and_restarts_after_a_gap() {
+        let mut d = Decimator::new(100.0);
+        // A 200 Hz source with ±1 ms jitter for 10 s: 1000 samples pass.
+        let passed = (0..2000)
+            .filter(|k| {
+                let jitter = if k % 3 == 0 { 0.001 } else { -0.0007 };
+                d.due(*k as f64 * 0.005 + jitter)
+            })
+            .count();
+        assert!((999..=1001).contains(&passed), "{passed}");
+        // After a 5 s gap the grid restarts: no burst of catch-up samples.
+        let burst = (0..10).filter(|k| d.due(15.0 + *k as f64 * 0.001)).count();
+        assert_eq!(burst, 1);
+        assert!(!Decimator::new(0.0).due(1.0));
+    }
+
+    #[test]
     fn taps_that_are_off_send_nothing_and_a_full_tap_drops() {
         let mut off = TapSenders::off();
         assert!(!off.vision.is_on() && !off.tracks.is_on() && !off.planner.is_on());
+        assert!(!off.planner.due(1.0));
         off.vision.offer(&[frame("top", 1.0)], &[Vec::new()]);
         let (mut tx, rx) = taps(5.0);
-        let g = GripperState {
-            opening: 1.0,
-            moving: false,
-            holding: false,
+        let sample = |t| PlannerSample {
+            t,
+            loop_stats: LoopStats::default(),
+            gripper: GripperState {
+                opening: 1.0,
+                moving: false,
+                holding: false,
+            },
+            meeting_point: None,
         };
         for k in 0..(CAPACITY * 2) {
-            tx.planner.offer(PlannerSample {
-                t: k as f64,
-                gripper: g,
-                meeting_point: None,
-            });
+            if tx.planner.due(k as f64) {
+                tx.planner.offer(sample(k as f64));
+            }
         }
         assert_eq!(rx.planner.try_iter().count(), CAPACITY);
-        // Decimation: two offers 1 ms apart pass once.
-        let (mut tx, rx) = taps(5.0);
-        for t in [1.0, 1.001] {
-            tx.planner.offer(PlannerSample {
-                t,
-                gripper: g,
-                meeting_point: None,
-            });
-        }
-        assert_eq!(rx.planner.try_iter().count(), 1);
     }
 }

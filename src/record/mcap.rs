@@ -15,7 +15,7 @@
 //! Every record is `opcode: u8, length: u64 LE, content`. Integers are little-endian,
 //! strings are `u32` byte length + UTF-8, byte arrays `u32` (schema data) or `u64` (chunk
 //! records) length + bytes, maps `u32` byte length + key/value pairs. Chunks are not
-//! compressed (`compression = ""`): the images inside are PNG already, and no compression
+//! compressed (`compression = ""`): the images inside are JPEG already, and no compression
 //! crate is needed. Chunk CRCs are CRC-32 (IEEE, reflected 0xEDB88320) of the uncompressed
 //! records; the data-section and summary CRCs are written as 0 ("not available", which
 //! the specification allows).

@@ -2,6 +2,7 @@
 //! format) that opens in Foxglove and PlotJuggler.
 //!
 //! - [`mcap`]: the file format (writer), from the public specification; no dependency.
+//!   Chunks are not compressed (images are JPEG already).
 //! - [`topics`]: the topics — Foxglove's well-known schemas (`foxglove.FrameTransforms`,
 //!   `foxglove.SceneUpdate`, `foxglove.CompressedImage`, `foxglove.ImageAnnotations`,
 //!   `foxglove.CameraCalibration`) and plain JSON series — built from the stages' plain data.
@@ -19,7 +20,7 @@
 //! | `/scene/arm` | foxglove.SceneUpdate (capsules locked to the link frames) | 1 Hz |
 //! | `/scene/cameras` | foxglove.SceneUpdate (frustums) | 1 Hz |
 //! | `/camera/<name>/calibration` | foxglove.CameraCalibration | 1 Hz |
-//! | `/camera/<name>/image` | foxglove.CompressedImage (PNG) | 5 Hz per camera |
+//! | `/camera/<name>/image` | foxglove.CompressedImage (JPEG, quality 80) | 5 Hz per camera |
 //! | `/camera/<name>/annotations` | foxglove.ImageAnnotations (boxes, class, score) | every detected frame pair (camera rate) |
 //! | `/scene/objects` | foxglove.SceneUpdate (estimate, 3σ ellipsoid, 1 s prediction) | every tracker update (camera rate) |
 //! | `/tracker/innovation` | graspd.TrackerInnovation | every measurement |

@@ -45,7 +45,7 @@ pub const GRIPPER: &str = "/gripper/state";
 /// Task steps and pipeline events.
 pub const TASK_EVENTS: &str = "/task/events";
 
-/// `/camera/<name>/image` (foxglove.CompressedImage, PNG).
+/// `/camera/<name>/image` (foxglove.CompressedImage, JPEG).
 pub fn image_topic(camera: &str) -> String {
     format!("/camera/{camera}/image")
 }
@@ -533,10 +533,10 @@ impl<W: Write> TopicWriter<W> {
         self.write_json(SCENE_CAMERAS, "foxglove.SceneUpdate", ns, &scene(entities))
     }
 
-    /// [`image_topic`]: one frame as PNG (RGB8). A frame whose buffer does not match its
-    /// size is skipped (`Ok(false)`).
+    /// [`image_topic`]: one frame as JPEG ([`JPEG_QUALITY`]). A frame whose buffer does
+    /// not match its size is skipped (`Ok(false)`).
     pub fn image(&mut self, ns: u64, frame: &ImageFrame) -> Result<bool, McapError> {
-        let Some(png) = encode_png(frame) else {
+        let Some(jpeg) = encode_jpeg(frame) else {
             return Ok(false);
         };
         self.write_json(
@@ -545,7 +545,7 @@ impl<W: Write> TopicWriter<W> {
             ns,
             &json!({
                 "timestamp": time(ns), "frame_id": camera_frame(&frame.camera),
-                "data": base64(&png), "format": "png"
+                "data": base64(&jpeg), "format": "jpeg"
             }),
         )?;
         Ok(true)
@@ -730,22 +730,22 @@ impl<W: Write> TopicWriter<W> {
     }
 }
 
-/// PNG bytes of an RGB8 frame (fast compression: the recorder encodes several frames a
-/// second beside the pipeline); `None` when the buffer does not match the size.
-pub fn encode_png(frame: &ImageFrame) -> Option<Vec<u8>> {
+/// JPEG quality of recorded images (the sim's renders and webcam frames carry sensor
+/// noise, which PNG cannot compress: ~0.6 MB a 640×480 frame against ~60 kB as JPEG).
+pub const JPEG_QUALITY: u8 = 80;
+
+/// JPEG bytes of an RGB8 frame; `None` when the buffer does not match the size or the
+/// size exceeds JPEG's 65535 px.
+pub fn encode_jpeg(frame: &ImageFrame) -> Option<Vec<u8>> {
     if !frame.is_consistent() || frame.width == 0 || frame.height == 0 {
         return None;
     }
-    let mut bytes = Vec::with_capacity(frame.data.len() / 4);
-    {
-        let mut enc = png::Encoder::new(&mut bytes, frame.width, frame.height);
-        enc.set_color(png::ColorType::Rgb);
-        enc.set_depth(png::BitDepth::Eight);
-        enc.set_compression(png::Compression::Fast);
-        let mut writer = enc.write_header().ok()?;
-        writer.write_image_data(&frame.data).ok()?;
-        writer.finish().ok()?;
-    }
+    let w = u16::try_from(frame.width).ok()?;
+    let h = u16::try_from(frame.height).ok()?;
+    let mut bytes = Vec::with_capacity(frame.data.len() / 10);
+    jpeg_encoder::Encoder::new(&mut bytes, JPEG_QUALITY)
+        .encode(&frame.data, w, h, jpeg_encoder::ColorType::Rgb)
+        .ok()?;
     Some(bytes)
 }
 

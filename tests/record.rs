@@ -1,0 +1,189 @@
+//! `graspd run --duration 10 --record F` on the sim config, read back with the format's
+//! own reader (PyPI `mcap` 1.6.0, `tools/mcap_summary.py`) and with `graspd replay`: the
+//! arm's frames, the object estimates, both camera images with their boxes and the loop
+//! latency series are there at their documented rates (`src/record/mod.rs`), with bounds
+//! wide enough for a loaded 2-core machine.
+
+use std::path::Path;
+use std::process::Command;
+
+mod cli_support;
+
+/// `(topic, nominal Hz, lowest accepted fraction of it)`. Rates that follow the cameras
+/// (boxes, estimates) depend on how fast inference keeps up: only a floor is checked.
+const RATES: [(&str, f64, f64); 9] = [
+    ("/tf", 51.0, 0.5),
+    ("/arm/tcp", 100.0, 0.5),
+    ("/arm/joints", 100.0, 0.5),
+    ("/control/loop", 10.0, 0.5),
+    ("/camera/top/image", 5.0, 0.4),
+    ("/camera/side/image", 5.0, 0.4),
+    ("/scene/arm", 1.0, 0.5),
+    ("/gripper/state", 50.0, 0.5),
+    ("/scene/plan", 10.0, 0.5),
+];
+
+/// Topics that follow the detector (camera rate, 30 fps nominal): at least this many Hz.
+const CAMERA_RATE_FLOOR_HZ: [(&str, f64); 4] = [
+    ("/camera/top/annotations", 3.0),
+    ("/camera/side/annotations", 3.0),
+    ("/scene/objects", 3.0),
+    ("/tracker/innovation", 3.0),
+];
+
+fn record_ten_seconds(file: &Path) {
+    let runtime = tempfile::tempdir().expect("runtime dir");
+    let out = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args([
+            "run",
+            "--duration",
+            "10",
+            "--record",
+            cli_support::path_arg(file),
+        ])
+        .env("RUNTIME_DIRECTORY", runtime.path())
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("run graspd");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "graspd run failed:\n{stderr}");
+    assert!(stderr.contains("recorded"), "{stderr}");
+}
+
+/// Messages per second between the first and the last (the definition `graspd replay` uses).
+fn rate(count: u64, first_ns: u64, last_ns: u64) -> f64 {
+    graspd::record::TopicSummary {
+        count,
+        first_ns,
+        last_ns,
+        ..Default::default()
+    }
+    .rate_hz()
+}
+
+fn check_rates(what: &str, rate_of: impl Fn(&str) -> Option<f64>) {
+    for (topic, hz, floor) in RATES {
+        let r = rate_of(topic).unwrap_or_else(|| panic!("{what}: no topic {topic}"));
+        assert!(
+            r >= hz * floor && r <= hz * 1.25,
+            "{what}: {topic} at {r:.1} Hz, documented {hz} Hz"
+        );
+    }
+    for (topic, floor) in CAMERA_RATE_FLOOR_HZ {
+        let r = rate_of(topic).unwrap_or_else(|| panic!("{what}: no topic {topic}"));
+        assert!(r >= floor && r <= 31.0, "{what}: {topic} at {r:.1} Hz");
+    }
+}
+
+#[test]
+fn a_ten_second_run_is_recorded_and_reads_back_with_mcaps_own_reader_and_graspd_replay() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("run.mcap");
+    record_ten_seconds(&file);
+
+    // graspd replay: our own reader (checks CRCs and every message index entry).
+    let (ok, stdout, stderr) =
+        cli_support::graspd(&["replay", "--json", cli_support::path_arg(&file)]);
+    assert!(ok, "graspd replay failed: {stderr}");
+    let summary: serde_json::Value = serde_json::from_str(&stdout).expect("replay JSON");
+    let duration = summary["duration_s"].as_f64().expect("duration");
+    assert!((9.0..20.0).contains(&duration), "duration {duration} s");
+    let topics = summary["topics"].as_array().expect("topics");
+    check_rates("graspd replay", |name| {
+        topics
+            .iter()
+            .find(|t| t["topic"] == name)
+            .and_then(|t| t["rate_hz"].as_f64())
+    });
+    let events = summary["events"].as_array().expect("events");
+    assert!(
+        events
+            .iter()
+            .any(|e| e["event"]["kind"] == "Stopping" && e["event"]["stage"] == "pipeline"),
+        "the stop is a recorded event: {events:?}"
+    );
+    let (ok, text, _) = cli_support::graspd(&["replay", cli_support::path_arg(&file)]);
+    assert!(
+        ok && text.contains("/camera/top/image") && text.contains("task events"),
+        "{text}"
+    );
+
+    // The format's own reader.
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tools/mcap_summary.py");
+    let out = Command::new("python3")
+        .args([script, cli_support::path_arg(&file)])
+        .output()
+        .expect("python3");
+    if out.status.code() == Some(3) {
+        eprintln!(
+            "SKIPPED the Python half of this test: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+        return;
+    }
+    assert!(
+        out.status.success(),
+        "mcap_summary.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let py: serde_json::Value = serde_json::from_slice(&out.stdout).expect("python JSON");
+    assert_eq!(py["indexed"], true, "chunk indexes in the summary");
+    let topic = |name: &str| &py["topics"][name];
+    check_rates("python mcap", |name| {
+        let t = topic(name);
+        Some(rate(
+            t["count"].as_u64()?,
+            t["first_ns"].as_u64()?,
+            t["last_ns"].as_u64()?,
+        ))
+    });
+    for (name, schema) in [
+        ("/tf", "foxglove.FrameTransforms"),
+        ("/scene/objects", "foxglove.SceneUpdate"),
+        ("/camera/top/image", "foxglove.CompressedImage"),
+        ("/camera/side/annotations", "foxglove.ImageAnnotations"),
+        ("/camera/top/calibration", "foxglove.CameraCalibration"),
+    ] {
+        assert_eq!(topic(name)["schema"], schema, "{name}");
+        assert_eq!(topic(name)["schema_encoding"], "jsonschema", "{name}");
+        assert_eq!(topic(name)["encoding"], "json", "{name}");
+    }
+    let children: Vec<&str> = py["tf_children"]
+        .as_array()
+        .expect("frames")
+        .iter()
+        .filter_map(|v| v.as_str())
+        .collect();
+    for frame in [
+        "panda_link0",
+        "panda_link7",
+        "panda_hand",
+        "tcp",
+        "tcp_target",
+        "camera_top",
+        "camera_side",
+    ] {
+        assert!(
+            children.contains(&frame),
+            "{frame} not in /tf: {children:?}"
+        );
+    }
+    let images = topic("/camera/top/image")["count"].as_u64().unwrap_or(0)
+        + topic("/camera/side/image")["count"].as_u64().unwrap_or(0);
+    assert_eq!(
+        py["jpeg_images"].as_u64(),
+        Some(images),
+        "every image is a JPEG"
+    );
+    for camera in ["top", "side"] {
+        let boxes = py["boxes"][format!("/camera/{camera}/annotations")]
+            .as_u64()
+            .unwrap_or(0);
+        assert!(boxes >= 10, "{camera}: {boxes} boxes in 10 s");
+    }
+    let objects = &py["entities"]["/scene/objects"];
+    assert!(
+        objects.as_array().is_some_and(|a| !a.is_empty()),
+        "object estimates: {objects}"
+    );
+}
