@@ -187,3 +187,92 @@ fn a_ten_second_run_is_recorded_and_reads_back_with_mcaps_own_reader_and_graspd_
         "object estimates: {objects}"
     );
 }
+
+#[test]
+fn a_sim_trial_is_recorded_on_its_virtual_clock() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("trial.mcap");
+    let (ok, _, stderr) = cli_support::graspd(&[
+        "sim",
+        "--scenario",
+        "conveyor",
+        "--speeds",
+        "0.06",
+        "--trials",
+        "2",
+        "--record",
+        cli_support::path_arg(&file),
+        "--trial",
+        "1",
+    ]);
+    assert!(ok, "graspd sim --record failed: {stderr}");
+    assert!(stderr.contains("recorded trial 1"), "{stderr}");
+    let (ok, stdout, stderr) =
+        cli_support::graspd(&["replay", "--json", cli_support::path_arg(&file)]);
+    assert!(ok, "graspd replay failed: {stderr}");
+    let summary: serde_json::Value = serde_json::from_str(&stdout).expect("replay JSON");
+    let topics = summary["topics"].as_array().expect("topics");
+    let rate = |name: &str| {
+        topics
+            .iter()
+            .find(|t| t["topic"] == name)
+            .and_then(|t| t["rate_hz"].as_f64())
+            .unwrap_or_else(|| panic!("no {name} in {topics:?}"))
+    };
+    // Simulated time: the rates are the documented ones (within a sample of rounding).
+    for (name, hz) in [
+        ("/arm/tcp", 100.0),
+        ("/control/loop", 10.0),
+        ("/gripper/state", 50.0),
+    ] {
+        assert!(
+            (rate(name) - hz).abs() < 0.02 * hz,
+            "{name}: {} Hz",
+            rate(name)
+        );
+    }
+    assert!(rate("/scene/objects") > 10.0, "objects at the camera rate");
+    assert!(rate("/tf") > 25.0);
+    let events = summary["events"].as_array().expect("events");
+    assert!(
+        events.iter().any(|e| e["event"]["kind"] == "TrialEnd"
+            && e["event"]["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("trial 1 (conveyor bowl"))),
+        "{events:?}"
+    );
+    assert!(events.iter().any(|e| e["event"]["kind"] == "TaskStep"));
+}
+
+#[test]
+fn record_is_refused_where_there_is_no_trial_to_record() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let file = dir.path().join("x.mcap");
+    let path = cli_support::path_arg(&file);
+    let (ok, _, stderr) = cli_support::graspd(&["sim", "--scenario", "step", "--record", path]);
+    assert!(
+        !ok && stderr.contains("--record records a batch trial"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = cli_support::graspd(&[
+        "sim",
+        "--scenario",
+        "static",
+        "--objects",
+        "orange",
+        "--trials",
+        "1",
+        "--record",
+        path,
+        "--trial",
+        "5",
+    ]);
+    assert!(
+        !ok && stderr.contains("--trial 5: the batch has 1 trials"),
+        "{stderr}"
+    );
+    assert!(!file.exists(), "nothing written for a refused --record");
+    std::fs::write(&file, b"not a recording").expect("write");
+    let (ok, _, stderr) = cli_support::graspd(&["replay", path]);
+    assert!(!ok && stderr.contains("not an MCAP file"), "{stderr}");
+}

@@ -75,6 +75,13 @@ pub struct SimArgs {
     /// Demonstration for `--scenario follow` (default: models/demos/orange_pick.csv).
     #[arg(long)]
     pub demo: Option<PathBuf>,
+    /// Record one trial of the batch (the first, or `--trial N`) into this MCAP file: the
+    /// arm, the object and its estimate, the plan, the hand (`graspd replay FILE`).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Which trial `--record` records (0 = the first, in the order of the batch).
+    #[arg(long, value_name = "N", default_value_t = 0, requires = "record")]
+    pub trial: usize,
 }
 
 fn print_table(r: &ArmScenarioReport) {
@@ -176,6 +183,17 @@ pub fn run(args: &SimArgs) -> Result<()> {
     }
     graspd::service::init_logging(&config.service.log_level);
     let model = load_model(&config)?;
+    if args.record.is_some()
+        && !matches!(
+            args.scenario,
+            ScenarioArg::Static | ScenarioArg::Conveyor | ScenarioArg::All
+        )
+    {
+        anyhow::bail!(
+            "--record records a batch trial: use --scenario static, conveyor or all \
+             (graspd run --record records the daemon)"
+        );
+    }
     let scenario = match args.scenario {
         ScenarioArg::Hold => ArmScenario::Hold,
         ScenarioArg::Step => ArmScenario::Step,

@@ -142,6 +142,9 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
         args.trials,
         args.seed,
     );
+    if let Some(path) = &args.record {
+        record_trial(path, args.trial, config, model, &specs, args.realtime)?;
+    }
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let started = Instant::now();
     let quiet = args.json;
@@ -203,5 +206,70 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
             println!("plots written to {}", dir.display());
         }
     }
+    Ok(())
+}
+
+/// `--record FILE --trial N`: runs trial `n` of `specs` once more with a recorder (a
+/// trial is deterministic for its seed: the batch's trial `n` is the same run).
+fn record_trial(
+    path: &std::path::Path,
+    n: usize,
+    config: &Config,
+    model: &PandaModel,
+    specs: &[graspd::experiment::trial::TrialSpec],
+    realtime: bool,
+) -> Result<()> {
+    use graspd::experiment::trial::{Recording, run_trial_observed};
+    use graspd::record::trial::TrialRecorder;
+    let Some(spec) = specs.get(n) else {
+        bail!(
+            "--trial {n}: the batch has {} trials (0 to {})",
+            specs.len(),
+            specs.len().saturating_sub(1)
+        );
+    };
+    let file = std::fs::File::create(path)
+        .with_context(|| format!("--record: cannot create {}", path.display()))?;
+    let mut recorder = TrialRecorder::new(
+        std::io::BufWriter::new(file),
+        model.clone(),
+        config.cameras.clone(),
+    )
+    .with_context(|| format!("--record: writing {}", path.display()))?;
+    let result = run_trial_observed(
+        config,
+        model,
+        spec,
+        Recording::default(),
+        realtime,
+        &mut recorder,
+    )?;
+    let outcome = match (&result.failure, result.success) {
+        (_, true) => "success".to_string(),
+        (Some(f), false) => format!("failure: {}", f.name()),
+        (None, false) => "failure".to_string(),
+    };
+    recorder.event(
+        result.sim_time_s,
+        "trial",
+        "TrialEnd",
+        &format!(
+            "trial {n} ({} {}, {:.2} m/s, seed {}): {outcome}",
+            spec.scenario.name(),
+            spec.class.name(),
+            spec.speed,
+            spec.seed
+        ),
+    );
+    let (_, messages) = recorder
+        .finish()
+        .with_context(|| format!("--record: writing {}", path.display()))?;
+    eprintln!(
+        "recorded trial {n} ({} {}, seed {}: {outcome}) to {}: {messages} messages",
+        spec.scenario.name(),
+        spec.class.name(),
+        spec.seed,
+        path.display()
+    );
     Ok(())
 }

@@ -15,11 +15,11 @@ use serde::Serialize;
 
 use crate::config::{Config, SimPacing};
 use crate::control::stats::unit_quaternion_xyzw;
-use crate::control::{ControlCommand, ControlLoop, LoopMode};
+use crate::control::{ControlCommand, ControlLoop, LoopMode, LoopStats};
 use crate::estimate::{FilterKind, Tracker};
 use crate::experiment::failure::{FailureReason, TrialFacts, classify};
 use crate::experiment::trace::TraceRow;
-use crate::gripper::{Gripper, SimGripper};
+use crate::gripper::{Gripper, GripperState, SimGripper};
 use crate::model::{JointVector, PandaModel};
 use crate::object::ObjectClass;
 use crate::plan::conveyor::ConveyorGrasp;
@@ -135,6 +135,39 @@ pub struct Recording {
 /// Franka Hand stroke (m; datasheet: 80 mm): the trace's finger width at full opening.
 const HAND_STROKE_M: f64 = 0.08;
 
+/// What a trial shows an observer after every 1 ms tick (virtual time).
+#[derive(Debug, Clone, Copy)]
+pub struct TrialTick<'a> {
+    /// Simulated time (s).
+    pub now: f64,
+    /// The loop's statistics after the tick.
+    pub stats: &'a LoopStats,
+    /// The hand.
+    pub gripper: GripperState,
+    /// The object's class and true position (m, base frame).
+    pub object: (ObjectClass, Vector3<f64>),
+    /// The tracker's newest track (its time is a capture time), if any.
+    pub track: Option<ObjectTrack>,
+    /// Whether the tracker took a new frame this tick.
+    pub tracker_updated: bool,
+    /// The task step.
+    pub phase: &'static str,
+    /// The planner's meeting point, while it has one.
+    pub meeting_point: Option<Vector3<f64>>,
+}
+
+/// Watches a trial tick by tick (`graspd sim --record` writes a recording from it); the
+/// trial's outcome does not depend on it.
+pub trait TrialObserver {
+    /// Called after every tick.
+    fn tick(&mut self, tick: &TrialTick<'_>);
+}
+
+/// No observer.
+impl TrialObserver for () {
+    fn tick(&mut self, _: &TrialTick<'_>) {}
+}
+
 /// Feeds the detections that arrived by `now` to the tracker; true when any did.
 fn perceive(
     now: f64,
@@ -237,6 +270,18 @@ pub fn run_trial_recorded(
     recording: Recording,
     realtime: bool,
 ) -> Result<TrialResult, TrialError> {
+    run_trial_observed(config, model, spec, recording, realtime, &mut ())
+}
+
+/// [`run_trial_recorded`] with `observer` shown every tick.
+pub fn run_trial_observed(
+    config: &Config,
+    model: &PandaModel,
+    spec: &TrialSpec,
+    recording: Recording,
+    realtime: bool,
+    observer: &mut dyn TrialObserver,
+) -> Result<TrialResult, TrialError> {
     let mut rng = SmallRng::seed_from_u64(spec.seed);
     let mut world = match spec.scenario {
         Scenario::Static => SimWorld::new_static(&config.world, spec.class, &mut rng),
@@ -338,6 +383,7 @@ pub fn run_trial_recorded(
         // The tracker is queried only when it changed (a particle filter's estimate and
         // prediction cost a pass over all particles); between frames the planner
         // extrapolates with the track's constant-acceleration model.
+        let tracker_updated = tracker_changed;
         if tracker_changed {
             tracker_changed = false;
             object = object_track(tracker.as_ref(), spec.class);
@@ -397,6 +443,16 @@ pub fn run_trial_recorded(
         }
         control.run(&stop, Some(1));
         let st = *control.stats();
+        observer.tick(&TrialTick {
+            now,
+            stats: &st,
+            gripper: gstate,
+            object: (spec.class, world.object().position),
+            track: object,
+            tracker_updated,
+            phase,
+            meeting_point: planner.meeting_point(),
+        });
         let tcp = Isometry3::from_parts(
             Translation3::from(Vector3::from(st.position)),
             unit_quaternion_xyzw(st.orientation),

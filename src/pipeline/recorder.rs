@@ -13,7 +13,6 @@
 //! [`INNOVATION_WEIGHT`]): the trackers do not expose a covariance of their own, and the
 //! innovation spread is what the estimate's error looks like from the measurements.
 
-use std::collections::VecDeque;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -28,13 +27,11 @@ use super::tap::{Decimator, PlannerSample, TapReceivers, TrackSample, VisionSamp
 use super::threads::spawn_stage;
 use crate::control::clock;
 use crate::model::PandaModel;
-use crate::record::{self, McapError, ObjectView, TopicWriter};
+use crate::record::{self, McapError, ObjectView, SetpointTrail, TopicWriter};
 use crate::vision::config::CameraConfig;
 
 /// Weight of a new innovation in the running mean of squares (per axis).
 pub const INNOVATION_WEIGHT: f64 = 0.1;
-/// Seconds of set-points kept in the `/scene/plan` trail.
-pub const TRAIL_S: f64 = 3.0;
 /// How often the pipeline's events are collected (Hz).
 const EVENTS_HZ: f64 = 5.0;
 /// The thread's pause between rounds (ns): the taps buffer meanwhile.
@@ -162,7 +159,7 @@ struct Sampler<W: std::io::Write> {
     plan: Decimator,
     events: Decimator,
     events_seen: u64,
-    trail: VecDeque<(f64, Vector3<f64>)>,
+    trail: SetpointTrail,
     meeting: Option<Vector3<f64>>,
     variance: [Option<[f64; 3]>; 3],
 }
@@ -186,7 +183,7 @@ impl<W: std::io::Write> Sampler<W> {
             plan: Decimator::new(record::PLAN_HZ),
             events: Decimator::new(EVENTS_HZ),
             events_seen: 0,
-            trail: VecDeque::new(),
+            trail: SetpointTrail::default(),
             meeting: None,
             variance: [None; 3],
         }
@@ -261,6 +258,7 @@ impl<W: std::io::Write> Sampler<W> {
                 predicted: v.predicted,
                 variance: self.variance[v.class.index()],
                 target: t.target == Some(v.class),
+                truth: None,
             })
             .collect();
         self.out.objects(ns, &views)
@@ -273,17 +271,7 @@ impl<W: std::io::Write> Sampler<W> {
         let stats = &p.loop_stats;
         self.meeting = p.meeting_point;
         self.out.arm_state(ns, stats)?;
-        let target = Vector3::from(stats.target_position);
-        if self
-            .trail
-            .back()
-            .is_none_or(|(_, last)| (last - target).norm() > 1e-3)
-        {
-            self.trail.push_back((p.t, target));
-        }
-        while self.trail.front().is_some_and(|(t, _)| *t < p.t - TRAIL_S) {
-            self.trail.pop_front();
-        }
+        self.trail.push(p.t, Vector3::from(stats.target_position));
         if self.frames.due(p.t) {
             self.out.arm_frames(ns, stats, &self.model)?;
         }
@@ -294,8 +282,7 @@ impl<W: std::io::Write> Sampler<W> {
             self.out.loop_stats(ns, stats)?;
         }
         if self.plan.due(p.t) {
-            let trail: Vec<Vector3<f64>> = self.trail.iter().map(|(_, p)| *p).collect();
-            self.out.plan(ns, self.meeting, &trail)?;
+            self.out.plan(ns, self.meeting, &self.trail.points())?;
         }
         Ok(())
     }

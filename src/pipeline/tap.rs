@@ -6,10 +6,7 @@
 //! The 1 kHz loop has no tap: the planner thread, which reads the loop's statistics
 //! (`LoopStats`: joint state, torques, TCP and its target, latency) through the loop's
 //! handoff at every step, offers them at [`PlannerTap::RATE_HZ`].
-//!
-//! Decimation keeps a grid: a sample passes when its time reaches the next grid time
-//! (less a quarter period of slack for jitter), and the grid advances one period, so the
-//! average rate is the nominal one whenever the source is faster.
+//! Rates are kept with [`Decimator`] (a time grid).
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 use nalgebra::Vector3;
@@ -17,6 +14,7 @@ use nalgebra::Vector3;
 use crate::control::LoopStats;
 use crate::gripper::GripperState;
 use crate::object::ObjectClass;
+pub use crate::record::{Decimator, PREDICTION_S};
 use crate::vision::{Detection, ImageFrame};
 
 /// Samples a channel holds before dropping (a few seconds of the fastest tap).
@@ -55,9 +53,6 @@ pub struct TrackView {
     pub predicted: Option<Vector3<f64>>,
 }
 
-/// Horizon of the recorded prediction (s; paper B's 1 s).
-pub const PREDICTION_S: f64 = 1.0;
-
 /// The trackers after one detection batch.
 #[derive(Debug, Clone)]
 pub struct TrackSample {
@@ -82,40 +77,6 @@ pub struct PlannerSample {
     pub gripper: GripperState,
     /// The planned meeting point (m, base frame), while the planner has one.
     pub meeting_point: Option<Vector3<f64>>,
-}
-
-/// A rate limiter on a time grid (see the module doc).
-#[derive(Debug, Clone, Copy)]
-pub struct Decimator {
-    period_s: f64,
-    next: f64,
-}
-
-impl Decimator {
-    /// At most `hz` a second (`hz` ≤ 0 or not finite: never).
-    pub fn new(hz: f64) -> Self {
-        Decimator {
-            period_s: if hz > 0.0 && hz.is_finite() {
-                1.0 / hz
-            } else {
-                f64::INFINITY
-            },
-            next: f64::NEG_INFINITY,
-        }
-    }
-
-    /// Whether a sample at `t` (s) passes.
-    pub fn due(&mut self, t: f64) -> bool {
-        if !self.period_s.is_finite() || !t.is_finite() || t + 0.25 * self.period_s < self.next {
-            return false;
-        }
-        self.next = if t - self.next > self.period_s {
-            t + self.period_s
-        } else {
-            self.next + self.period_s
-        };
-        true
-    }
 }
 
 fn offer<T>(tx: &Option<Sender<T>>, sample: T) {
@@ -300,25 +261,9 @@ mod tests {
                 .filter(|s| s.cameras[k].image.is_some())
                 .count()
         };
-        // 1 s at 30 fps, 5 images a second: 5 (the first frame counts).
-        assert_eq!((images(0), images(1)), (5, 5));
-    }
-
-    #[test]
-    fn a_decimator_keeps_the_nominal_rate_through_jitter_and_restarts_after_a_gap() {
-        let mut d = Decimator::new(100.0);
-        // A 200 Hz source with ±1 ms jitter for 10 s: 1000 samples pass.
-        let passed = (0..2000)
-            .filter(|k| {
-                let jitter = if k % 3 == 0 { 0.001 } else { -0.0007 };
-                d.due(*k as f64 * 0.005 + jitter)
-            })
-            .count();
-        assert!((999..=1001).contains(&passed), "{passed}");
-        // After a 5 s gap the grid restarts: no burst of catch-up samples.
-        let burst = (0..10).filter(|k| d.due(15.0 + *k as f64 * 0.001)).count();
-        assert_eq!(burst, 1);
-        assert!(!Decimator::new(0.0).due(1.0));
+        // 1 s at 30 fps (t = 10 … 10.967 s), 5 images a second on the grid 10.0, 10.2, …
+        // 11.0 s with a quarter period of slack: the frame at 10.967 s is the sixth.
+        assert_eq!((images(0), images(1)), (6, 6));
     }
 
     #[test]

@@ -31,6 +31,7 @@
 pub mod mcap;
 pub mod replay;
 pub mod topics;
+pub mod trial;
 
 pub use mcap::{McapError, McapWriter};
 pub use replay::{ReadError, RecordingSummary, TopicSummary, summarize};
@@ -44,9 +45,126 @@ pub const ARM_STATE_HZ: f64 = 100.0;
 pub const LOOP_STATS_HZ: f64 = 10.0;
 /// Images per second and camera.
 pub const IMAGE_HZ: f64 = 5.0;
+/// Horizon of the recorded prediction of each object (s; paper B's 1 s).
+pub const PREDICTION_S: f64 = 1.0;
 /// `/scene/plan` updates per second.
 pub const PLAN_HZ: f64 = 10.0;
 /// `/gripper/state` samples per second.
 pub const GRIPPER_HZ: f64 = 50.0;
 /// `/scene/arm`, `/scene/cameras`, camera calibrations and frames per second.
 pub const STATIC_HZ: f64 = 1.0;
+
+/// A rate limiter on a time grid: a sample passes when its time reaches the next grid
+/// time (less a quarter period of slack for jitter) and the grid advances one period, so
+/// the average rate is the nominal one whenever the source is faster; after a gap longer
+/// than a period the grid restarts at the sample (no burst of catch-up samples).
+#[derive(Debug, Clone, Copy)]
+pub struct Decimator {
+    period_s: f64,
+    next: f64,
+}
+
+impl Decimator {
+    /// At most `hz` a second (`hz` ≤ 0 or not finite: never).
+    pub fn new(hz: f64) -> Self {
+        Decimator {
+            period_s: if hz > 0.0 && hz.is_finite() {
+                1.0 / hz
+            } else {
+                f64::INFINITY
+            },
+            next: f64::NEG_INFINITY,
+        }
+    }
+
+    /// Whether a sample at `t` (s) passes.
+    pub fn due(&mut self, t: f64) -> bool {
+        if !self.period_s.is_finite() || !t.is_finite() || t + 0.25 * self.period_s < self.next {
+            return false;
+        }
+        self.next = if t - self.next > self.period_s {
+            t + self.period_s
+        } else {
+            self.next + self.period_s
+        };
+        true
+    }
+}
+
+/// Seconds of set-points kept in the `/scene/plan` trail.
+pub const TRAIL_S: f64 = 3.0;
+
+/// The recent set-points (the path being followed), 1 mm apart at least, the last
+/// [`TRAIL_S`] seconds.
+#[derive(Debug, Clone, Default)]
+pub struct SetpointTrail {
+    points: std::collections::VecDeque<(f64, nalgebra::Vector3<f64>)>,
+}
+
+impl SetpointTrail {
+    /// Adds the set-point `p` at time `t` (s).
+    pub fn push(&mut self, t: f64, p: nalgebra::Vector3<f64>) {
+        if self
+            .points
+            .back()
+            .is_none_or(|(_, last)| (last - p).norm() > 1e-3)
+        {
+            self.points.push_back((t, p));
+        }
+        while self.points.front().is_some_and(|(t0, _)| *t0 < t - TRAIL_S) {
+            self.points.pop_front();
+        }
+    }
+
+    /// The points, oldest first.
+    pub fn points(&self) -> Vec<nalgebra::Vector3<f64>> {
+        self.points.iter().map(|(_, p)| *p).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_decimator_keeps_the_nominal_rate_through_jitter_and_restarts_after_a_gap() {
+        let mut d = Decimator::new(100.0);
+        // A 200 Hz source with ±1 ms jitter for 10 s: 1000 samples pass.
+        let passed = (0..2000)
+            .filter(|k| {
+                let jitter = if k % 3 == 0 { 0.001 } else { -0.0007 };
+                d.due(*k as f64 * 0.005 + jitter)
+            })
+            .count();
+        assert!((999..=1001).contains(&passed), "{passed}");
+        // After a 5 s gap the grid restarts: no burst of catch-up samples.
+        let burst = (0..10).filter(|k| d.due(15.0 + *k as f64 * 0.0005)).count();
+        assert_eq!(burst, 1);
+        assert!(!Decimator::new(0.0).due(1.0));
+    }
+
+    #[test]
+    fn the_trail_keeps_three_seconds_of_distinct_points() {
+        let mut trail = SetpointTrail::default();
+        for k in 0..1000 {
+            let t = k as f64 * 0.01;
+            // Moves 1 cm a tick for 5 s, then holds.
+            let x = (k.min(500)) as f64 * 0.01;
+            trail.push(t, nalgebra::Vector3::new(x, 0.0, 0.0));
+        }
+        let points = trail.points();
+        assert!(
+            points.is_empty() || points.len() == 1,
+            "held for 5 s: {}",
+            points.len()
+        );
+        let mut trail = SetpointTrail::default();
+        for k in 0..500 {
+            trail.push(
+                k as f64 * 0.01,
+                nalgebra::Vector3::new(k as f64 * 0.01, 0.0, 0.0),
+            );
+        }
+        assert!((300..=301).contains(&trail.points().len()));
+    }
+}

@@ -199,6 +199,8 @@ pub struct ObjectView {
     pub variance: Option<[f64; 3]>,
     /// Whether this is the planner's target.
     pub target: bool,
+    /// The object's true position (simulations only).
+    pub truth: Option<Vector3<f64>>,
 }
 
 /// The JSON Schema (draft 2020-12 subset) of each Foxglove message we write. Foxglove
@@ -614,6 +616,13 @@ impl<W: Write> TopicWriter<W> {
                     &mut e,
                     "spheres",
                     sphere(&o.position, axes, class_colour(o.class, 0.25)),
+                );
+            }
+            if let Some(t) = o.truth {
+                push(
+                    &mut e,
+                    "spheres",
+                    sphere(&t, o.class.typical_size(), [1.0, 1.0, 1.0, 0.3]),
                 );
             }
             if let Some(p) = o.predicted {

@@ -1,0 +1,141 @@
+//! `graspd sim … --record FILE`: one batch trial on the virtual clock, recorded through
+//! [`TrialObserver`]. Times are simulated seconds after the recording's start (wall clock
+//! at start, so viewers show a date).
+//!
+//! The batch trials model the cameras (projected boxes, their errors and latencies) but
+//! render no images: a trial's recording has the arm, the cameras' frames and frustums,
+//! the object (true position, the tracker's estimate and its 1 s prediction), the meeting
+//! point and the set-point trail, the hand, the loop's statistics and the task steps —
+//! no camera images, boxes or innovations (`graspd run --record` has those). Rates as in
+//! [`super`], of simulated time.
+
+use std::io::Write;
+
+use super::{Decimator, McapError, ObjectView, SetpointTrail, TopicWriter};
+use crate::experiment::trial::{TrialObserver, TrialTick};
+use crate::model::PandaModel;
+use crate::vision::config::CameraConfig;
+
+/// Records a trial.
+pub struct TrialRecorder<W: Write> {
+    out: TopicWriter<W>,
+    model: PandaModel,
+    cameras: Vec<CameraConfig>,
+    epoch_ns: u64,
+    arm: Decimator,
+    frames: Decimator,
+    gripper: Decimator,
+    loop_stats: Decimator,
+    fixed: Decimator,
+    plan: Decimator,
+    trail: SetpointTrail,
+    phase: &'static str,
+    error: Option<McapError>,
+}
+
+impl<W: Write> TrialRecorder<W> {
+    /// Starts the file.
+    pub fn new(out: W, model: PandaModel, cameras: Vec<CameraConfig>) -> Result<Self, McapError> {
+        let epoch_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        Ok(TrialRecorder {
+            out: TopicWriter::new(out)?,
+            model,
+            cameras,
+            epoch_ns,
+            arm: Decimator::new(super::ARM_STATE_HZ),
+            frames: Decimator::new(super::ARM_FRAMES_HZ),
+            gripper: Decimator::new(super::GRIPPER_HZ),
+            loop_stats: Decimator::new(super::LOOP_STATS_HZ),
+            fixed: Decimator::new(super::STATIC_HZ),
+            plan: Decimator::new(super::PLAN_HZ),
+            trail: SetpointTrail::default(),
+            phase: "",
+            error: None,
+        })
+    }
+
+    fn ns(&self, t: f64) -> u64 {
+        self.epoch_ns + (t.max(0.0) * 1e9) as u64
+    }
+
+    /// Records an event at simulated time `t` (the trial's outcome, say).
+    pub fn event(&mut self, t: f64, stage: &str, kind: &str, message: &str) {
+        if self.error.is_none() {
+            let ns = self.ns(t);
+            self.error = self.out.event(ns, stage, kind, message).err();
+        }
+    }
+
+    /// Writes the summary; the first write error, if one happened.
+    pub fn finish(self) -> Result<(W, u64), McapError> {
+        if let Some(e) = self.error {
+            return Err(e);
+        }
+        let n = self.out.message_count();
+        Ok((self.out.finish()?, n))
+    }
+
+    fn write(&mut self, tick: &TrialTick<'_>) -> Result<(), McapError> {
+        let (t, s) = (tick.now, tick.stats);
+        let ns = self.ns(t);
+        if tick.phase != self.phase {
+            let message = format!("task: {} → {}", self.phase_or_start(), tick.phase);
+            self.out.event(ns, "planner", "TaskStep", &message)?;
+            self.phase = tick.phase;
+        }
+        if self.fixed.due(t) {
+            self.out.arm_scene(ns)?;
+            self.out.cameras(ns, &self.cameras)?;
+        }
+        if self.arm.due(t) {
+            self.out.arm_state(ns, s)?;
+            self.trail
+                .push(t, nalgebra::Vector3::from(s.target_position));
+        }
+        if self.frames.due(t) {
+            self.out.arm_frames(ns, s, &self.model)?;
+        }
+        if self.gripper.due(t) {
+            self.out.gripper(ns, &tick.gripper)?;
+        }
+        if self.loop_stats.due(t) {
+            self.out.loop_stats(ns, s)?;
+        }
+        if self.plan.due(t) {
+            self.out
+                .plan(ns, tick.meeting_point, &self.trail.points())?;
+        }
+        if tick.tracker_updated {
+            let (class, truth) = tick.object;
+            let view = tick.track.map(|track| ObjectView {
+                class,
+                position: track.predict(t),
+                velocity: track.velocity,
+                predicted: Some(track.predict(t + super::PREDICTION_S)),
+                variance: None,
+                target: true,
+                truth: Some(truth),
+            });
+            self.out.objects(ns, view.as_slice())?;
+        }
+        Ok(())
+    }
+
+    fn phase_or_start(&self) -> &'static str {
+        if self.phase.is_empty() {
+            "start"
+        } else {
+            self.phase
+        }
+    }
+}
+
+impl<W: Write> TrialObserver for TrialRecorder<W> {
+    fn tick(&mut self, tick: &TrialTick<'_>) {
+        if self.error.is_none() {
+            self.error = self.write(tick).err();
+        }
+    }
+}
