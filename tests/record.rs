@@ -276,3 +276,45 @@ fn record_is_refused_where_there_is_no_trial_to_record() {
     let (ok, _, stderr) = cli_support::graspd(&["replay", path]);
     assert!(!ok && stderr.contains("not an MCAP file"), "{stderr}");
 }
+
+#[test]
+fn the_live_view_listens_where_it_says() {
+    use std::io::BufRead;
+    let runtime = tempfile::tempdir().expect("runtime dir");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_graspd"))
+        .args(["run", "--duration", "4", "--viewer", "127.0.0.1:0"])
+        .env("RUNTIME_DIRECTORY", runtime.path())
+        .env("NO_COLOR", "1")
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let stderr = child.stderr.take().expect("stderr");
+    let mut lines = Vec::new();
+    let mut connected = false;
+    for line in std::io::BufReader::new(stderr)
+        .lines()
+        .map_while(Result::ok)
+    {
+        if let Some(at) = line.find("live view on ws://") {
+            let addr = line[at + "live view on ws://".len()..]
+                .split_whitespace()
+                .next()
+                .expect("address")
+                .to_string();
+            connected = std::net::TcpStream::connect(&addr).is_ok();
+        }
+        lines.push(line);
+    }
+    let status = child.wait().expect("wait");
+    assert!(status.success(), "{}", lines.join("\n"));
+    assert!(
+        connected,
+        "no live view address or no connection:\n{}",
+        lines.join("\n")
+    );
+    assert!(
+        lines.iter().any(|l| l.contains("live view closed after")),
+        "{}",
+        lines.join("\n")
+    );
+}

@@ -27,9 +27,11 @@ pub fn load_model(config: &Config) -> Result<PandaModel> {
     }
 }
 
-/// Starts `graspd run --record`'s recorder on `pipeline`'s taps, beside the planner's core.
+/// Starts `graspd run --record FILE` / `--viewer ADDR`'s recorder on `pipeline`'s taps,
+/// beside the planner's core.
 pub fn start_recorder(
-    path: &Path,
+    path: Option<&Path>,
+    viewer: Option<&str>,
     config: &Config,
     pipeline: &graspd::pipeline::Pipeline,
     taps: graspd::pipeline::tap::TapReceivers,
@@ -40,20 +42,25 @@ pub fn start_recorder(
         model: load_model(config)?,
         placement: config.threads.planner,
     };
-    let recorder = Recorder::start(path, inputs, pipeline.shared(), taps)?;
-    tracing::info!("recording to {}", path.display());
+    let recorder = Recorder::start(path, viewer, inputs, pipeline.shared(), taps)?;
+    if let Some(p) = path {
+        tracing::info!("recording to {}", p.display());
+    }
     Ok(recorder)
 }
 
 /// Closes the recording; a failed recording is logged (the run itself went on).
-pub fn finish_recorder(path: &Path, recorder: graspd::pipeline::recorder::Recorder) {
-    match recorder.finish(path) {
-        Ok(end) => tracing::info!(
-            "recorded {} messages to {} (graspd replay {} summarizes it)",
-            end.messages,
-            end.path.display(),
-            end.path.display()
-        ),
+pub fn finish_recorder(recorder: graspd::pipeline::recorder::Recorder) {
+    match recorder.finish() {
+        Ok(end) => match end.path {
+            Some(p) => tracing::info!(
+                "recorded {} messages to {} (graspd replay {} summarizes it)",
+                end.messages,
+                p.display(),
+                p.display()
+            ),
+            None => tracing::info!("live view closed after {} messages", end.messages),
+        },
         Err(e) => tracing::error!("{e}"),
     }
 }

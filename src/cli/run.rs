@@ -43,6 +43,11 @@ pub struct RunArgs {
     /// events; opens in Foxglove and PlotJuggler; `graspd replay FILE` summarizes it).
     #[arg(long, value_name = "FILE")]
     pub record: Option<PathBuf>,
+    /// Serve the same topics live to Foxglove (WebSocket, `foxglove.websocket.v1`) on
+    /// ADDR (default 127.0.0.1:8765): Open connection → Foxglove WebSocket → ws://ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = graspd::record::live::DEFAULT_ADDR)]
+    pub viewer: Option<String>,
 }
 
 fn log_stats(s: &LoopStats) {
@@ -193,19 +198,22 @@ pub fn run(args: &RunArgs) -> Result<()> {
     for note in &notes {
         tracing::warn!("{note}");
     }
-    let (taps, tap_ends) = match &args.record {
-        Some(_) => {
-            let (t, r) = tap::taps(graspd::record::IMAGE_HZ);
-            (t, Some(r))
-        }
-        None => (tap::TapSenders::off(), None),
+    let (taps, tap_ends) = if args.record.is_some() || args.viewer.is_some() {
+        let (t, r) = tap::taps(graspd::record::IMAGE_HZ);
+        (t, Some(r))
+    } else {
+        (tap::TapSenders::off(), None)
     };
     let mut pipeline = Pipeline::start_tapped(&config, parts, taps)?;
-    let recorder = match (&args.record, tap_ends) {
-        (Some(path), Some(ends)) => Some(super::common::start_recorder(
-            path, &config, &pipeline, ends,
+    let recorder = match tap_ends {
+        Some(ends) => Some(super::common::start_recorder(
+            args.record.as_deref(),
+            args.viewer.as_deref(),
+            &config,
+            &pipeline,
+            ends,
         )?),
-        _ => None,
+        None => None,
     };
     service::notify_ready("pipeline running");
     tracing::info!(
@@ -270,8 +278,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     service::notify_stopping();
     let end = pipeline.finish();
-    if let (Some(path), Some(recorder)) = (&args.record, recorder) {
-        super::common::finish_recorder(path, recorder);
+    if let Some(recorder) = recorder {
+        super::common::finish_recorder(recorder);
     }
     let s = end.loop_stats;
     tracing::info!("status: {}", end.snapshot.status_line(previous.as_ref()));

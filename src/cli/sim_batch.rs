@@ -261,7 +261,7 @@ fn record_trial(
             spec.seed
         ),
     );
-    let (_, messages) = recorder
+    let messages = recorder
         .finish()
         .with_context(|| format!("--record: writing {}", path.display()))?;
     eprintln!(

@@ -62,16 +62,25 @@ pub enum RecordError {
     /// The thread could not be started.
     #[error("cannot start the recorder thread: {0}")]
     Spawn(std::io::Error),
+    /// The live viewer's address cannot be listened on.
+    #[error("--viewer {addr}: cannot listen there: {source}")]
+    Viewer {
+        /// The address.
+        addr: String,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
     /// The thread panicked.
-    #[error("the recorder thread panicked; {0} may be cut off")]
-    Panicked(PathBuf),
+    #[error("the recorder thread panicked; the recording may be cut off")]
+    Panicked,
 }
 
 /// What a finished recording holds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordEnd {
-    /// The file.
-    pub path: PathBuf,
+    /// The file (none when only the live view ran).
+    pub path: Option<PathBuf>,
     /// Messages written.
     pub messages: u64,
 }
@@ -93,22 +102,47 @@ pub struct RecorderInputs {
 }
 
 impl Recorder {
-    /// Creates `path` and starts the thread.
+    /// Creates `path` (a recording) and/or listens on `viewer` (the live view,
+    /// [`record::live`]) and starts the thread.
     pub fn start(
-        path: &Path,
+        path: Option<&Path>,
+        viewer: Option<&str>,
         inputs: RecorderInputs,
         shared: Arc<Shared>,
         taps: TapReceivers,
     ) -> Result<Self, RecordError> {
-        let file = std::fs::File::create(path).map_err(|source| RecordError::Create {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let path = path.to_path_buf();
+        let file = path
+            .map(|p| {
+                std::fs::File::create(p).map_err(|source| RecordError::Create {
+                    path: p.to_path_buf(),
+                    source,
+                })
+            })
+            .transpose()?;
+        let live = viewer
+            .map(|addr| {
+                record::live::LiveServer::bind(addr).map_err(|source| RecordError::Viewer {
+                    addr: addr.to_string(),
+                    source,
+                })
+            })
+            .transpose()?;
+        if let Some(l) = &live {
+            tracing::info!(
+                "live view on ws://{} (Foxglove: Open connection → Foxglove WebSocket)",
+                l.local_addr()
+            );
+        }
+        let path = path.map(Path::to_path_buf);
+        let shown = path
+            .as_ref()
+            .map_or_else(|| "the live view".to_string(), |p| p.display().to_string());
         let writer =
-            TopicWriter::new(BufWriter::new(file)).map_err(|source| RecordError::Write {
-                path: path.clone(),
-                source,
+            TopicWriter::with_outputs(file.map(BufWriter::new), live).map_err(|source| {
+                RecordError::Write {
+                    path: PathBuf::from(&shown),
+                    source,
+                }
             })?;
         let stop = Arc::new(AtomicBool::new(false));
         let st = Arc::clone(&stop);
@@ -125,11 +159,11 @@ impl Recorder {
                     messages,
                 })
                 .map_err(|source| {
-                    tracing::error!(
-                        "recording {}: {source}; the rest is not recorded",
-                        path.display()
-                    );
-                    RecordError::Write { path, source }
+                    tracing::error!("recording {shown}: {source}; the rest is not recorded");
+                    RecordError::Write {
+                        path: PathBuf::from(shown),
+                        source,
+                    }
                 })
         })
         .map_err(RecordError::Spawn)?;
@@ -137,11 +171,9 @@ impl Recorder {
     }
 
     /// Drains what is left, writes the summary and closes the file.
-    pub fn finish(self, path: &Path) -> Result<RecordEnd, RecordError> {
+    pub fn finish(self) -> Result<RecordEnd, RecordError> {
         self.stop.store(true, Ordering::Relaxed);
-        self.handle
-            .join()
-            .map_err(|_| RecordError::Panicked(path.to_path_buf()))?
+        self.handle.join().map_err(|_| RecordError::Panicked)?
     }
 }
 

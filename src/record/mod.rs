@@ -7,6 +7,7 @@
 //!   `foxglove.SceneUpdate`, `foxglove.CompressedImage`, `foxglove.ImageAnnotations`,
 //!   `foxglove.CameraCalibration`) and plain JSON series — built from the stages' plain data.
 //! - [`replay`]: reading a recording back and summarizing it (`graspd replay`).
+//! - [`live`]: the same topics live, as a Foxglove WebSocket server (`graspd run --viewer`).
 //!
 //! Who samples what at which rate (`graspd run --record FILE`; the recorder thread of
 //! `crate::pipeline::recorder`, never the 1 kHz loop):
@@ -28,6 +29,7 @@
 //! | `/gripper/state` | graspd.Gripper (opening 0–1, moving, holding) | 50 Hz |
 //! | `/task/events` | graspd.TaskEvent (task steps, pipeline events) | as they happen |
 
+pub mod live;
 pub mod mcap;
 pub mod replay;
 pub mod topics;

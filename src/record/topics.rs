@@ -12,6 +12,7 @@ use std::io::Write;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde_json::{Value, json};
 
+use super::live::LiveServer;
 use super::mcap::{McapError, McapWriter};
 use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{LoopMode, LoopStats};
@@ -267,10 +268,13 @@ fn schema_text(name: &str) -> Value {
 /// Writes the topics of a recording into an MCAP file; channels are created at their
 /// first message.
 pub struct TopicWriter<W: Write> {
-    mcap: McapWriter<W>,
+    mcap: Option<McapWriter<W>>,
+    live: Option<LiveServer>,
     schemas: BTreeMap<String, u16>,
-    channels: BTreeMap<String, u16>,
+    /// Per topic: its MCAP channel id and its live channel id.
+    channels: BTreeMap<String, (u16, u32)>,
     capsules: Vec<Capsule>,
+    messages: u64,
 }
 
 /// An arm capsule drawn as a cylinder and two end spheres in its frame.
@@ -287,6 +291,11 @@ struct Capsule {
 impl<W: Write> TopicWriter<W> {
     /// Starts the file.
     pub fn new(out: W) -> Result<Self, McapError> {
+        Self::with_outputs(Some(out), None)
+    }
+
+    /// Writes to the MCAP file `out` and/or serves the messages live on `live`.
+    pub fn with_outputs(out: Option<W>, live: Option<LiveServer>) -> Result<Self, McapError> {
         let capsules = CAPSULES
             .iter()
             .map(|&(frame, c, axis, radius, length)| {
@@ -314,17 +323,25 @@ impl<W: Write> TopicWriter<W> {
                 }
             })
             .collect();
+        let library = concat!("graspd ", env!("CARGO_PKG_VERSION"));
         Ok(TopicWriter {
-            mcap: McapWriter::new(out, concat!("graspd ", env!("CARGO_PKG_VERSION")))?,
+            mcap: out.map(|o| McapWriter::new(o, library)).transpose()?,
+            live,
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
             capsules,
+            messages: 0,
         })
     }
 
     /// Messages written so far.
     pub fn message_count(&self) -> u64 {
-        self.mcap.message_count()
+        self.messages
+    }
+
+    /// The live server, if one serves.
+    pub fn live(&self) -> Option<&LiveServer> {
+        self.live.as_ref()
     }
 
     /// Writes `message` on `topic` with schema `schema` (a Foxglove name, or a plain
@@ -336,27 +353,40 @@ impl<W: Write> TopicWriter<W> {
         ns: u64,
         message: &Value,
     ) -> Result<(), McapError> {
-        let channel = match self.channels.get(topic) {
+        let (channel, live_id) = match self.channels.get(topic) {
             Some(&c) => c,
             None => {
-                let schema_id = match self.schemas.get(schema) {
-                    Some(&s) => s,
-                    None => {
-                        let text = schema_text(schema).to_string();
-                        let s = self
-                            .mcap
-                            .add_schema(schema, "jsonschema", text.as_bytes())?;
+                let text = schema_text(schema).to_string();
+                let schema_id = match (self.schemas.get(schema), self.mcap.as_mut()) {
+                    (Some(&s), _) => s,
+                    (None, Some(mcap)) => {
+                        let s = mcap.add_schema(schema, "jsonschema", text.as_bytes())?;
                         self.schemas.insert(schema.to_string(), s);
                         s
                     }
+                    (None, None) => 0,
                 };
-                let c = self.mcap.add_channel(schema_id, topic, "json")?;
-                self.channels.insert(topic.to_string(), c);
-                c
+                let c = match self.mcap.as_mut() {
+                    Some(mcap) => mcap.add_channel(schema_id, topic, "json")?,
+                    None => 0,
+                };
+                let live_id = self.channels.len() as u32 + 1;
+                if let Some(live) = &self.live {
+                    live.advertise(live_id, topic, schema, &text);
+                }
+                self.channels.insert(topic.to_string(), (c, live_id));
+                (c, live_id)
             }
         };
         let bytes = serde_json::to_vec(message).unwrap_or_default();
-        self.mcap.write(channel, ns, &bytes)
+        self.messages += 1;
+        if let Some(live) = &self.live {
+            live.publish(live_id, ns, &bytes);
+        }
+        match self.mcap.as_mut() {
+            Some(mcap) => mcap.write(channel, ns, &bytes),
+            None => Ok(()),
+        }
     }
 
     /// [`TF`] of the arm at `stats`: link frames from `model`, hand, TCP, target.
@@ -733,9 +763,9 @@ impl<W: Write> TopicWriter<W> {
         )
     }
 
-    /// Writes the summary and footer.
-    pub fn finish(self) -> Result<W, McapError> {
-        self.mcap.finish()
+    /// Writes the MCAP file's summary and footer (the file's writer back, if there is a file).
+    pub fn finish(self) -> Result<Option<W>, McapError> {
+        self.mcap.map(McapWriter::finish).transpose()
     }
 }
 

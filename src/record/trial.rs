@@ -68,13 +68,14 @@ impl<W: Write> TrialRecorder<W> {
         }
     }
 
-    /// Writes the summary; the first write error, if one happened.
-    pub fn finish(self) -> Result<(W, u64), McapError> {
+    /// Writes the summary; the messages written, or the first write error.
+    pub fn finish(self) -> Result<u64, McapError> {
         if let Some(e) = self.error {
             return Err(e);
         }
         let n = self.out.message_count();
-        Ok((self.out.finish()?, n))
+        self.out.finish()?;
+        Ok(n)
     }
 
     fn write(&mut self, tick: &TrialTick<'_>) -> Result<(), McapError> {
