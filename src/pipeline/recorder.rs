@@ -232,6 +232,19 @@ impl<W: std::io::Write> Sampler<W> {
     fn run(&mut self, taps: &TapReceivers, stop: &AtomicBool) -> Result<(), McapError> {
         loop {
             let stopping = stop.load(Ordering::Relaxed);
+            if !self.out.is_listened() {
+                // Live view only and no viewer connected: nothing to encode for.
+                let _ = (
+                    taps.vision.try_iter().count(),
+                    taps.tracks.try_iter().count(),
+                );
+                let _ = taps.planner.try_iter().count();
+                if stopping {
+                    return Ok(());
+                }
+                clock::sleep_until_ns(clock::now_ns() + POLL_NS, 0);
+                continue;
+            }
             for v in taps.vision.try_iter() {
                 self.vision(&v)?;
             }

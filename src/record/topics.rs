@@ -339,6 +339,12 @@ impl<W: Write> TopicWriter<W> {
         self.messages
     }
 
+    /// Whether anything takes the messages: a file, or a connected live viewer (the
+    /// recorder skips encoding images and frames for nobody).
+    pub fn is_listened(&self) -> bool {
+        self.mcap.is_some() || self.live.as_ref().is_some_and(|l| l.clients() > 0)
+    }
+
     /// The live server, if one serves.
     pub fn live(&self) -> Option<&LiveServer> {
         self.live.as_ref()
