@@ -31,6 +31,9 @@ enum Command {
     Run(cli::run::RunArgs),
     /// Talk to a running `graspd run`: status, pause, resume, stop, recover, set, get.
     Ctl(cli::ctl::CtlArgs),
+    /// Summarize a recording (`run --record`, `sim --record`): duration, topics, message
+    /// counts and rates, task events.
+    Replay(cli::replay::ReplayArgs),
     /// Learn a DMP from a demonstration and write a rollout (CSV, JSON summary).
     Dmp(cli::dmp::DmpArgs),
     /// Teach mode: make the arm compliant and record a demonstration.
@@ -87,6 +90,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => cli::sim::run(&args),
         Command::Run(args) => cli::run::run(&args),
         Command::Ctl(args) => cli::ctl::run(&args),
+        Command::Replay(args) => cli::replay::run(&args),
         Command::Dmp(args) => cli::dmp::run(&args),
         Command::Teach(args) => cli::teach::run(&args),
         Command::Localize(args) => cli::localize::run(&args),

@@ -12,6 +12,7 @@ pub mod doctor;
 pub mod localize;
 pub mod model;
 pub mod render;
+pub mod replay;
 pub mod run;
 mod run_control;
 mod run_outcome;

@@ -23,7 +23,7 @@ use graspd::bounds::{self, Bounds};
 use graspd::config::RobotBackend;
 use graspd::control::{LoopMode, LoopStats};
 use graspd::model::JointVector;
-use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tasks};
+use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tap, tasks};
 use graspd::robot::{Pacing, RobotDriver, ScriptedFaults, SimRobot, SimRobotOptions};
 use graspd::service;
 use graspd::service::stop_signal::StopSignals;
@@ -48,6 +48,15 @@ pub struct RunArgs {
     /// Connect to the robot, read and print its state, and exit without moving it.
     #[arg(long)]
     pub dry_run: bool,
+    /// Record the run into this MCAP file (arm, cameras, boxes, tracks, loop statistics,
+    /// events; opens in Foxglove and PlotJuggler; `graspd replay FILE` summarizes it).
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<PathBuf>,
+    /// Serve the same topics live to Foxglove (WebSocket, `foxglove.websocket.v1`) on
+    /// ADDR (default 127.0.0.1:8765): Open connection → Foxglove WebSocket → ws://ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = graspd::record::live::DEFAULT_ADDR)]
+    pub viewer: Option<String>,
 }
 
 fn log_stats(s: &LoopStats) {
@@ -204,9 +213,25 @@ pub fn run(args: &RunArgs) -> Result<()> {
     for note in &notes {
         tracing::warn!("{note}");
     }
-    let mut pipeline = Pipeline::start(&config, parts)?;
+    let (taps, tap_ends) = if args.record.is_some() || args.viewer.is_some() {
+        let (t, r) = tap::taps(graspd::record::IMAGE_HZ);
+        (t, Some(r))
+    } else {
+        (tap::TapSenders::off(), None)
+    };
+    let mut pipeline = Pipeline::start_tapped(&config, parts, taps)?;
     let ctl_stop = Arc::new(AtomicBool::new(false));
     let _control = run_control::start(&config, &pipeline, Arc::clone(&ctl_stop))?;
+    let recorder = match tap_ends {
+        Some(ends) => Some(super::common::start_recorder(
+            args.record.as_deref(),
+            args.viewer.as_deref(),
+            &config,
+            &pipeline,
+            ends,
+        )?),
+        None => None,
+    };
     service::notify_ready("pipeline running");
     tracing::info!(
         planner = ?config.pipeline.planner,
@@ -284,6 +309,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     service::notify_stopping();
     let end = pipeline.finish();
+    if let Some(recorder) = recorder {
+        super::common::finish_recorder(recorder);
+    }
     let s = end.loop_stats;
     tracing::info!("status: {}", end.snapshot.status_line(previous.as_ref()));
     log_stats(&s);

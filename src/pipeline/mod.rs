@@ -39,10 +39,12 @@ pub mod open_cameras;
 pub mod operator;
 pub mod outcomes;
 pub mod planner;
+pub mod recorder;
 pub mod runner;
 pub mod status;
 pub mod status_json;
 pub mod status_words;
+pub mod tap;
 pub mod tasks;
 pub mod threads;
 

@@ -27,6 +27,7 @@ use nalgebra::Vector3;
 use super::clock::RobotClock;
 use super::operator::OperatorState;
 use super::status::{EventKind, Shared, Throttle};
+use super::tap::{PlannerSample, PlannerTap};
 use crate::control::clock;
 use crate::control::handoff::HandoffReader;
 use crate::control::{CartesianTarget, ControlCommand, LoopLink, LoopMode, LoopStats, RestReason};
@@ -185,6 +186,8 @@ pub struct PlannerStage {
     pub stale_after_s: f64,
     /// A person's requests ([`super::operator`]); `None` = none are taken.
     pub operator: Option<crossbeam_channel::Receiver<super::operator::OperatorRequest>>,
+    /// The hand's state and the meeting point to a recorder.
+    pub tap: PlannerTap,
 }
 
 /// What the planner thread hands back when it stops.
@@ -229,6 +232,14 @@ impl PlannerStage {
             shared.set_loop_stats(stats);
             if stats.ticks == 0 {
                 continue; // the loop has not ticked yet
+            }
+            if self.tap.due(host) {
+                self.tap.offer(PlannerSample {
+                    t: host,
+                    loop_stats: stats,
+                    gripper: gripper_state,
+                    meeting_point: self.planner.meeting_point(),
+                });
             }
             robot_clock.observe(stats.host_time_s, stats.time_s);
             operator.poll(
