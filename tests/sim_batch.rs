@@ -168,27 +168,41 @@ fn spec(scenario: Scenario, class: ObjectClass, seed: u64) -> TrialSpec {
 }
 
 #[test]
-fn a_hand_that_cannot_capture_fails_the_trial() {
-    let mut config = Config::embedded_sim().expect("config");
-    config.gripper.sim.capture_half_extents = [0.0001; 3];
+fn a_50_mm_hand_never_grasps_the_75_mm_orange_that_the_80_mm_hand_does() {
+    // Issue 12: contact decides; a 50 mm stroke cannot close around a 75 mm orange.
     let model = PandaModel::embedded().expect("model");
-    let r = run_trial(
-        &config,
-        &model,
-        &spec(Scenario::Static, ObjectClass::Orange, 1),
-        false,
-        false,
-    )
-    .expect("trial");
-    assert!(!r.success && !r.grasped, "{r:?}");
+    let mut config = Config::embedded_sim().expect("config");
+    let seeds = 1..=6u64;
+    let wide: Vec<_> = seeds
+        .clone()
+        .map(|seed| {
+            run_trial(
+                &config,
+                &model,
+                &spec(Scenario::Static, ObjectClass::Orange, seed),
+                false,
+                false,
+            )
+            .expect("trial")
+        })
+        .collect();
     assert!(
-        r.abort
-            .as_deref()
-            .is_some_and(|a| a.contains("closed without")),
-        "{r:?}"
+        wide.iter().filter(|r| r.grasped).count() >= 4,
+        "the 80 mm hand should grasp most oranges: {wide:?}"
     );
-    assert!(r.safety_stop.is_none());
-    assert_eq!(r.failure, Some(FailureReason::MissedGrasp));
+    config.gripper.sim.max_opening_m = 0.05;
+    for seed in seeds {
+        let r = run_trial(
+            &config,
+            &model,
+            &spec(Scenario::Static, ObjectClass::Orange, seed),
+            false,
+            false,
+        )
+        .expect("trial");
+        assert!(!r.success && !r.grasped, "seed {seed}: {r:?}");
+        assert!(r.failure.is_some(), "{r:?}");
+    }
 }
 
 #[test]

@@ -3,8 +3,12 @@
 //! model, the tracker, and a planner, stepped together every 1 ms in one thread, so a
 //! trial is deterministic for its seed.
 //!
-//! Success = the object was grasped and released within the place tolerance, with no
-//! safety stop (SPEC §5, issue "daemon end to end" point 4).
+//! The world is contact physics (`crate::sim::physics`): the hand follows the measured
+//! TCP, and the contact wrench on it reaches the arm as `τ_ext = Jᵀ w`.
+//!
+//! Success = the fingers held the object through lift and transport, and the released
+//! object came to rest standing on the table within the place tolerance, with no
+//! collision of the hand with the table or belt and no safety stop (SPEC §5, issue 12).
 
 use std::sync::atomic::AtomicBool;
 
@@ -28,7 +32,7 @@ use crate::plan::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, T
 use crate::robot::{SimRobot, SimRobotOptions};
 use crate::sim::camera_model::{PerceptionModel, PerceptionStats};
 use crate::sim::occlusion::{Capsule, panda_capsules};
-use crate::sim::world::{GraspOutcome, SimWorld};
+use crate::sim::world::{GraspOutcome, SimWorld, WorldFailure};
 use crate::vision::Localizer;
 
 /// Static objects on the table, or objects on the belt.
@@ -206,6 +210,9 @@ pub enum TrialError {
     /// The loop could not start.
     #[error(transparent)]
     Loop(#[from] crate::control::LoopError),
+    /// The contact physics could not start or failed.
+    #[error(transparent)]
+    Physics(#[from] crate::sim::physics::PhysicsError),
     /// A trial's trace could not be written.
     #[error("cannot write a trial's trace: {0}")]
     Trace(#[from] std::io::Error),
@@ -238,13 +245,13 @@ pub fn run_trial_recorded(
     realtime: bool,
 ) -> Result<TrialResult, TrialError> {
     let mut rng = SmallRng::seed_from_u64(spec.seed);
+    let mut gripper = SimGripper::new(&config.gripper);
     let mut world = match spec.scenario {
-        Scenario::Static => SimWorld::new_static(&config.world, spec.class, &mut rng),
+        Scenario::Static => SimWorld::new_static(&config.world, &gripper, spec.class, &mut rng)?,
         Scenario::Conveyor => {
-            SimWorld::new_conveyor(&config.world, spec.class, spec.speed, &mut rng)
+            SimWorld::new_conveyor(&config.world, &gripper, spec.class, spec.speed, &mut rng)?
         }
     };
-    let mut gripper = SimGripper::new(&config.gripper);
     let localizer = Localizer::new(&config.cameras, &config.localization)?;
     let mut perception = PerceptionModel::new(
         &config.world.perception,
@@ -276,10 +283,11 @@ pub fn run_trial_recorded(
     sim_config.sim.pacing = SimPacing::Virtual;
     sim_config.sim.seed = spec.seed;
     let home = JointVector::from(config.robot.home_q);
-    let robot = SimRobot::new(
+    let mut robot = SimRobot::new(
         model.clone(),
         SimRobotOptions::from_config(&sim_config.sim, home),
     );
+    robot.set_external_torque(Box::new(world.hand_wrench().torque_source()));
     let (mut control, mut link) =
         ControlLoop::new(&sim_config.control, &sim_config.robot, model.clone(), robot)?;
     let stop = AtomicBool::new(false);
@@ -313,7 +321,6 @@ pub fn run_trial_recorded(
     let mut phase: &'static str = "waiting";
     let mut desired: Option<Vector3<f64>> = None;
     let max_ticks = (MAX_TRIAL_S * 1000.0) as u64;
-    let mut released_ticks = 0;
     let mut tracker_changed = false;
     let mut object: Option<ObjectTrack> = None;
     let start_ns = crate::control::clock::now_ns();
@@ -401,7 +408,7 @@ pub fn run_trial_recorded(
             Translation3::from(Vector3::from(st.position)),
             unit_quaternion_xyzw(st.orientation),
         );
-        if let Some(outcome) = world.step(0.001, &tcp, &mut gripper) {
+        if let Some(outcome) = world.step(0.001, &tcp, &mut gripper)? {
             let err = (tcp.translation.vector - world.object().position).norm();
             result.grasp_error_m.get_or_insert(err);
             let local = tcp.inverse_transform_point(&world.object().position.into());
@@ -437,12 +444,19 @@ pub fn run_trial_recorded(
         }
         if world.released_at().is_some() {
             result.cycle_time_s.get_or_insert(now);
-            released_ticks += 1;
-            if released_ticks > 100 {
-                break;
-            }
         }
-        if matches!(status, TaskStatus::Done) || world.fell_off() {
+        // Done once the released object has come to rest (the planner may still be
+        // returning the arm), or on the first collision or slip.
+        if world.settled()
+            || world.fell_off()
+            || matches!(
+                world.failure(),
+                Some(WorldFailure::Collision | WorldFailure::Slipped)
+            )
+        {
+            break;
+        }
+        if matches!(status, TaskStatus::Done) && world.released_at().is_none() {
             break;
         }
         if realtime {
@@ -453,9 +467,17 @@ pub fn run_trial_recorded(
         result.abort = Some("the object ran off the end of the belt".into());
     }
     result.placed = world.placed();
-    result.success = result.grasped && result.placed && result.safety_stop.is_none();
+    result.success = result.grasped
+        && result.placed
+        && world.failure().is_none()
+        && result.safety_stop.is_none();
     result.failure = classify(&TrialFacts {
-        world: None,
+        world: world.failure().map(|w| match w {
+            WorldFailure::MissedGrasp => FailureReason::MissedGrasp,
+            WorldFailure::Slipped => FailureReason::Slipped,
+            WorldFailure::Collision => FailureReason::Collision,
+            WorldFailure::Misplaced => FailureReason::Misplaced,
+        }),
         safety_stop: result.safety_stop.as_deref(),
         abort: result.abort.as_deref(),
         fell_off: world.fell_off(),

@@ -14,4 +14,4 @@ pub mod sim;
 
 pub use config::{FrankaHandConfig, GripperBackend, GripperConfig, QbSoftHandConfig};
 pub use driver::{Gripper, GripperError, GripperState};
-pub use sim::{SimGripper, SimGripperConfig};
+pub use sim::{Motion, SimGripper, SimGripperConfig};

@@ -1,41 +1,39 @@
-//! The simulated hand: opening and closing take a configured time, and a capture
-//! model decides whether closing grasps the object.
+//! The simulated hand behind the [`Gripper`] trait: it takes `open()`/`close()` and
+//! reports the state its world measured.
 //!
-//! Capture: when the fingers finish closing, the object's grasp point expressed in
-//! the TCP frame, `p_o^T = R_Tᵀ (p_o − p_T)`, must lie inside the capture box
-//! `|x| ≤ c_x, |y| ≤ c_y, |z| ≤ c_z` (TCP z = approach direction), and the angle
-//! between the TCP's approach axis and the required approach direction must be below
-//! the orientation tolerance. Otherwise the hand closes on air (or knocks the object)
-//! and reports not holding.
-//!
-//! Time advances through [`SimGripper::advance`], called by the world simulation
-//! with its own clock, so trials on the virtual clock are deterministic.
+//! In the batch trials and the sim world the contact physics (`crate::sim::physics`)
+//! moves the fingers: it reads [`SimGripper::motion`], and writes back the opening, whether
+//! the fingers still move and whether they hold something ([`SimGripper::set_measured`],
+//! [`SimGripper::finish_motion`]). Where no physics runs (the empty sim world of `graspd
+//! run`), [`SimGripper::advance`] moves the fingers in the configured time and they close
+//! on air.
 
 use std::time::Duration;
 
-use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::config::GripperConfig;
 use super::driver::{Gripper, GripperError, GripperState};
 use crate::problem::ConfigProblem;
 
-/// `[gripper.sim]`: the simulated hand's capture model (its timing is
+/// `[gripper.sim]`: the simulated Franka Hand's mechanics (its timing is
 /// `gripper.closing_time_s` / `gripper.opening_time_s`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimGripperConfig {
-    /// Half-extents of the capture box in the TCP frame `[x, y, z]` (m); z is along the approach.
-    pub capture_half_extents: [f64; 3],
-    /// Largest angle between the TCP approach axis and the required approach (deg).
-    pub orientation_tolerance_deg: f64,
+    /// Largest opening between the finger pads (m). Franka Hand: 80 mm stroke (Franka
+    /// Emika, Panda datasheet: "stroke 80 mm, 40 mm per finger").
+    pub max_opening_m: f64,
+    /// Squeeze force of the closed fingers (N). Franka Hand: 70 N continuous (Panda
+    /// datasheet: "grasping force 70 N continuous, 140 N max").
+    pub grip_force_n: f64,
 }
 
 impl Default for SimGripperConfig {
     fn default() -> Self {
         SimGripperConfig {
-            capture_half_extents: [0.02, 0.02, 0.025],
-            orientation_tolerance_deg: 15.0,
+            max_opening_m: 0.08,
+            grip_force_n: 70.0,
         }
     }
 }
@@ -44,45 +42,28 @@ impl SimGripperConfig {
     /// Checks the values: `(key, message)` of the first bad one.
     pub fn check(&self) -> Result<(), ConfigProblem> {
         let ok = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
-        if self.capture_half_extents.iter().any(|&c| !ok(c, 1e-4, 0.2)) {
+        if !ok(self.max_opening_m, 0.005, 0.3) {
             return Err(ConfigProblem::new(
-                "gripper.sim.capture_half_extents",
-                format!(
-                    "is {:?}; each must be 0.0001 to 0.2 m",
-                    self.capture_half_extents
-                ),
+                "gripper.sim.max_opening_m",
+                format!("is {}; allowed 0.005 to 0.3 m", self.max_opening_m),
             ));
         }
-        if !ok(self.orientation_tolerance_deg, 0.0, 90.0) {
+        if !ok(self.grip_force_n, 1.0, 500.0) {
             return Err(ConfigProblem::new(
-                "gripper.sim.orientation_tolerance_deg",
-                format!("is {}; allowed 0 to 90", self.orientation_tolerance_deg),
+                "gripper.sim.grip_force_n",
+                format!("is {}; allowed 1 to 500 N", self.grip_force_n),
             ));
         }
         Ok(())
     }
 }
 
-/// Whether a grasp point is captured by a hand at `tcp` that must approach along
-/// `approach` (unit vector, base frame, pointing from the hand to the object).
-pub fn captures(
-    config: &SimGripperConfig,
-    tcp: &Isometry3<f64>,
-    grasp_point: &Vector3<f64>,
-    approach: &Vector3<f64>,
-) -> bool {
-    let local = tcp.rotation.inverse() * (grasp_point - tcp.translation.vector);
-    let c = config.capture_half_extents;
-    let inside = local.x.abs() <= c[0] && local.y.abs() <= c[1] && local.z.abs() <= c[2];
-    let tcp_z = tcp.rotation * Vector3::z();
-    let cos = tcp_z.dot(approach) / approach.norm().max(1e-12);
-    let aligned = cos >= config.orientation_tolerance_deg.to_radians().cos();
-    inside && aligned && local.iter().all(|v| v.is_finite())
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Motion {
+/// Which way the fingers are told to move.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Motion {
+    /// Opening fully.
     Opening,
+    /// Closing (on the object, or fully).
     Closing,
 }
 
@@ -99,7 +80,7 @@ pub struct SimGripper {
 }
 
 impl SimGripper {
-    /// An open hand with the `[gripper]` section's timing and capture model.
+    /// An open hand with the `[gripper]` section's timing and mechanics.
     pub fn new(gripper: &GripperConfig) -> Self {
         SimGripper {
             config: gripper.sim.clone(),
@@ -112,9 +93,9 @@ impl SimGripper {
         }
     }
 
-    /// Advances the hand's motion by `dt` seconds. Returns true on the step the fingers
-    /// finish closing (the world then decides capture with [`captures`] and tells the
-    /// hand through [`SimGripper::set_holding`]).
+    /// Advances the fingers by `dt` seconds where no physics runs: they move in the
+    /// configured time and report not holding. Returns true on the step they finish
+    /// closing.
     pub fn advance(&mut self, dt: f64) -> bool {
         self.just_closed = false;
         match self.motion {
@@ -156,9 +137,35 @@ impl SimGripper {
         self.holding = holding;
     }
 
+    /// The commanded motion, until the world reports it finished.
+    pub fn motion(&self) -> Option<Motion> {
+        self.motion
+    }
+
+    /// The state the physics measured: opening (0 closed … 1 open), still moving, holding.
+    pub fn set_measured(&mut self, opening: f64, holding: bool) {
+        self.opening = opening.clamp(0.0, 1.0);
+        self.holding = holding;
+    }
+
+    /// The physics found the commanded motion over (the fingers stopped).
+    pub fn finish_motion(&mut self) {
+        self.motion = None;
+    }
+
     /// The configuration.
     pub fn config(&self) -> &SimGripperConfig {
         &self.config
+    }
+
+    /// Opening rate while closing (m/s of opening): the full stroke in `closing_time_s`.
+    pub fn closing_speed_mps(&self) -> f64 {
+        self.config.max_opening_m / self.closing_time_s.max(1e-3)
+    }
+
+    /// Opening rate while opening (m/s): the full stroke in `opening_time_s`.
+    pub fn opening_speed_mps(&self) -> f64 {
+        self.config.max_opening_m / self.opening_time_s.max(1e-3)
     }
 }
 
@@ -172,7 +179,7 @@ impl Gripper for SimGripper {
         Ok(())
     }
     fn close(&mut self) -> Result<(), GripperError> {
-        if self.opening > 0.0 {
+        if self.opening > 0.0 && !self.holding {
             self.motion = Some(Motion::Closing);
         }
         Ok(())
@@ -195,15 +202,6 @@ impl Gripper for SimGripper {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Translation3, UnitQuaternion};
-
-    fn down_tcp(at: Vector3<f64>) -> Isometry3<f64> {
-        // TCP z pointing down (−z of the base): rotation π about x.
-        Isometry3::from_parts(
-            Translation3::from(at),
-            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
-        )
-    }
 
     #[test]
     fn closing_takes_the_configured_time() {
@@ -225,41 +223,16 @@ mod tests {
     }
 
     #[test]
-    fn capture_box_and_orientation() {
-        let c = SimGripperConfig::default();
-        let tcp = down_tcp(Vector3::new(0.5, 0.0, 0.1));
-        let down = Vector3::new(0.0, 0.0, -1.0);
-        assert!(captures(&c, &tcp, &Vector3::new(0.51, 0.01, 0.09), &down));
-        assert!(
-            !captures(&c, &tcp, &Vector3::new(0.53, 0.0, 0.1), &down),
-            "3 cm off sideways"
-        );
-        assert!(
-            !captures(
-                &c,
-                &tcp,
-                &Vector3::new(0.5, 0.0, 0.1),
-                &Vector3::new(1.0, 0.0, 0.0)
-            ),
-            "wrong approach"
-        );
-        assert!(!captures(
-            &c,
-            &tcp,
-            &Vector3::new(f64::NAN, 0.0, 0.1),
-            &down
-        ));
-    }
-
-    #[test]
     fn bad_config_is_named() {
         let c = SimGripperConfig {
-            orientation_tolerance_deg: -1.0,
+            max_opening_m: -1.0,
             ..SimGripperConfig::default()
         };
-        assert_eq!(
-            c.check().unwrap_err().key,
-            "gripper.sim.orientation_tolerance_deg"
-        );
+        assert_eq!(c.check().unwrap_err().key, "gripper.sim.max_opening_m");
+        let c = SimGripperConfig {
+            grip_force_n: f64::NAN,
+            ..SimGripperConfig::default()
+        };
+        assert_eq!(c.check().unwrap_err().key, "gripper.sim.grip_force_n");
     }
 }

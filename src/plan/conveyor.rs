@@ -30,6 +30,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
+use super::grasp_point::grasp_offset;
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
@@ -228,11 +229,20 @@ impl ConveyorGrasp {
         })
     }
 
+    /// Where the TCP grasps the object of `track` at time `t` (the bowl by its rim).
+    fn grasp_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
+        let centre = track.predict(t);
+        let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
+        centre + grasp_offset(self.class, &q, &centre)
+    }
+
     /// The descent's target at time `t` from the live track.
     fn descent_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
         let tau = (t - self.step_start) / self.tasks.descend_s;
         let fade = 1.0 - min_jerk(tau);
-        track.predict(t) + Vector3::new(0.0, 0.0, self.tasks.hover_m * fade) + self.offset * fade
+        self.grasp_target(track, t)
+            + Vector3::new(0.0, 0.0, self.tasks.hover_m * fade)
+            + self.offset * fade
     }
 
     fn descent_point(&self, track: &ObjectTrack, now: f64) -> TrajectoryPoint {
@@ -378,7 +388,8 @@ impl TaskPlanner for ConveyorGrasp {
                 if self.runner.stream(now, 0.0, actions) {
                     self.enter(Step::Descend, now);
                     self.descend_from = self.pose.map_or(Vector3::zeros(), |p| p.0);
-                    let live_hover = t.predict(now) + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                    let live_hover =
+                        self.grasp_target(&t, now) + Vector3::new(0.0, 0.0, self.tasks.hover_m);
                     self.offset = self.descend_from - live_hover;
                 }
             }
@@ -409,10 +420,11 @@ impl TaskPlanner for ConveyorGrasp {
                 let point = self.descent_point(&t, now);
                 self.pose = Some((point.target.position, point.target.orientation));
                 actions.push(PlannerAction::Control(ControlCommand::Follow(point)));
+                // Closed: stopped on the object (holding) or fully closed.
                 if self.close_sent
                     && now > close_at + 0.05
                     && !input.gripper.moving
-                    && input.gripper.opening <= 0.0
+                    && (input.gripper.holding || input.gripper.opening <= 0.0)
                 {
                     if !input.gripper.holding {
                         return self.abort(

@@ -4,12 +4,14 @@
 //! - [`task`]: the planner contract ([`task::TaskPlanner`], its inputs and actions).
 //! - [`pick_place`]: paper A's seven-step plan for static objects.
 //! - [`conveyor`]: paper B's grasp of a moving object at a predicted meeting point.
+//! - [`grasp_point`]: where the TCP grasps each object (the bowl by its rim).
 //! - [`segment`], [`moves`], [`stream`]: minimum-jerk segments, DMP rollouts, streaming.
 //! - [`sequencer`]: one plan after the other (re-arming, the return after an abort);
 //!   [`idle`]: the planner that does nothing.
 
 mod config;
 pub mod conveyor;
+pub mod grasp_point;
 pub mod idle;
 pub mod moves;
 pub mod pick_place;

@@ -17,6 +17,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
+use super::grasp_point::grasp_offset;
 use super::moves::{Move, NamedDmp, PlanError};
 use super::segment::Segment;
 use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
@@ -223,7 +224,9 @@ impl PickPlace {
 
     fn plan_step(&mut self, now: f64) -> Result<(), String> {
         let (p, q) = self.pose.ok_or("no pose")?;
-        let obj = self.object.ok_or("no object")?;
+        let centre = self.object.ok_or("no object")?;
+        // The bowl is taken by its rim (`grasp_point`); the others at their centre.
+        let obj = centre + grasp_offset(self.class, &q, &centre);
         let side = self.class == ObjectClass::Bottle;
         let m = match self.step {
             Step::MoveX => self.segment(Vector3::new(obj.x, p.y, p.z), q),
@@ -339,9 +342,10 @@ impl TaskPlanner for PickPlace {
                     self.gripper_commanded = true;
                 }
                 self.runner.stream(now, 0.0, actions);
+                // Closed: stopped on the object (holding) or fully closed.
                 if now - self.step_start > 0.05
                     && !input.gripper.moving
-                    && input.gripper.opening <= 0.0
+                    && (input.gripper.holding || input.gripper.opening <= 0.0)
                 {
                     if !input.gripper.holding {
                         return self.abort(

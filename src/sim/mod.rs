@@ -12,6 +12,8 @@
 //!   each trial's true cameras, instead of rendering and detecting), with
 //!   [`camera_error`] (calibration error, fitted detector box errors, dropouts in bursts,
 //!   latency and stamp jitter) and [`occlusion`] (the arm's and hand's capsules);
+//! - [`physics`]: contact physics (MuJoCo) of the hand, the objects, the table and the
+//!   belt: contact alone decides the grasp;
 //! - [`belt_disturbance`]: paper B's nonlinear belt disturbance, drawn per trial;
 //! - [`world_thread`]: the daemon's simulated world (snapshots for the sim cameras, the
 //!   shared sim gripper);
@@ -26,6 +28,7 @@ pub mod belt_track;
 pub mod camera_error;
 pub mod camera_model;
 pub mod occlusion;
+pub mod physics;
 pub mod render;
 pub mod world;
 pub mod world_thread;

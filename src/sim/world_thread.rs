@@ -13,10 +13,12 @@
 //!
 //! The world model sees the hand: the controlled frame's pose from the loop and the
 //! simulated gripper ([`SharedSimGripper`], also the planner's [`Gripper`]). It advances
-//! the gripper (`SimGripper::advance`) and decides captures. [`StaticWorld`] keeps the
-//! objects where they are and only moves the hand's fingers (the idle daemon's demo
-//! scene); [`SpawningWorld`] runs the batch simulation's world ([`crate::sim::world::SimWorld`]:
-//! belt, spawning, the object attached to the hand) in real time, one object after the other.
+//! the gripper. [`StaticWorld`] keeps the objects where they are and only moves the hand's
+//! fingers (`SimGripper::advance`; the idle daemon's demo scene); [`SpawningWorld`] runs
+//! the batch simulation's world ([`crate::sim::world::SimWorld`]: belt, spawning, contact
+//! physics stepped in 1 ms substeps) in real time, one object after the other. The contact
+//! wrench on the hand does not reach the arm here (the arm runs in its own thread; the
+//! batch trials couple them).
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -219,17 +221,11 @@ impl SpawningWorld {
         seed: u64,
     ) -> Self {
         use rand::SeedableRng;
-        let mut rng = rand::rngs::SmallRng::seed_from_u64(seed);
-        let class = classes
-            .first()
-            .copied()
-            .unwrap_or(crate::object::ObjectClass::Orange);
-        let mut empty =
-            crate::sim::world::SimWorld::new_static(config, class, &mut rng).render_world();
-        empty.objects.clear();
-        if scenario == SpawnScenario::Table {
-            empty.belt = None;
-        }
+        let rng = rand::rngs::SmallRng::seed_from_u64(seed);
+        let empty = crate::sim::world::empty_render_world(
+            config,
+            matches!(scenario, SpawnScenario::Belt(_)),
+        );
         SpawningWorld {
             config: config.clone(),
             scenario,
@@ -245,18 +241,33 @@ impl SpawningWorld {
         }
     }
 
-    fn spawn(&mut self) {
+    fn spawn(&mut self, gripper: &SimGripper) {
         let Some(&class) = self.classes.get(self.next % self.classes.len().max(1)) else {
             return;
         };
         self.next += 1;
         self.spawned += 1;
-        let w = match self.scenario {
+        let made = match self.scenario {
             SpawnScenario::Table => {
-                crate::sim::world::SimWorld::new_static(&self.config, class, &mut self.rng)
+                crate::sim::world::SimWorld::new_static(&self.config, gripper, class, &mut self.rng)
             }
-            SpawnScenario::Belt(speed) => {
-                crate::sim::world::SimWorld::new_conveyor(&self.config, class, speed, &mut self.rng)
+            SpawnScenario::Belt(speed) => crate::sim::world::SimWorld::new_conveyor(
+                &self.config,
+                gripper,
+                class,
+                speed,
+                &mut self.rng,
+            ),
+        };
+        let w = match made {
+            Ok(w) => w,
+            Err(e) => {
+                // No physics, no objects: the scene stays empty (logged once per spawn).
+                tracing::error!(
+                    "sim world: cannot put the {} in the scene: {e}",
+                    class.name()
+                );
+                return;
             }
         };
         let p = w.object().position;
@@ -284,7 +295,7 @@ impl WorldModel for SpawningWorld {
     ) {
         if self.current.is_none() && self.removed_at_t.is_none_or(|r| t - r >= SPAWN_GAP_S) {
             self.removed_at_t = None;
-            self.spawn();
+            self.spawn(gripper);
         }
         let Some(w) = self.current.as_mut() else {
             if gripper.advance(dt) {
@@ -294,7 +305,17 @@ impl WorldModel for SpawningWorld {
             return;
         };
         let outcome = match &hand.tcp {
-            Some(tcp) => w.step(dt, tcp, gripper),
+            Some(tcp) => match w.step(dt, tcp, gripper) {
+                Ok(o) => o,
+                Err(e) => {
+                    tracing::error!(
+                        "sim world: the physics failed ({e}); the object is taken away"
+                    );
+                    self.current = None;
+                    self.removed_at_t = Some(t);
+                    return;
+                }
+            },
             None => {
                 gripper.advance(dt);
                 None
@@ -311,7 +332,8 @@ impl WorldModel for SpawningWorld {
             None => {}
         }
         if self.released_at_t.is_none()
-            && let Some(r) = w.released_at()
+            && w.settled()
+            && let Some(r) = w.rest_position().or(w.released_at())
         {
             self.released_at_t = Some(t);
             let goal = w.place_location();
@@ -320,7 +342,7 @@ impl WorldModel for SpawningWorld {
                 self.placed += 1;
             }
             tracing::info!(
-                "sim world: the {class} was released {off:.3} m from its place location ({}; {} of {} objects placed)",
+                "sim world: the {class} came to rest {off:.3} m from its place location ({}; {} of {} objects placed)",
                 if w.placed() {
                     "placed"
                 } else {
@@ -337,11 +359,6 @@ impl WorldModel for SpawningWorld {
             tracing::info!("sim world: the {class} ran off the end of the belt");
         }
         *world = w.render_world();
-        if self.scenario == SpawnScenario::Table {
-            // `[world] static_region_*` overlaps the belt's footprint; a table object drawn
-            // inside the belt box would be half hidden (and localized too high).
-            world.belt = None;
-        }
         if done || w.fell_off() {
             self.current = None;
             self.removed_at_t = Some(t);

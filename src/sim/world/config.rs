@@ -172,6 +172,8 @@ pub struct WorldConfig {
     pub place: PlaceConfig,
     /// Camera model of the batch simulation.
     pub perception: PerceptionConfig,
+    /// `[world.objects.<class>]`: the objects' sizes, masses and friction.
+    pub objects: crate::sim::physics::ObjectsConfig,
 }
 
 impl Default for WorldConfig {
@@ -184,6 +186,7 @@ impl Default for WorldConfig {
             belt: BeltConfig::default(),
             place: PlaceConfig::default(),
             perception: PerceptionConfig::default(),
+            objects: crate::sim::physics::ObjectsConfig::default(),
         }
     }
 }
@@ -381,6 +384,9 @@ impl WorldConfig {
                 }
             }
         }
+        self.objects
+            .check()
+            .map_err(|(k, m)| ConfigProblem::new(k, m))?;
         if !(p.tolerance_m.is_finite() && p.tolerance_m > 0.0) {
             return Err(ConfigProblem::new(
                 "world.place.tolerance_m",

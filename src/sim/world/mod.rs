@@ -1,8 +1,8 @@
 //! The simulated world: its description ([`description`]: table, belt, objects; plain
 //! data the sim cameras' renderer draws) and its dynamics ([`sim_world`]: a table, a
 //! conveyor belt with paper B's disturbance, objects spawned at random poses in
-//! configured regions, the object attached to the hand after a successful grasp and
-//! released at the place location), configured by `[world]` ([`config`]).
+//! configured regions, all in contact physics ([`crate::sim::physics`]): the hand holds
+//! the object only while its fingers do), configured by `[world]` ([`config`]).
 //!
 //! The render description ([`World`]) is a snapshot of [`SimWorld`]'s state, so the sim
 //! cameras draw exactly what the arm grasps.
@@ -13,4 +13,6 @@ pub mod sim_world;
 
 pub use config::{BeltConfig, PerceptionConfig, PlaceConfig, WorldConfig};
 pub use description::{Belt, SimObject, Table, World};
-pub use sim_world::{GraspOutcome, SimWorld, TrialObject};
+pub use sim_world::{
+    GraspOutcome, SimWorld, TrialObject, WorldFailure, empty_render_world, place_location,
+};

@@ -1,26 +1,43 @@
-//! One trial's world: the object (static on the table or moving on the belt), the
-//! hand's capture of it, and its release.
+//! One trial's world: the object (on the table or on the belt) in contact physics
+//! ([`crate::sim::physics`]); the hand follows the TCP and contact alone decides what it
+//! holds.
 //!
-//! On the belt the object's centre follows the belt with paper B's disturbance
-//! ([`crate::sim::belt_disturbance`]): `p(t) = p_0 + v (t − t_0) ŷ + d · S((t − t_d)/L)`,
-//! `t_d` the time its belt position `y_0 + v (t − t_0)` reaches `disturbance_at_y`, `d` the
-//! trial's drawn displacement.
-//! An object that reaches the belt's end falls off. A captured object is rigidly
-//! attached to the TCP with the offset it had at capture; opening the hand releases it,
-//! and it comes to rest where it was let go (the place check is horizontal).
+//! Each trial draws the object's size, mass and friction from `[world.objects.<class>]`
+//! (uniform in ± the configured ranges), its yaw, a small tilt and its position.
+//!
+//! On the belt the plate under the object runs at `v` along +y plus paper B's disturbance
+//! ([`crate::sim::belt_disturbance`]) as a velocity: the belt's displacement is
+//! `v (t − t_0) ŷ + d · S((t − t_d)/L)`, `t_d` the time the belt position under the
+//! object reaches `disturbance_at_y`, `d` the trial's drawn displacement; the plate runs
+//! at its time derivative (a 1 ms difference). The object follows the belt through
+//! friction only. An object past the belt's end falls off.
+//!
+//! Outcomes (the first one decides [`SimWorld::failure`]):
+//! - the fingers stop closing ([`GraspOutcome`]): captured if both fingers touch the
+//!   object, else `missed_grasp`;
+//! - a captured object that loses a finger's contact for [`LOST_CONTACT_S`] or moves
+//!   [`SLIP_LIMIT_M`] in the hand's frame has `slipped`;
+//! - any contact of the hand with the table or the belt is a `collision`;
+//! - after release the object must come to rest (speed below [`REST_SPEED`] for
+//!   [`REST_S`]) standing on the table within the place tolerance (horizontal), else
+//!   `misplaced`.
 
 use std::f64::consts::PI;
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector2, Vector3};
 use rand::Rng;
 use rand::rngs::SmallRng;
+use serde::Serialize;
 
 use super::config::WorldConfig;
 use super::description::{Belt, SimObject, World};
-use crate::gripper::SimGripper;
-use crate::gripper::sim::captures;
+use crate::gripper::{Motion, SimGripper};
 use crate::object::ObjectClass;
 use crate::sim::belt_disturbance::BeltDisturbance;
+use crate::sim::physics::{
+    BeltBody, ContactWorld, FingerCommand, HandPhysics, HandWrench, ObjectBody, PhysicsError,
+    SceneSpec,
+};
 
 /// The trial's object.
 #[derive(Debug, Clone, PartialEq)]
@@ -31,55 +48,138 @@ pub struct TrialObject {
     pub position: Vector3<f64>,
     /// Orientation (object z up when standing).
     pub orientation: UnitQuaternion<f64>,
-    /// Bounding-box size `[x, y, z]` (m).
+    /// Bounding-box size `[x, y, z]` (m), this trial's draw.
     pub size: [f64; 3],
 }
 
 /// What happened when the fingers finished closing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GraspOutcome {
-    /// The object is held.
+    /// Both fingers touch the object.
     Captured,
-    /// The hand closed without the object.
+    /// The hand closed without the object between its fingers.
     Missed,
 }
 
-/// A trial's world.
-#[derive(Debug, Clone)]
-pub struct SimWorld {
-    config: WorldConfig,
-    object: TrialObject,
-    on_belt: bool,
-    speed: f64,
-    t: f64,
-    spawn_t: f64,
-    start: Vector3<f64>,
-    disturbance: BeltDisturbance,
-    /// Belt time (s since the spawn) the disturbance started.
-    disturbance_started: Option<f64>,
-    held: Option<Isometry3<f64>>,
-    released: Option<Vector3<f64>>,
-    fell_off: bool,
-    closes: u32,
+/// Why the world says a trial failed (the first that happened); the trial reports it as
+/// `experiment::failure::FailureReason`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum WorldFailure {
+    /// The fingers closed without the object between them.
+    MissedGrasp,
+    /// A grasped object was lost before it was released.
+    Slipped,
+    /// The hand touched the table or the belt.
+    Collision,
+    /// The released object did not come to rest standing within the place tolerance.
+    Misplaced,
 }
+
+impl WorldFailure {
+    /// The name in JSON and tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            WorldFailure::MissedGrasp => "missed_grasp",
+            WorldFailure::Slipped => "slipped",
+            WorldFailure::Collision => "collision",
+            WorldFailure::Misplaced => "misplaced",
+        }
+    }
+}
+
+/// A held object whose finger contact is gone this long has slipped out (s).
+pub const LOST_CONTACT_S: f64 = 0.05;
+/// A held object that moved this far in the hand's frame has slipped (m).
+pub const SLIP_LIMIT_M: f64 = 0.02;
+/// A released object is at rest below this speed (m/s) …
+pub const REST_SPEED: f64 = 0.005;
+/// … held for this long (s).
+pub const REST_S: f64 = 0.1;
+/// Longest wait for a released object to come to rest (s).
+pub const REST_TIMEOUT_S: f64 = 3.0;
+/// Fingers whose opening changes slower than this (m/s) …
+const FINGER_STOPPED_MPS: f64 = 0.002;
+/// … for this long (s) have stopped.
+const FINGER_STOPPED_S: f64 = 0.03;
+/// The physics step (s): the control loop's period.
+const DT: f64 = 0.001;
 
 /// Length of the belt in the render (m); objects past `spawn_y + BELT_LENGTH` fall off.
 const BELT_LENGTH: f64 = 1.2;
+/// Width of the belt (m), the render's.
+const BELT_WIDTH: f64 = 0.3;
+
+#[derive(Debug, Clone, Copy)]
+struct Held {
+    /// The object's pose in the TCP frame at capture.
+    offset: Isometry3<f64>,
+    lost_s: f64,
+}
+
+/// A trial's world.
+#[derive(Debug)]
+pub struct SimWorld {
+    config: WorldConfig,
+    object: TrialObject,
+    physics: ContactWorld,
+    wrench: HandWrench,
+    on_belt: bool,
+    speed: f64,
+    t: f64,
+    disturbance: BeltDisturbance,
+    /// Belt time (s since the spawn) the disturbance started.
+    disturbance_started: Option<f64>,
+    start: Vector3<f64>,
+    held: Option<Held>,
+    released: Option<Vector3<f64>>,
+    release_t: f64,
+    rest: Option<Vector3<f64>>,
+    resting_s: f64,
+    placed: bool,
+    fell_off: bool,
+    closes: u32,
+    finger_still_s: f64,
+    motion_s: f64,
+    failure: Option<WorldFailure>,
+    tcp: Isometry3<f64>,
+    hand_placed: bool,
+}
+
+fn symmetric(rng: &mut SmallRng, half: f64) -> f64 {
+    if half > 0.0 {
+        rng.random_range(-half..=half)
+    } else {
+        0.0
+    }
+}
+
+/// A parking pose for the hand before the loop's first tick: high above the base.
+fn parked() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Vector3::new(0.3, 0.0, 0.6).into(),
+        UnitQuaternion::from_euler_angles(PI, 0.0, 0.0),
+    )
+}
 
 impl SimWorld {
     /// A static object of `class` at a random pose in the configured table region.
-    pub fn new_static(config: &WorldConfig, class: ObjectClass, rng: &mut SmallRng) -> Self {
+    pub fn new_static(
+        config: &WorldConfig,
+        gripper: &SimGripper,
+        class: ObjectClass,
+        rng: &mut SmallRng,
+    ) -> Result<Self, PhysicsError> {
         let x = rng.random_range(config.static_region_min[0]..=config.static_region_max[0]);
         let y = rng.random_range(config.static_region_min[1]..=config.static_region_max[1]);
-        let yaw = rng.random_range(-1.0..=1.0) * config.static_yaw_deg.to_radians();
-        let object = SimObject::standing(class, x, y, config.table_height);
+        let yaw = symmetric(rng, config.static_yaw_deg.to_radians());
         Self::with(
             config,
+            gripper,
             class,
-            Vector3::from(object.position),
+            [x, y, config.table_height],
             yaw,
-            false,
-            0.0,
+            None,
             rng,
         )
     }
@@ -87,48 +187,111 @@ impl SimWorld {
     /// An object of `class` put on the belt, which runs at `speed` (m/s) along +y.
     pub fn new_conveyor(
         config: &WorldConfig,
+        gripper: &SimGripper,
         class: ObjectClass,
         speed: f64,
         rng: &mut SmallRng,
-    ) -> Self {
+    ) -> Result<Self, PhysicsError> {
         let b = &config.belt;
-        let lateral = rng.random_range(-1.0..=1.0) * b.spawn_lateral_m;
-        let size = class.typical_size();
-        let at = Vector3::new(b.x + lateral, b.spawn_y, b.height + size[2] / 2.0);
+        let lateral = symmetric(rng, b.spawn_lateral_m);
         let yaw = rng.random_range(-PI..PI);
-        Self::with(config, class, at, yaw, true, speed, rng)
+        Self::with(
+            config,
+            gripper,
+            class,
+            [b.x + lateral, b.spawn_y, b.height],
+            yaw,
+            Some(speed),
+            rng,
+        )
     }
 
     fn with(
         config: &WorldConfig,
+        gripper: &SimGripper,
         class: ObjectClass,
-        position: Vector3<f64>,
+        [x, y, surface]: [f64; 3],
         yaw: f64,
-        on_belt: bool,
-        speed: f64,
+        belt_speed: Option<f64>,
         rng: &mut SmallRng,
-    ) -> Self {
+    ) -> Result<Self, PhysicsError> {
+        let p = config.objects.of(class);
+        let scale = 1.0 + symmetric(rng, p.size_variation_m) / p.size_m[0];
+        let size = p.size_m.map(|s| s * scale);
+        let mass = p.mass_kg + symmetric(rng, p.mass_variation_kg);
+        let friction = p.friction + symmetric(rng, p.friction_variation);
+        let tilt_dir = rng.random_range(-PI..PI);
+        let tilt = rng.random_range(0.0..=1.0) * p.tilt_deg.to_radians();
+        let orientation = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(tilt_dir.cos(), tilt_dir.sin(), 0.0)),
+            tilt,
+        ) * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+        // 1 mm above the surface: the object settles onto it in the first steps.
+        let position = Vector3::new(x, y, surface + size[2] / 2.0 + 0.001);
+        let speed = belt_speed.unwrap_or(0.0);
         let disturbance = BeltDisturbance::draw(&config.belt, rng);
-        SimWorld {
+        let b = &config.belt;
+        let spec = SceneSpec {
+            table_height: config.table_height,
+            table_centre: [0.6, 0.3],
+            table_size: [1.0, 1.6],
+            belt: belt_speed.map(|_| BeltBody {
+                x: b.x,
+                height: b.height,
+                start_y: b.spawn_y - 0.1,
+                length: BELT_LENGTH + 0.2,
+                width: BELT_WIDTH,
+            }),
+            hand: HandPhysics {
+                max_opening_m: gripper.config().max_opening_m,
+                grip_force_n: gripper.config().grip_force_n,
+                closing_speed_mps: gripper.closing_speed_mps(),
+                opening_speed_mps: gripper.opening_speed_mps(),
+            },
+            object: ObjectBody {
+                class,
+                size,
+                mass,
+                friction,
+                rolling_friction: p.rolling_friction_m,
+                wall: p.wall_m * scale,
+                position,
+                orientation,
+                velocity: Vector3::new(0.0, speed, 0.0),
+            },
+        };
+        let tcp = parked();
+        let physics = ContactWorld::new(&spec, &tcp)?;
+        Ok(SimWorld {
             config: config.clone(),
             object: TrialObject {
                 class,
                 position,
-                orientation: UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-                size: class.typical_size(),
+                orientation,
+                size,
             },
-            on_belt,
+            physics,
+            wrench: HandWrench::new(),
+            on_belt: belt_speed.is_some(),
             speed,
             t: 0.0,
-            spawn_t: 0.0,
-            start: position,
             disturbance,
             disturbance_started: None,
+            start: position,
             held: None,
             released: None,
+            release_t: 0.0,
+            rest: None,
+            resting_s: 0.0,
+            placed: false,
             fell_off: false,
             closes: 0,
-        }
+            finger_still_s: 0.0,
+            motion_s: 0.0,
+            failure: None,
+            tcp,
+            hand_placed: false,
+        })
     }
 
     /// The object now.
@@ -151,32 +314,40 @@ impl SimWorld {
         self.released
     }
 
-    /// True if the object ran off the end of the belt.
+    /// Where the released object came to rest, once it did.
+    pub fn rest_position(&self) -> Option<Vector3<f64>> {
+        self.rest
+    }
+
+    /// True once nothing more can happen to the released object: it came to rest, or
+    /// [`REST_TIMEOUT_S`] passed.
+    pub fn settled(&self) -> bool {
+        self.released.is_some() && (self.rest.is_some() || self.t - self.release_t > REST_TIMEOUT_S)
+    }
+
+    /// True if the object ran off the end of the belt or off the table.
     pub fn fell_off(&self) -> bool {
         self.fell_off
-    }
-
-    /// The trial's belt disturbance (drawn for every world; only the belt applies it).
-    pub fn disturbance(&self) -> &BeltDisturbance {
-        &self.disturbance
-    }
-
-    /// The displacement the disturbance has added so far (m, base x and y).
-    pub fn disturbance_offset(&self) -> Vector2<f64> {
-        self.disturbance_started.map_or(Vector2::zeros(), |t0| {
-            self.disturbance.offset(self.t - self.spawn_t - t0)
-        })
-    }
-
-    /// True while the disturbance is displacing the object.
-    pub fn disturbance_active(&self) -> bool {
-        self.disturbance_started
-            .is_some_and(|t0| self.disturbance.is_active(self.t - self.spawn_t - t0))
     }
 
     /// How often the hand finished closing.
     pub fn closes(&self) -> u32 {
         self.closes
+    }
+
+    /// The first failure the world saw, if any.
+    pub fn failure(&self) -> Option<WorldFailure> {
+        self.failure
+    }
+
+    /// The hand's contact wrench, shared with the simulated robot (`τ = Jᵀ w`).
+    pub fn hand_wrench(&self) -> &HandWrench {
+        &self.wrench
+    }
+
+    /// The opening between the finger pads (m).
+    pub fn finger_opening(&self) -> f64 {
+        self.physics.opening()
     }
 
     /// Direction the hand must approach the object along (unit, base frame): from the
@@ -190,96 +361,209 @@ impl SimWorld {
 
     /// The configured place location of the object's class.
     pub fn place_location(&self) -> Vector3<f64> {
-        let p = &self.config.place;
-        Vector3::from(match self.object.class {
-            ObjectClass::Orange => p.orange,
-            ObjectClass::Bottle => p.bottle,
-            ObjectClass::Bowl => p.bowl,
-        })
+        place_location(&self.config, self.object.class)
     }
 
-    /// True when released within the place tolerance (horizontal distance).
+    /// True when the released object came to rest standing on the table within the
+    /// place tolerance (horizontal distance).
     pub fn placed(&self) -> bool {
-        self.released.is_some_and(|r| {
-            let goal = self.place_location();
-            ((r.x - goal.x).powi(2) + (r.y - goal.y).powi(2)).sqrt()
-                <= self.config.place.tolerance_m
-        })
+        self.placed
     }
 
-    /// Advances the world by `dt` with the hand at `tcp`. Returns the capture outcome on
-    /// the step the fingers finish closing.
+    fn fail(&mut self, why: WorldFailure) {
+        self.failure.get_or_insert(why);
+    }
+
+    /// Advances the world by `dt` (whole 1 ms physics steps) with the hand at `tcp`.
+    /// Returns the grasp outcome on the step the fingers stop closing.
     pub fn step(
         &mut self,
         dt: f64,
         tcp: &Isometry3<f64>,
         gripper: &mut SimGripper,
-    ) -> Option<GraspOutcome> {
-        self.t += dt;
-        let was_closed = gripper.state_opening() <= 0.0;
-        let just_closed = gripper.advance(dt);
+    ) -> Result<Option<GraspOutcome>, PhysicsError> {
+        let steps = ((dt / DT).round() as u32).max(1);
         let mut outcome = None;
-        if let Some(offset) = self.held {
-            let pose = tcp * offset;
-            self.object.position = pose.translation.vector;
-            self.object.orientation = pose.rotation;
-            if was_closed && gripper.state_opening() > 0.0 {
-                // Opening: let go.
-                self.held = None;
-                gripper.set_holding(false);
-                self.released = Some(self.object.position);
-            }
-        } else if self.on_belt && self.released.is_none() && !self.fell_off {
-            let tau = self.t - self.spawn_t;
-            let belt_y = self.start.y + self.speed * tau;
-            if self.disturbance_started.is_none() && belt_y >= self.disturbance.at_y {
-                self.disturbance_started = Some(tau);
-            }
-            let d = self.disturbance_offset();
-            self.object.position.y = belt_y + d.y;
-            self.object.position.x = self.start.x + d.x;
-            if self.object.position.y > self.start.y + BELT_LENGTH {
-                self.fell_off = true;
+        for _ in 0..steps {
+            if let Some(o) = self.step_once(tcp, gripper)? {
+                outcome = Some(o);
             }
         }
-        if just_closed {
-            self.closes += 1;
-            let approach = Self::approach(self.object.class);
-            let captured = self.held.is_none()
-                && self.released.is_none()
-                && !self.fell_off
-                && captures(gripper.config(), tcp, &self.object.position, &approach);
-            gripper.set_holding(captured);
-            if captured {
-                self.held = Some(
-                    tcp.inverse()
-                        * Isometry3::from_parts(
-                            self.object.position.into(),
-                            self.object.orientation,
-                        ),
-                );
-                outcome = Some(GraspOutcome::Captured);
+        Ok(outcome)
+    }
+
+    fn belt_velocity(&mut self) -> [f64; 2] {
+        if !self.on_belt {
+            return [0.0, 0.0];
+        }
+        let belt_y = self.start.y + self.speed * self.t;
+        if self.disturbance_started.is_none() && belt_y >= self.disturbance.at_y {
+            self.disturbance_started = Some(self.t);
+        }
+        let rate = self.disturbance_started.map_or(Vector2::zeros(), |t0| {
+            (self.disturbance.offset(self.t + DT - t0) - self.disturbance.offset(self.t - t0)) / DT
+        });
+        [rate.x, self.speed + rate.y]
+    }
+
+    /// The trial's belt disturbance (drawn for every world; only the belt applies it).
+    pub fn disturbance(&self) -> &BeltDisturbance {
+        &self.disturbance
+    }
+
+    /// The displacement the disturbance has added to the belt so far (m, base x and y).
+    pub fn disturbance_offset(&self) -> Vector2<f64> {
+        self.disturbance_started
+            .map_or(Vector2::zeros(), |t0| self.disturbance.offset(self.t - t0))
+    }
+
+    /// True while the disturbance is displacing the belt.
+    pub fn disturbance_active(&self) -> bool {
+        self.disturbance_started
+            .is_some_and(|t0| self.disturbance.is_active(self.t - t0))
+    }
+
+    fn step_once(
+        &mut self,
+        tcp: &Isometry3<f64>,
+        gripper: &mut SimGripper,
+    ) -> Result<Option<GraspOutcome>, PhysicsError> {
+        self.t += DT;
+        self.tcp = *tcp;
+        if !self.hand_placed {
+            // The hand starts where the arm is (not swept there from the parking pose).
+            self.physics.teleport_hand(tcp)?;
+            self.hand_placed = true;
+        }
+        let motion = gripper.motion();
+        let command = motion.map(|m| match m {
+            Motion::Closing => FingerCommand::Close,
+            Motion::Opening => FingerCommand::Open,
+        });
+        let belt = self.belt_velocity();
+        let contacts = self.physics.step(tcp, command, belt)?;
+        self.wrench.set(&contacts.force, &contacts.moment);
+        let pose = self.physics.object_pose();
+        self.object.position = pose.translation.vector;
+        self.object.orientation = pose.rotation;
+        if contacts.hand_on_environment {
+            self.fail(WorldFailure::Collision);
+        }
+
+        // The fingers: moving while commanded and not yet still.
+        let opening = self.physics.opening();
+        let max = self.physics.max_opening();
+        if motion.is_some() {
+            self.motion_s += DT;
+        } else {
+            self.motion_s = 0.0;
+        }
+        if self.physics.opening_rate().abs() < FINGER_STOPPED_MPS {
+            self.finger_still_s += DT;
+        } else {
+            self.finger_still_s = 0.0;
+        }
+        let stopped = self.motion_s > 0.05 && self.finger_still_s >= FINGER_STOPPED_S;
+        let mut outcome = None;
+        match motion {
+            Some(Motion::Closing) if stopped => {
+                gripper.finish_motion();
+                self.closes += 1;
+                let both = contacts.left_on_object && contacts.right_on_object;
+                if both && self.released.is_none() && !self.fell_off {
+                    self.held = Some(Held {
+                        offset: tcp.inverse() * pose,
+                        lost_s: 0.0,
+                    });
+                    outcome = Some(GraspOutcome::Captured);
+                } else {
+                    self.fail(WorldFailure::MissedGrasp);
+                    outcome = Some(GraspOutcome::Missed);
+                }
+            }
+            Some(Motion::Opening) => {
+                if let Some(_held) = self.held.take() {
+                    self.released = Some(self.object.position);
+                    self.release_t = self.t;
+                }
+                if opening >= max - 0.0005 || stopped && self.physics.opening_target() >= max {
+                    gripper.finish_motion();
+                }
+            }
+            _ => {}
+        }
+
+        // A held object must stay between the fingers.
+        if let Some(held) = self.held.as_mut() {
+            if contacts.left_on_object && contacts.right_on_object {
+                held.lost_s = 0.0;
             } else {
-                outcome = Some(GraspOutcome::Missed);
+                held.lost_s += DT;
+            }
+            let drift = (tcp.inverse() * pose).translation.vector - held.offset.translation.vector;
+            if held.lost_s >= LOST_CONTACT_S || drift.norm() > SLIP_LIMIT_M {
+                self.held = None;
+                self.fail(WorldFailure::Slipped);
             }
         }
-        outcome
+        let holding = self.held.is_some();
+        let reported = if opening >= max - 0.0005 {
+            1.0
+        } else if opening < 0.0005 {
+            0.0
+        } else {
+            opening / max
+        };
+        gripper.set_measured(reported, holding);
+
+        // After release: wait for the object to rest, then judge the place.
+        if self.released.is_some() && self.rest.is_none() {
+            let (v, _) = self.physics.object_velocity();
+            if v.norm() < REST_SPEED && contacts.object_on_environment {
+                self.resting_s += DT;
+            } else {
+                self.resting_s = 0.0;
+            }
+            if self.resting_s >= REST_S {
+                let at = self.object.position;
+                self.rest = Some(at);
+                self.placed = self.judge_place(&at);
+                if !self.placed {
+                    self.fail(WorldFailure::Misplaced);
+                }
+            } else if self.t - self.release_t > REST_TIMEOUT_S {
+                self.fail(WorldFailure::Misplaced);
+            }
+        }
+        let p = self.object.position;
+        if (self.on_belt
+            && self.held.is_none()
+            && self.released.is_none()
+            && p.y > self.start.y + BELT_LENGTH)
+            || p.z < self.config.table_height - 0.05
+        {
+            self.fell_off = true;
+        }
+        Ok(outcome)
+    }
+
+    /// Standing (its up axis within 20° of vertical, its bottom on the table top) and
+    /// within the tolerance of the place location, horizontally.
+    fn judge_place(&self, at: &Vector3<f64>) -> bool {
+        let goal = self.place_location();
+        let up = self.object.orientation * Vector3::z();
+        let standing = self.object.class == ObjectClass::Orange || up.z > 20f64.to_radians().cos();
+        let on_table = (at.z - self.object.size[2] / 2.0 - self.config.table_height).abs() < 0.01;
+        let near = ((at.x - goal.x).powi(2) + (at.y - goal.y).powi(2)).sqrt()
+            <= self.config.place.tolerance_m;
+        standing && on_table && near
     }
 
     /// The render description of this world (table, belt, the object).
     pub fn render_world(&self) -> World {
-        let mut w = World::default();
-        w.table.height = self.config.table_height;
+        let mut w = empty_render_world(&self.config, self.on_belt);
         if let Some(belt) = w.belt.as_mut() {
-            let b = &self.config.belt;
-            *belt = Belt {
-                centre: [b.x, b.spawn_y + BELT_LENGTH / 2.0, b.height],
-                length: BELT_LENGTH + 0.2,
-                width: belt.width,
-                yaw: PI / 2.0,
-                travel: self.speed * self.t,
-                colour: belt.colour,
-            };
+            belt.travel = self.speed * self.t;
         }
         let o = &self.object;
         let q = o.orientation;
@@ -294,90 +578,35 @@ impl SimWorld {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::gripper::{Gripper, GripperConfig};
-    use nalgebra::Translation3;
-    use rand::SeedableRng;
+/// The configured place location of `class`.
+pub fn place_location(config: &WorldConfig, class: ObjectClass) -> Vector3<f64> {
+    let p = &config.place;
+    Vector3::from(match class {
+        ObjectClass::Orange => p.orange,
+        ObjectClass::Bottle => p.bottle,
+        ObjectClass::Bowl => p.bowl,
+    })
+}
 
-    fn top_tcp(at: Vector3<f64>) -> Isometry3<f64> {
-        Isometry3::from_parts(
-            Translation3::from(at),
-            UnitQuaternion::from_euler_angles(PI, 0.0, 0.0),
-        )
-    }
-
-    #[test]
-    fn belt_moves_the_object_and_the_disturbance_starts_at_its_belt_position() {
-        let c = WorldConfig::default();
-        let mut rng = SmallRng::seed_from_u64(1);
-        let mut w = SimWorld::new_conveyor(&c, ObjectClass::Bowl, 0.1, &mut rng);
-        let start = w.object().position;
-        let d = *w.disturbance();
-        let mut g = SimGripper::new(&GripperConfig::default());
-        let far = top_tcp(Vector3::new(0.3, 0.0, 0.5));
-        // The belt reaches `at_y` after (at_y − y0)/v seconds; nothing is displaced before.
-        let reach_s = (d.at_y - start.y) / 0.1;
-        let mut seen_active = false;
-        for k in 1..=5000 {
-            w.step(0.001, &far, &mut g);
-            let t = k as f64 * 0.001;
-            if t < reach_s - 0.002 {
-                assert_eq!(w.disturbance_offset(), Vector2::zeros(), "t = {t}");
-            }
-            seen_active |= w.disturbance_active();
+/// The render description of the table (and the belt, if `belt`) without objects.
+pub fn empty_render_world(config: &WorldConfig, belt: bool) -> World {
+    let mut w = World::default();
+    w.table.height = config.table_height;
+    if belt {
+        if let Some(r) = w.belt.as_mut() {
+            let b = &config.belt;
+            *r = Belt {
+                centre: [b.x, b.spawn_y + BELT_LENGTH / 2.0, b.height],
+                length: BELT_LENGTH + 0.2,
+                width: BELT_WIDTH,
+                yaw: PI / 2.0,
+                travel: 0.0,
+                colour: r.colour,
+            };
         }
-        assert!(seen_active);
-        let moved = w.object().position - start;
-        assert!((moved.y - (0.5 + d.displacement.y)).abs() < 1e-6, "{moved}");
-        assert!((moved.x - d.displacement.x).abs() < 1e-9);
+    } else {
+        w.belt = None;
     }
-
-    #[test]
-    fn grasp_attaches_and_release_places() {
-        let c = WorldConfig::default();
-        let mut rng = SmallRng::seed_from_u64(2);
-        let mut w = SimWorld::new_static(&c, ObjectClass::Orange, &mut rng);
-        let mut g = SimGripper::new(&GripperConfig::default());
-        let tcp = top_tcp(w.object().position);
-        g.close().expect("close");
-        let mut outcome = None;
-        for _ in 0..2000 {
-            if let Some(o) = w.step(0.001, &tcp, &mut g) {
-                outcome = Some(o);
-            }
-        }
-        assert_eq!(outcome, Some(GraspOutcome::Captured));
-        assert!(w.is_held());
-        let place = w.place_location();
-        let there = top_tcp(place);
-        w.step(0.001, &there, &mut g);
-        assert!(
-            (w.object().position - place).norm() < 1e-9,
-            "object follows the hand"
-        );
-        g.open().expect("open");
-        for _ in 0..10 {
-            w.step(0.001, &there, &mut g);
-        }
-        assert!(!w.is_held());
-        assert!(w.placed());
-    }
-
-    #[test]
-    fn closing_beside_the_object_misses() {
-        let c = WorldConfig::default();
-        let mut rng = SmallRng::seed_from_u64(3);
-        let mut w = SimWorld::new_static(&c, ObjectClass::Orange, &mut rng);
-        let mut g = SimGripper::new(&GripperConfig::default());
-        let tcp = top_tcp(w.object().position + Vector3::new(0.05, 0.0, 0.0));
-        g.close().expect("close");
-        let mut outcome = None;
-        for _ in 0..2000 {
-            outcome = outcome.or(w.step(0.001, &tcp, &mut g));
-        }
-        assert_eq!(outcome, Some(GraspOutcome::Missed));
-        assert!(!w.is_held());
-    }
+    w.objects.clear();
+    w
 }
