@@ -142,6 +142,10 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
         args.trials,
         args.seed,
     );
+    // Contact physics decides every grasp: without MuJoCo there is no simulation (no
+    // fallback), so say so before any trial starts.
+    graspd::sim::physics::engine::open()
+        .map_err(|e| anyhow::anyhow!("contact physics (MuJoCo) is unavailable: {e}"))?;
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     let started = Instant::now();
     let quiet = args.json;

@@ -277,6 +277,7 @@ pub fn run_trial_recorded(
             spec.class,
             place,
             config.gripper.closing_time_s,
+            config.gripper.sim.max_opening_m,
         )),
     };
     let mut sim_config = config.clone();

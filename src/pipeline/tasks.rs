@@ -55,6 +55,7 @@ pub fn planner_from_config(config: &Config) -> Box<dyn TaskPlanner> {
                     class,
                     place_of(&c, class),
                     c.gripper.closing_time_s,
+                    c.gripper.sim.max_opening_m,
                 )) as Box<dyn TaskPlanner>)
             }),
             speeds,

@@ -25,12 +25,13 @@
 //! the arm rises `hover_m` and the task aborts; nothing moves toward a stale target.
 //! During the descent the hand hides the object from the top camera, so the descent
 //! follows the prediction of an estimate up to `stale_s + descend_s` old.
-//! After the grasp: lift, carry to the place location, open, return.
+//! After the grasp: lift, carry to above the place location, lower the object onto it,
+//! open, return.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
-use super::grasp_point::grasp_offset;
+use super::grasp_point::{close_lead_s, grasp_offset};
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
@@ -48,6 +49,7 @@ enum Step {
     Descend,
     Lift,
     Carry,
+    Lower,
     Release,
     Return,
     Done,
@@ -63,6 +65,7 @@ impl Step {
             Step::Descend => "descend with the object, grasp",
             Step::Lift => "lift",
             Step::Carry => "carry to place",
+            Step::Lower => "lower to place",
             Step::Release => "release",
             Step::Return => "return",
             Step::Done => "done",
@@ -90,7 +93,8 @@ pub struct ConveyorGrasp {
     tasks: TasksConfig,
     class: ObjectClass,
     place: Vector3<f64>,
-    closing_time_s: f64,
+    /// Seconds before the meeting the hand starts closing.
+    close_lead_s: f64,
     step: Step,
     step_start: f64,
     runner: MoveRunner,
@@ -103,6 +107,8 @@ pub struct ConveyorGrasp {
     meet_t: f64,
     descend_from: Vector3<f64>,
     offset: Vector3<f64>,
+    /// The TCP's grasp point minus the object's centre (the bowl's rim offset).
+    hold: Vector3<f64>,
     close_sent: bool,
     open_sent: bool,
     wait_started: bool,
@@ -116,19 +122,21 @@ pub struct ConveyorGrasp {
 }
 
 impl ConveyorGrasp {
-    /// The plan for an object of `class`, placed at `place`; the hand needs
-    /// `closing_time_s` to close.
+    /// The plan for an object of `class`, placed at `place` (the object's centre when it
+    /// stands there); the hand closes its `max_opening_m` in `closing_time_s` and starts
+    /// closing [`close_lead_s`] before the meeting.
     pub fn new(
         tasks: &TasksConfig,
         class: ObjectClass,
         place: Vector3<f64>,
         closing_time_s: f64,
+        max_opening_m: f64,
     ) -> Self {
         ConveyorGrasp {
             tasks: tasks.clone(),
             class,
             place,
-            closing_time_s,
+            close_lead_s: close_lead_s(class, max_opening_m, closing_time_s),
             step: Step::GoWait,
             step_start: 0.0,
             runner: MoveRunner::default(),
@@ -140,6 +148,7 @@ impl ConveyorGrasp {
             meet_t: 0.0,
             descend_from: Vector3::zeros(),
             offset: Vector3::zeros(),
+            hold: Vector3::zeros(),
             close_sent: false,
             open_sent: false,
             wait_started: false,
@@ -380,7 +389,7 @@ impl TaskPlanner for ConveyorGrasp {
                         actions,
                     );
                 };
-                let close_at = self.meet_t - self.closing_time_s;
+                let close_at = self.meet_t - self.close_lead_s;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
                     self.close_sent = true;
@@ -412,7 +421,7 @@ impl TaskPlanner for ConveyorGrasp {
                         actions,
                     );
                 }
-                let close_at = self.meet_t - self.closing_time_s;
+                let close_at = self.meet_t - self.close_lead_s;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
                     self.close_sent = true;
@@ -433,6 +442,8 @@ impl TaskPlanner for ConveyorGrasp {
                             actions,
                         );
                     }
+                    let centre = t.predict(now);
+                    self.hold = grasp_offset(self.class, &point.target.orientation, &centre);
                     let seg = self
                         .segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
                     self.pose = Some(seg.end());
@@ -442,13 +453,23 @@ impl TaskPlanner for ConveyorGrasp {
             }
             Step::Lift => {
                 if self.runner.stream(now, 0.0, actions) {
-                    let seg = self.segment(self.place);
+                    // Above the place location, then down onto it.
+                    let above = self.place + self.hold + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                    let seg = self.segment(above);
                     self.pose = Some(seg.end());
                     self.runner.start(Move::Segment(seg), now);
                     self.enter(Step::Carry, now);
                 }
             }
             Step::Carry => {
+                if self.runner.stream(now, 0.0, actions) {
+                    let seg = self.segment(self.place + self.hold);
+                    self.pose = Some(seg.end());
+                    self.runner.start(Move::Segment(seg), now);
+                    self.enter(Step::Lower, now);
+                }
+            }
+            Step::Lower => {
                 if self.runner.stream(now, self.tasks.settle_s, actions) {
                     self.enter(Step::Release, now);
                 }
@@ -553,7 +574,7 @@ mod tests {
     #[test]
     fn the_approach_waits_for_a_second_estimate_that_confirms_the_plan() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2, 0.08);
         let tracks: Vec<_> = (0..20).map(belt_track).collect();
         let first_plan = tasks.min_detections as usize - 1;
         assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 1));
@@ -567,7 +588,7 @@ mod tests {
     #[test]
     fn one_outlier_estimate_does_not_send_the_arm_to_its_point() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2, 0.08);
         let first_plan = tasks.min_detections as usize - 1;
         let mut tracks: Vec<_> = (0..20).map(belt_track).collect();
         // The estimate the first plan is made on jumped 8 cm across the belt.
@@ -581,7 +602,7 @@ mod tests {
     #[test]
     fn estimates_that_never_agree_never_start_the_approach() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2, 0.08);
         let tracks: Vec<_> = (0..20)
             .map(|k| {
                 let mut t = belt_track(k);

@@ -7,7 +7,8 @@
 //! 4. close the hand;
 //! 5. lift, carry to above the place location;
 //! 6. turn to the place orientation (the place demo's DMP, started so that it ends at
-//!    the place location) and open the hand;
+//!    the place location, or above it), lower the object onto the place location (its
+//!    centre when it stands on the table, `[world.place]`) and open the hand;
 //! 7. return to the start pose.
 //!
 //! Point-to-point moves are minimum-jerk segments ([`super::segment`]); every motion
@@ -17,7 +18,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
-use super::grasp_point::grasp_offset;
+use super::grasp_point::{grasp_offset, grasp_orientation};
 use super::moves::{Move, NamedDmp, PlanError};
 use super::segment::Segment;
 use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
@@ -47,6 +48,7 @@ enum Step {
     Lift,
     Carry,
     PlaceOrientation,
+    Lower,
     Release,
     Return,
     Done,
@@ -65,7 +67,8 @@ impl Step {
             Step::Lift => "5a lift",
             Step::Carry => "5b carry to place",
             Step::PlaceOrientation => "6a place orientation (DMP)",
-            Step::Release => "6b release",
+            Step::Lower => "6b lower to place",
+            Step::Release => "6c release",
             Step::Return => "7 return",
             Step::Done => "done",
             Step::Aborted => "aborted",
@@ -118,6 +121,9 @@ pub struct PickPlace {
     /// Where the arm is (the loop's last published pose).
     arm: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     object: Option<Vector3<f64>>,
+    /// The TCP's grasp position minus the object's centre (the bowl's rim offset; zero
+    /// for the others): the TCP releases at `place + hold`.
+    hold: Vector3<f64>,
     detections: u32,
     last_detection_t: f64,
     abort_reason: String,
@@ -150,6 +156,7 @@ impl PickPlace {
             home: None,
             arm: None,
             object: None,
+            hold: Vector3::zeros(),
             detections: 0,
             last_detection_t: f64::NEG_INFINITY,
             abort_reason: String::new(),
@@ -243,13 +250,17 @@ impl PickPlace {
                 } else {
                     Vector3::new(obj.x, obj.y, obj.z + self.tasks.hover_m)
                 };
-                self.segment(at, q)
+                // Fingers closing horizontally (`grasp_point::grasp_orientation`).
+                self.segment(at, grasp_orientation(&q))
             }
-            Step::MoveIn => self.segment(obj, q),
+            Step::MoveIn => {
+                self.hold = obj - centre;
+                self.segment(obj, q)
+            }
             Step::Lift => self.segment(p + Vector3::new(0.0, 0.0, self.tasks.lift_m), q),
             Step::Carry => {
                 // Start the place DMP where it ends at the place location.
-                let start = self.place - self.place_dmp.displacement();
+                let start = self.place + self.hold - self.place_dmp.displacement();
                 self.segment(Vector3::new(start.x, start.y, start.z.max(p.z)), q)
             }
             Step::PlaceOrientation => {
@@ -259,6 +270,9 @@ impl PickPlace {
                     .map_err(|e| e.to_string())?;
                 Move::Trajectory(Box::new(t))
             }
+            // The DMP ends at the place location or above it (it starts no lower than the
+            // lift): put the object down there.
+            Step::Lower => self.segment(self.place + self.hold, q),
             Step::Return => {
                 let (hp, hq) = self.home.ok_or("no home pose")?;
                 self.segment(hp, hq)
@@ -278,7 +292,8 @@ impl PickPlace {
             Step::Grasp => Step::Lift,
             Step::Lift => Step::Carry,
             Step::Carry => Step::PlaceOrientation,
-            Step::PlaceOrientation => Step::Release,
+            Step::PlaceOrientation => Step::Lower,
+            Step::Lower => Step::Release,
             Step::Release => Step::Return,
             Step::Return | Step::Done => Step::Done,
             Step::Aborted => Step::Aborted,

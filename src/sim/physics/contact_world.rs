@@ -6,24 +6,82 @@
 //! - the wrench of the world on the hand at the TCP, `F = Σ f_c`, `M = Σ (p_c − p_T) × f_c`
 //!   (the held object's weight and inertia and every push reach the arm through it:
 //!   [`HandWrench`] feeds `τ_ext = Jᵀ [F; M]` into the simulated robot);
-//! - whether each finger touches the object;
+//! - whether each finger touches the object, and whether it does so with the inner face of
+//!   its pad (the contact normal within [`INNER_FACE_DEG`] of the finger's closing
+//!   direction): a pad pressing on the object with its bottom or edge is no grip;
 //! - whether the hand touches the table or the belt (a collision).
+//!
+//! [`ContactWorld::grasp`] judges a grasp when the fingers have stopped: the object is
+//! between the pads (both pads grip it with their inner faces, and the part they squeeze
+//! lies between them along the closing axis: the centre of the orange or the bottle, the
+//! wall of the bowl) and the fingers stopped at that part's width.
 //!
 //! No allocation happens in [`ContactWorld::step`].
 
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 
 use super::engine::{Kind, PhysicsError, Simulation};
-use super::scene::{self, SceneSpec};
+use super::scene::{self, BOWL_FOOT_FRACTION, ObjectBody, PAD_HALF_SIZE, SceneSpec};
+use crate::object::ObjectClass;
+
+/// A pad's contact with the object is on the pad's inner face when the contact normal is
+/// within this angle (deg) of the finger's closing direction. 45°: between a face contact
+/// (0°, or the bowl wall's 25° slant) and a contact on the pad's bottom or edge (≥ 60°
+/// for a pad resting on the orange's top cap).
+pub const INNER_FACE_DEG: f64 = 45.0;
+/// The fingers stopped at the object's width when the opening is within this (m) below
+/// the width: the pads sink 0.3–0.6 mm each into the object at the grasp force
+/// (../shared/DEPENDENCIES.md), plus the object's own give; 3 mm covers that and no pad
+/// resting on the object's top (which stops 10 mm or more short of its width).
+pub const WIDTH_TOLERANCE_BELOW_M: f64 = 0.003;
+/// … or this much above it (m): the pads cannot stop wider than the object unless
+/// something else holds them open.
+pub const WIDTH_TOLERANCE_ABOVE_M: f64 = 0.002;
 
 /// What a geom belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Part {
     Environment,
-    LeftFinger,
-    RightFinger,
+    LeftPad,
+    LeftLink,
+    RightPad,
+    RightLink,
     Housing,
     Object,
+}
+
+impl Part {
+    fn is_hand(self) -> bool {
+        !matches!(self, Part::Environment | Part::Object)
+    }
+}
+
+/// The grasp as the contacts judge it when the fingers have stopped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspCheck {
+    /// The left pad touches the object with its inner face.
+    pub left_grip: bool,
+    /// The right pad touches the object with its inner face.
+    pub right_grip: bool,
+    /// The squeezed part (the orange's or bottle's centre, the bowl's wall) lies between
+    /// the pads along the closing axis.
+    pub between: bool,
+    /// The opening between the pads (m).
+    pub opening: f64,
+    /// The width of the squeezed part along the closing axis: smallest and largest
+    /// opening the fingers may stop at (m).
+    pub width: (f64, f64),
+}
+
+impl GraspCheck {
+    /// Every condition holds: the object is grasped.
+    pub fn grasped(&self) -> bool {
+        self.left_grip
+            && self.right_grip
+            && self.between
+            && self.opening >= self.width.0
+            && self.opening <= self.width.1
+    }
 }
 
 /// What the fingers are told.
@@ -38,10 +96,14 @@ pub enum FingerCommand {
 /// What one step's contacts said.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepContacts {
-    /// The left finger touches the object.
+    /// The left finger (pad or link) touches the object.
     pub left_on_object: bool,
-    /// The right finger touches the object.
+    /// The right finger (pad or link) touches the object.
     pub right_on_object: bool,
+    /// The left pad touches the object with its inner face.
+    pub left_grip: bool,
+    /// The right pad touches the object with its inner face.
+    pub right_grip: bool,
     /// A hand geom touches the table or the belt.
     pub hand_on_environment: bool,
     /// The object touches the table or the belt.
@@ -57,6 +119,7 @@ pub struct StepContacts {
 pub struct ContactWorld {
     sim: Simulation,
     parts: Vec<Part>,
+    object: ObjectBody,
     mocap: i32,
     hand_body: i32,
     hand_qpos: i32,
@@ -84,13 +147,19 @@ impl ContactWorld {
         let left = body(&sim, "finger_l")?;
         let right = body(&sim, "finger_r")?;
         let object_body = body(&sim, "object")?;
+        let left_pad = sim.id(Kind::Geom, "finger_l_pad")?;
+        let right_pad = sim.id(Kind::Geom, "finger_r_pad")?;
         let parts = (0..sim.geom_count() as i32)
             .map(|g| {
                 let b = sim.geom_body(g);
-                if b == left {
-                    Part::LeftFinger
+                if g == left_pad {
+                    Part::LeftPad
+                } else if g == right_pad {
+                    Part::RightPad
+                } else if b == left {
+                    Part::LeftLink
                 } else if b == right {
-                    Part::RightFinger
+                    Part::RightLink
                 } else if b == hand {
                     Part::Housing
                 } else if b == object_body {
@@ -137,6 +206,7 @@ impl ContactWorld {
         let mut world = ContactWorld {
             sim,
             parts,
+            object: spec.object.clone(),
             mocap,
             hand_body: hand,
             hand_qpos,
@@ -213,7 +283,11 @@ impl ContactWorld {
     fn read_contacts(&self) -> StepContacts {
         let mut c = StepContacts::default();
         // Moments about the hand body's origin, the TCP (it lags the target by the weld).
-        let (p_t, _) = self.sim.body_pose(self.hand_body);
+        let (p_t, q_t) = self.sim.body_pose(self.hand_body);
+        // The left finger sits at +y of the hand and closes along −y; the right one the
+        // other way.
+        let closing_left = q_t * -Vector3::y();
+        let inner = INNER_FACE_DEG.to_radians().cos();
         for i in 0..self.sim.contact_count() {
             let k = self.sim.contact(i);
             let part = |g: i32| {
@@ -223,9 +297,8 @@ impl ContactWorld {
                     .unwrap_or(Part::Environment)
             };
             let (a, b) = (part(k.geoms[0]), part(k.geoms[1]));
-            let hand = |p: Part| matches!(p, Part::LeftFinger | Part::RightFinger | Part::Housing);
             // Force on the hand: geoms[0] pushes geoms[1] with `force`.
-            let on_hand = match (hand(a), hand(b)) {
+            let on_hand = match (a.is_hand(), b.is_hand()) {
                 (false, true) => Some(k.force),
                 (true, false) => Some(-k.force),
                 _ => None,
@@ -234,19 +307,77 @@ impl ContactWorld {
                 c.force += f;
                 c.moment += (k.position - p_t).cross(&f);
             }
-            for (x, y) in [(a, b), (b, a)] {
+            for (x, y, n) in [(a, b, k.normal), (b, a, -k.normal)] {
+                // `n` points from `x` into `y`.
                 match (x, y) {
-                    (Part::LeftFinger, Part::Object) => c.left_on_object = true,
-                    (Part::RightFinger, Part::Object) => c.right_on_object = true,
-                    (Part::LeftFinger | Part::RightFinger | Part::Housing, Part::Environment) => {
-                        c.hand_on_environment = true
+                    (Part::LeftPad, Part::Object) => {
+                        c.left_on_object = true;
+                        c.left_grip |= n.dot(&closing_left) >= inner;
                     }
+                    (Part::RightPad, Part::Object) => {
+                        c.right_on_object = true;
+                        c.right_grip |= n.dot(&-closing_left) >= inner;
+                    }
+                    (Part::LeftLink, Part::Object) => c.left_on_object = true,
+                    (Part::RightLink, Part::Object) => c.right_on_object = true,
+                    (p, Part::Environment) if p.is_hand() => c.hand_on_environment = true,
                     (Part::Object, Part::Environment) => c.object_on_environment = true,
                     _ => {}
                 }
             }
         }
         c
+    }
+
+    /// Judges the grasp now (call it when the fingers have stopped): see [`GraspCheck`].
+    pub fn grasp(&self) -> GraspCheck {
+        let (p_t, q_t) = self.sim.body_pose(self.hand_body);
+        let y = q_t * Vector3::y();
+        let pose = self.object_pose();
+        let o = &self.object;
+        let opening = self.opening();
+        let up = pose.rotation * Vector3::z();
+        let centre = pose.translation.vector;
+        let (between, width) = match o.class {
+            ObjectClass::Orange => {
+                let w = o.size[0];
+                ((centre - p_t).dot(&y).abs() < opening / 2.0, w)
+            }
+            ObjectClass::Bottle => {
+                // A line through the axis at angle θ to it crosses the cylinder over d/sin θ.
+                let sin = (1.0 - y.dot(&up).powi(2)).max(1e-6).sqrt();
+                let w = (o.size[0] / sin).min(o.size[2]);
+                ((centre - p_t).dot(&y).abs() < opening / 2.0, w)
+            }
+            ObjectClass::Bowl => {
+                // The wall: the pads' midpoint lies (horizontally, in the bowl's frame)
+                // between the foot and the rim, within a wall's thickness.
+                let rel = pose.rotation.inverse() * (p_t - centre);
+                let radial = rel.xy().norm();
+                let rim = o.size[0] / 2.0;
+                let foot = rim * BOWL_FOOT_FRACTION;
+                let between = radial >= foot - o.wall && radial <= rim + o.wall;
+                // Vertical pads on the slanted wall touch it at their edges: the wall's
+                // horizontal thickness plus its slant over the pads' height.
+                let tan = (rim - foot) / o.size[2];
+                let cos = 1.0 / (1.0 + tan * tan).sqrt();
+                let w = o.wall / cos + 2.0 * PAD_HALF_SIZE * tan;
+                return GraspCheck {
+                    left_grip: self.contacts.left_grip,
+                    right_grip: self.contacts.right_grip,
+                    between,
+                    opening,
+                    width: (o.wall - WIDTH_TOLERANCE_BELOW_M / 2.0, w + WIDTH_TOLERANCE_ABOVE_M),
+                };
+            }
+        };
+        GraspCheck {
+            left_grip: self.contacts.left_grip,
+            right_grip: self.contacts.right_grip,
+            between,
+            opening,
+            width: (width - WIDTH_TOLERANCE_BELOW_M, width + WIDTH_TOLERANCE_ABOVE_M),
+        }
     }
 
     /// The last step's contacts.

@@ -99,6 +99,7 @@ mod ffi {
             i: c_int,
             geoms: *mut c_int,
             pos: *mut c_double,
+            normal: *mut c_double,
             force: *mut c_double,
         ) -> c_double;
     }
@@ -194,6 +195,8 @@ pub struct Contact {
     pub geoms: [i32; 2],
     /// Contact point (m, world).
     pub position: Vector3<f64>,
+    /// Contact normal (unit, world), pointing from `geoms[0]` to `geoms[1]`.
+    pub normal: Vector3<f64>,
     /// Force that `geoms[0]` exerts on `geoms[1]` (N, world); zero if inactive.
     pub force: Vector3<f64>,
     /// Signed distance (m), negative when penetrating.
@@ -381,6 +384,7 @@ impl Simulation {
     pub fn contact(&self, i: usize) -> Contact {
         let mut geoms = [-1 as c_int; 2];
         let mut pos = [0.0; 3];
+        let mut normal = [0.0; 3];
         let mut force = [0.0; 3];
         // SAFETY: valid handle; `i` below ncon (callers iterate contact_count); arrays sized.
         let distance = unsafe {
@@ -389,12 +393,14 @@ impl Simulation {
                 i as c_int,
                 geoms.as_mut_ptr(),
                 pos.as_mut_ptr(),
+                normal.as_mut_ptr(),
                 force.as_mut_ptr(),
             )
         };
         Contact {
             geoms,
             position: Vector3::from(pos),
+            normal: Vector3::from(normal),
             force: Vector3::from(force),
             distance,
         }

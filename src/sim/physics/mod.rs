@@ -23,6 +23,6 @@ pub mod scene;
 
 pub use arm_coupling::{ContactTorque, HandWrench};
 pub use config::{ObjectPhysics, ObjectsConfig};
-pub use contact_world::{ContactWorld, FingerCommand, StepContacts};
+pub use contact_world::{ContactWorld, FingerCommand, GraspCheck, StepContacts};
 pub use engine::{MUJOCO_VERSION, PhysicsError, Simulation};
 pub use scene::{BeltBody, HandPhysics, ObjectBody, SceneSpec};

@@ -252,14 +252,17 @@ void gmj_set_qvel(gmj_sim *s, int adr, double v) { s->d->qvel[adr] = v; }
 
 int gmj_ncon(const gmj_sim *s) { return s->d->ncon; }
 
-/* Contact `i`: its two geoms (-1 for a flex), the contact point, and the force geom[0]
- * exerts on geom[1] in world coordinates (zero if the contact is not active). Returns
- * the penetration distance (negative when penetrating). */
-double gmj_contact(const gmj_sim *s, int i, int geoms[2], double pos[3], double force[3]) {
+/* Contact `i`: its two geoms (-1 for a flex), the contact point, the contact normal
+ * (unit, world, pointing from geom[0] to geom[1]) and the force geom[0] exerts on geom[1]
+ * in world coordinates (zero if the contact is not active). Returns the penetration
+ * distance (negative when penetrating). */
+double gmj_contact(const gmj_sim *s, int i, int geoms[2], double pos[3], double normal[3],
+                   double force[3]) {
   const mjContact *c = s->d->contact + i;
   geoms[0] = c->geom[0];
   geoms[1] = c->geom[1];
   memcpy(pos, c->pos, 3 * sizeof(double));
+  memcpy(normal, c->frame, 3 * sizeof(double));
   force[0] = force[1] = force[2] = 0.0;
   if (c->efc_address >= 0 && !c->exclude) {
     mjtNum f[6];

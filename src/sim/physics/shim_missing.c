@@ -37,6 +37,6 @@ double gmj_qvel(const gmj_sim *s, int a) { (void)s; (void)a; return 0.0; }
 void gmj_set_qpos(gmj_sim *s, int a, double v) { (void)s; (void)a; (void)v; }
 void gmj_set_qvel(gmj_sim *s, int a, double v) { (void)s; (void)a; (void)v; }
 int gmj_ncon(const gmj_sim *s) { (void)s; return 0; }
-double gmj_contact(const gmj_sim *s, int i, int *g, double *p, double *f) {
-  (void)s; (void)i; (void)g; (void)p; (void)f; return 0.0;
+double gmj_contact(const gmj_sim *s, int i, int *g, double *p, double *n, double *f) {
+  (void)s; (void)i; (void)g; (void)p; (void)n; (void)f; return 0.0;
 }

@@ -63,9 +63,10 @@ pub struct PlaceConfig {
 impl Default for PlaceConfig {
     fn default() -> Self {
         PlaceConfig {
-            orange: [0.40, -0.35, 0.18],
-            bottle: [0.55, -0.30, 0.20],
-            bowl: [0.30, -0.40, 0.12],
+            // The nominal object's centre standing on the table, plus 1 cm (config/sim.toml).
+            orange: [0.40, -0.35, 0.0475],
+            bottle: [0.55, -0.30, 0.11],
+            bowl: [0.30, -0.40, 0.0425],
             tolerance_m: 0.05,
         }
     }

@@ -13,8 +13,9 @@
 //! friction only. An object past the belt's end falls off.
 //!
 //! Outcomes (the first one decides [`SimWorld::failure`]):
-//! - the fingers stop closing ([`GraspOutcome`]): captured if both fingers touch the
-//!   object, else `missed_grasp`;
+//! - the fingers stop closing ([`GraspOutcome`]): captured if the object is between the
+//!   pads and the fingers stopped at its width ([`GraspCheck`]: both pads grip it with
+//!   their inner faces, the squeezed part lies between them), else `missed_grasp`;
 //! - a captured object that loses a finger's contact for [`LOST_CONTACT_S`] or moves
 //!   [`SLIP_LIMIT_M`] in the hand's frame has `slipped`;
 //! - any contact of the hand with the table or the belt is a `collision`;
@@ -35,8 +36,8 @@ use crate::gripper::{Motion, SimGripper};
 use crate::object::ObjectClass;
 use crate::sim::belt_disturbance::BeltDisturbance;
 use crate::sim::physics::{
-    BeltBody, ContactWorld, FingerCommand, HandPhysics, HandWrench, ObjectBody, PhysicsError,
-    SceneSpec,
+    BeltBody, ContactWorld, FingerCommand, GraspCheck, HandPhysics, HandWrench, ObjectBody,
+    PhysicsError, SceneSpec,
 };
 
 /// The trial's object.
@@ -55,7 +56,7 @@ pub struct TrialObject {
 /// What happened when the fingers finished closing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum GraspOutcome {
-    /// Both fingers touch the object.
+    /// The object is between the pads, squeezed by their inner faces ([`GraspCheck`]).
     Captured,
     /// The hand closed without the object between its fingers.
     Missed,
@@ -144,6 +145,7 @@ pub struct SimWorld {
     failure: Option<WorldFailure>,
     tcp: Isometry3<f64>,
     hand_placed: bool,
+    last_check: Option<GraspCheck>,
 }
 
 fn symmetric(rng: &mut SmallRng, half: f64) -> f64 {
@@ -291,6 +293,7 @@ impl SimWorld {
             failure: None,
             tcp,
             hand_placed: false,
+            last_check: None,
         })
     }
 
@@ -333,6 +336,11 @@ impl SimWorld {
     /// How often the hand finished closing.
     pub fn closes(&self) -> u32 {
         self.closes
+    }
+
+    /// The contacts' judgement the last time the fingers stopped closing.
+    pub fn last_grasp_check(&self) -> Option<GraspCheck> {
+        self.last_check
     }
 
     /// The first failure the world saw, if any.
@@ -447,6 +455,10 @@ impl SimWorld {
         self.object.position = pose.translation.vector;
         self.object.orientation = pose.rotation;
         if contacts.hand_on_environment {
+            if self.failure.is_none() && std::env::var_os("GRASPD_DEBUG_COLLISION").is_some() {
+                let r = tcp.rotation;
+                eprintln!("collision at t={:.3} tcp={:?} x={:?} y={:?} z={:?}", self.t, tcp.translation.vector.as_slice(), (r*Vector3::x()).as_slice(), (r*Vector3::y()).as_slice(), (r*Vector3::z()).as_slice());
+            }
             self.fail(WorldFailure::Collision);
         }
 
@@ -469,8 +481,9 @@ impl SimWorld {
             Some(Motion::Closing) if stopped => {
                 gripper.finish_motion();
                 self.closes += 1;
-                let both = contacts.left_on_object && contacts.right_on_object;
-                if both && self.released.is_none() && !self.fell_off {
+                let check = self.physics.grasp();
+                self.last_check = Some(check);
+                if check.grasped() && self.released.is_none() && !self.fell_off {
                     self.held = Some(Held {
                         offset: tcp.inverse() * pose,
                         lost_s: 0.0,
