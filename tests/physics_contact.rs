@@ -7,7 +7,8 @@ use graspd::model::{Frame, JointVector, PandaModel};
 use graspd::object::ObjectClass;
 use graspd::robot::ExternalTorque;
 use graspd::sim::physics::{
-    BeltBody, ContactWorld, FingerCommand, HandPhysics, HandWrench, ObjectBody, SceneSpec,
+    BeltBody, ContactWorld, FingerCommand, GraspCheck, HandPhysics, HandWrench, ObjectBody,
+    SceneSpec,
 };
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 
@@ -66,16 +67,19 @@ fn run(
     }
 }
 
-/// Closes on the object from above at `at`, then lifts it 10 cm in 1 s.
-fn grasp_and_lift(w: &mut ContactWorld, at: Vector3<f64>) {
+/// Closes on the object from above at `at`, then lifts it 10 cm in 1 s; the contacts'
+/// judgement of the grasp once the fingers have stopped, and the object's pose then.
+fn grasp_and_lift(w: &mut ContactWorld, at: Vector3<f64>) -> (GraspCheck, Isometry3<f64>) {
     run(w, 300, |_| down(at), None);
     run(w, 1200, |_| down(at), Some(FingerCommand::Close));
+    let check = (w.grasp(), w.object_pose());
     run(
         w,
         1000,
         |i| down(at + Vector3::new(0.0, 0.0, 0.1 * i as f64 / 1000.0)),
         Some(FingerCommand::Close),
     );
+    check
 }
 
 #[test]
@@ -101,7 +105,14 @@ fn a_75_mm_orange_is_held_by_the_80_mm_hand_and_not_by_a_50_mm_one() {
             z -= 0.00012;
         }
         let grasp = at + Vector3::new(0.0, 0.0, z.max(0.0));
-        grasp_and_lift(&mut w, grasp);
+        let (check, _) = grasp_and_lift(&mut w, grasp);
+        // The 50 mm hand's pads press on the orange's top: they touch it, but not with
+        // their inner faces, and they stop far short of its width.
+        assert_eq!(check.grasped(), expect_held, "opening {opening}: {check:?}");
+        if !expect_held {
+            assert!(!(check.left_grip && check.right_grip), "{check:?}");
+            assert!(check.opening < check.width.0, "{check:?}");
+        }
         let lifted = w.object_pose().translation.vector.z - at.z;
         if expect_held {
             assert!(
@@ -246,4 +257,41 @@ fn a_hand_pushed_into_the_table_collides_and_is_pushed_back() {
     assert!((800..=860).contains(&i), "contact at step {i}");
     assert!(w.contacts().hand_on_environment);
     assert!(w.contacts().force.z > 10.0, "{:?}", w.contacts().force);
+}
+
+#[test]
+fn the_bowl_is_grasped_by_its_wall_at_the_rim_and_lifted() {
+    // The bowl on the table; the hand down, closing along base y, its TCP over the wall
+    // (r_rim − t/2 from the axis) and 10 mm below the rim's top (plan::grasp_point).
+    let size = [0.15, 0.15, 0.065];
+    let centre = Vector3::new(0.6, 0.2, 0.0325);
+    let bowl = object(ObjectClass::Bowl, size, 0.15, centre);
+    let spec = scene(bowl, hand(0.08), None);
+    for (offset_y, expect) in [(0.0, true), (0.02, true), (-0.025, true), (-0.05, false)] {
+        // Grasp point on the −y side of the bowl, shifted by `offset_y` (estimate error):
+        // the open pads straddle the wall within about ±3 cm; 5 cm outward they close
+        // outside the bowl.
+        let at = centre + Vector3::new(0.0, -(0.075 - 0.002) + offset_y, 0.0325 - 0.010);
+        let start = down(at + Vector3::new(0.0, 0.0, 0.1));
+        let mut w = ContactWorld::new(&spec, &start).expect("scene");
+        run(&mut w, 200, |_| start, None);
+        run(
+            &mut w,
+            800,
+            |i| down(at + Vector3::new(0.0, 0.0, 0.1 * (1.0 - i as f64 / 800.0))),
+            None,
+        );
+        let (check, closed) = grasp_and_lift(&mut w, at);
+        assert_eq!(check.grasped(), expect, "offset {offset_y}: {check:?}");
+        // The wall's point between the pads at the grasp rises with the hand (held by
+        // one side, the bowl may turn about it: that is not a slip).
+        let grip = closed.inverse_transform_point(&at.into());
+        let lifted = (w.object_pose() * grip).z - at.z;
+        let tilt = (w.object_pose().rotation * Vector3::z()).z.acos().to_degrees();
+        if expect {
+            assert!(lifted > 0.09, "offset {offset_y}: the grip rose {lifted} m (tilt {tilt:.1}°)");
+        } else {
+            assert!(lifted < 0.01, "offset {offset_y}: the bowl rose {lifted} m");
+        }
+    }
 }

@@ -276,8 +276,6 @@ pub fn run_trial_recorded(
             &config.tasks,
             spec.class,
             place,
-            config.gripper.closing_time_s,
-            config.gripper.sim.max_opening_m,
         )),
     };
     let mut sim_config = config.clone();

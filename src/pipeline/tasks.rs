@@ -54,8 +54,6 @@ pub fn planner_from_config(config: &Config) -> Box<dyn TaskPlanner> {
                     &c.tasks,
                     class,
                     place_of(&c, class),
-                    c.gripper.closing_time_s,
-                    c.gripper.sim.max_opening_m,
                 )) as Box<dyn TaskPlanner>)
             }),
             speeds,

@@ -18,8 +18,8 @@
 //! the descent: the target follows the *live* prediction from fresh estimates,
 //! `p(t) = x̂(t) + h (1 − s(τ)) + δ (1 − s(τ))` with `s` the minimum-jerk profile over
 //! `T_descend` and `δ` the hover point's error at the descent's start (continuity).
-//! The hand starts closing at `t_m − T_close` (its known delay) so it is closed when
-//! the arm meets the object; it keeps tracking the object until closed.
+//! The hand starts closing when it arrives at the grasp point (fully open until then; see
+//! [`ConveyorGrasp::new`]) and keeps following the object until closed.
 //!
 //! **Abort.** An estimate older than `stale_s` during the approach stops the approach:
 //! the arm rises `hover_m` and the task aborts; nothing moves toward a stale target.
@@ -31,7 +31,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
-use super::grasp_point::{close_lead_s, grasp_offset};
+use super::grasp_point::grasp_offset;
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
@@ -93,8 +93,6 @@ pub struct ConveyorGrasp {
     tasks: TasksConfig,
     class: ObjectClass,
     place: Vector3<f64>,
-    /// Seconds before the meeting the hand starts closing.
-    close_lead_s: f64,
     step: Step,
     step_start: f64,
     runner: MoveRunner,
@@ -123,20 +121,19 @@ pub struct ConveyorGrasp {
 
 impl ConveyorGrasp {
     /// The plan for an object of `class`, placed at `place` (the object's centre when it
-    /// stands there); the hand closes its `max_opening_m` in `closing_time_s` and starts
-    /// closing [`close_lead_s`] before the meeting.
-    pub fn new(
-        tasks: &TasksConfig,
-        class: ObjectClass,
-        place: Vector3<f64>,
-        closing_time_s: f64,
-        max_opening_m: f64,
-    ) -> Self {
+    /// stands there).
+    ///
+    /// The hand starts closing when it reaches the meeting point, fully open until then,
+    /// and follows the object while it closes. (Paper B closes a closing time earlier, so
+    /// that the fingers meet the object on arrival; with contact physics the narrowing
+    /// fingers then land on the bowl's rim, or on the orange, whenever the estimate is off
+    /// by more than the few mm between the closing pads and the wall: open pads straddle
+    /// the wall within ±3 cm.)
+    pub fn new(tasks: &TasksConfig, class: ObjectClass, place: Vector3<f64>) -> Self {
         ConveyorGrasp {
             tasks: tasks.clone(),
             class,
             place,
-            close_lead_s: close_lead_s(class, max_opening_m, closing_time_s),
             step: Step::GoWait,
             step_start: 0.0,
             runner: MoveRunner::default(),
@@ -389,7 +386,7 @@ impl TaskPlanner for ConveyorGrasp {
                         actions,
                     );
                 };
-                let close_at = self.meet_t - self.close_lead_s;
+                let close_at = self.meet_t;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
                     self.close_sent = true;
@@ -421,7 +418,7 @@ impl TaskPlanner for ConveyorGrasp {
                         actions,
                     );
                 }
-                let close_at = self.meet_t - self.close_lead_s;
+                let close_at = self.meet_t;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
                     self.close_sent = true;
@@ -574,7 +571,7 @@ mod tests {
     #[test]
     fn the_approach_waits_for_a_second_estimate_that_confirms_the_plan() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2, 0.08);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..20).map(belt_track).collect();
         let first_plan = tasks.min_detections as usize - 1;
         assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 1));
@@ -588,7 +585,7 @@ mod tests {
     #[test]
     fn one_outlier_estimate_does_not_send_the_arm_to_its_point() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2, 0.08);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let first_plan = tasks.min_detections as usize - 1;
         let mut tracks: Vec<_> = (0..20).map(belt_track).collect();
         // The estimate the first plan is made on jumped 8 cm across the belt.
@@ -602,7 +599,7 @@ mod tests {
     #[test]
     fn estimates_that_never_agree_never_start_the_approach() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2, 0.08);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..20)
             .map(|k| {
                 let mut t = belt_track(k);

@@ -18,37 +18,6 @@ pub const BOWL_WALL_M: f64 = 0.004;
 /// cover the top ~18 mm of the wall.
 pub const RIM_GRIP_DEPTH_M: f64 = 0.010;
 
-/// Width of what the pads squeeze along the closing axis (m), from the planner's model:
-/// the orange's and the bottle's diameter; for the bowl, the wall at the rim as the
-/// vertical pads meet it: the 4 mm wall is slanted 25° (rim 75 mm, foot 45 mm, 65 mm high,
-/// `sim::physics::scene`), so it spans 4.4 mm horizontally plus 17 mm × tan 25° = 7.9 mm
-/// over a pad's height: 12 mm.
-pub fn grasp_width(class: ObjectClass) -> f64 {
-    match class {
-        ObjectClass::Orange | ObjectClass::Bottle => class.typical_size()[0],
-        ObjectClass::Bowl => BOWL_GRIP_WIDTH_M,
-    }
-}
-
-/// See [`grasp_width`].
-pub const BOWL_GRIP_WIDTH_M: f64 = 0.012;
-
-/// The fingers narrow to this much wider than the grasp width (m) by the time the hand
-/// reaches the grasp point, and close the rest there: closing earlier (paper B closes a
-/// full closing time before the meeting) lands the pads on the bowl's rim or the
-/// orange's top instead of around them.
-pub const CLOSE_MARGIN_M: f64 = 0.01;
-
-/// How long before reaching the grasp point a hand that closes its `max_opening_m` in
-/// `closing_time_s` starts closing on an object of `class` (s, ≥ 0).
-pub fn close_lead_s(class: ObjectClass, max_opening_m: f64, closing_time_s: f64) -> f64 {
-    if max_opening_m <= 0.0 {
-        return 0.0;
-    }
-    let travel = (max_opening_m - grasp_width(class) - CLOSE_MARGIN_M).max(0.0);
-    closing_time_s * travel / max_opening_m
-}
-
 /// The grasp orientation for a hand at orientation `hand`: turned about its approach axis
 /// (TCP z) so that the fingers close horizontally, the smallest such turn. A side grasp of
 /// the standing bottle needs it: with the closing axis vertical the pads land on the

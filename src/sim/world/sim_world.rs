@@ -16,8 +16,8 @@
 //! - the fingers stop closing ([`GraspOutcome`]): captured if the object is between the
 //!   pads and the fingers stopped at its width ([`GraspCheck`]: both pads grip it with
 //!   their inner faces, the squeezed part lies between them), else `missed_grasp`;
-//! - a captured object that loses a finger's contact for [`LOST_CONTACT_S`] or moves
-//!   [`SLIP_LIMIT_M`] in the hand's frame has `slipped`;
+//! - a captured object that loses a finger's contact for [`LOST_CONTACT_S`], or whose
+//!   material point between the pads moves [`SLIP_LIMIT_M`] from the TCP, has `slipped`;
 //! - any contact of the hand with the table or the belt is a `collision`;
 //! - after release the object must come to rest (speed below [`REST_SPEED`] for
 //!   [`REST_S`]) standing on the table within the place tolerance (horizontal), else
@@ -91,7 +91,7 @@ impl WorldFailure {
 
 /// A held object whose finger contact is gone this long has slipped out (s).
 pub const LOST_CONTACT_S: f64 = 0.05;
-/// A held object that moved this far in the hand's frame has slipped (m).
+/// A held object whose gripped point moved this far from the TCP has slipped (m).
 pub const SLIP_LIMIT_M: f64 = 0.02;
 /// A released object is at rest below this speed (m/s) …
 pub const REST_SPEED: f64 = 0.005;
@@ -113,8 +113,10 @@ const BELT_WIDTH: f64 = 0.3;
 
 #[derive(Debug, Clone, Copy)]
 struct Held {
-    /// The object's pose in the TCP frame at capture.
-    offset: Isometry3<f64>,
+    /// The object's material point at the TCP (between the pads) at capture, in the
+    /// object's frame: slip is that point moving away from the TCP (the object may turn
+    /// about it, e.g. the bowl held by its rim, without slipping).
+    grip: nalgebra::Point3<f64>,
     lost_s: f64,
 }
 
@@ -485,11 +487,15 @@ impl SimWorld {
                 self.last_check = Some(check);
                 if check.grasped() && self.released.is_none() && !self.fell_off {
                     self.held = Some(Held {
-                        offset: tcp.inverse() * pose,
+                        grip: pose.inverse_transform_point(&tcp.translation.vector.into()),
                         lost_s: 0.0,
                     });
                     outcome = Some(GraspOutcome::Captured);
                 } else {
+                    if std::env::var_os("GRASPD_DEBUG_COLLISION").is_some() {
+                        let rel = pose.rotation.inverse() * (tcp.translation.vector - pose.translation.vector);
+                        eprintln!("miss t={:.3} check={check:?} tcp-obj(obj frame)={:?} closing={:?} contacts={contacts:?}", self.t, rel.as_slice(), (tcp.rotation*Vector3::y()).as_slice());
+                    }
                     self.fail(WorldFailure::MissedGrasp);
                     outcome = Some(GraspOutcome::Missed);
                 }
@@ -513,7 +519,7 @@ impl SimWorld {
             } else {
                 held.lost_s += DT;
             }
-            let drift = (tcp.inverse() * pose).translation.vector - held.offset.translation.vector;
+            let drift = (pose * held.grip).coords - tcp.translation.vector;
             if held.lost_s >= LOST_CONTACT_S || drift.norm() > SLIP_LIMIT_M {
                 self.held = None;
                 self.fail(WorldFailure::Slipped);
