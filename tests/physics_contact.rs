@@ -287,9 +287,15 @@ fn the_bowl_is_grasped_by_its_wall_at_the_rim_and_lifted() {
         // one side, the bowl may turn about it: that is not a slip).
         let grip = closed.inverse_transform_point(&at.into());
         let lifted = (w.object_pose() * grip).z - at.z;
-        let tilt = (w.object_pose().rotation * Vector3::z()).z.acos().to_degrees();
+        let tilt = (w.object_pose().rotation * Vector3::z())
+            .z
+            .acos()
+            .to_degrees();
         if expect {
-            assert!(lifted > 0.09, "offset {offset_y}: the grip rose {lifted} m (tilt {tilt:.1}°)");
+            assert!(
+                lifted > 0.09,
+                "offset {offset_y}: the grip rose {lifted} m (tilt {tilt:.1}°)"
+            );
         } else {
             assert!(lifted < 0.01, "offset {offset_y}: the bowl rose {lifted} m");
         }

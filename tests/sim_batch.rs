@@ -27,7 +27,7 @@ fn json(args: &[&str]) -> serde_json::Value {
 }
 
 #[test]
-fn static_trials_succeed_and_report_the_contract() {
+fn static_trials_report_the_contract() {
     let v = json(&[
         "sim",
         "--scenario",
@@ -40,6 +40,7 @@ fn static_trials_succeed_and_report_the_contract() {
     ]);
     let rows = v["results"].as_array().expect("results");
     assert_eq!(rows.len(), 2);
+    let known: Vec<&str> = FailureReason::ALL.iter().map(|f| f.name()).collect();
     for r in rows {
         for key in [
             "scenario",
@@ -49,14 +50,40 @@ fn static_trials_succeed_and_report_the_contract() {
             "trials",
             "successes",
             "success_rate",
+            "failures",
         ] {
             assert!(r.get(key).is_some(), "missing {key}: {r}");
         }
         assert_eq!(r["scenario"], "static");
         assert_eq!(r["trials"], 3);
-        assert_eq!(r["successes"], 3, "{r}");
+        // Every failed trial has a named reason.
+        let failures = r["failures"].as_object().expect("failures");
+        let failed: u64 = failures.values().filter_map(|n| n.as_u64()).sum();
+        assert_eq!(
+            failed + r["successes"].as_u64().expect("successes"),
+            3,
+            "{r}"
+        );
+        assert!(failures.keys().all(|k| known.contains(&k.as_str())), "{r}");
     }
     assert!(v["elapsed_s"].as_f64().is_some());
+}
+
+#[test]
+fn without_mujoco_the_sim_says_physics_is_unavailable_and_how_to_get_it() {
+    let out = graspd()
+        .args(["sim", "--scenario", "static", "--trials", "1"])
+        .env("GRASPD_MUJOCO_LIB", "/nonexistent/libmujoco.so.3.17.0")
+        .output()
+        .expect("run");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("contact physics (MuJoCo) is unavailable"),
+        "{err}"
+    );
+    assert!(err.contains("pip download"), "{err}");
+    assert!(out.stdout.is_empty(), "no results without physics");
 }
 
 #[test]
@@ -164,6 +191,36 @@ fn spec(scenario: Scenario, class: ObjectClass, seed: u64) -> TrialSpec {
         },
         filter: FilterKind::Kf,
         seed,
+    }
+}
+
+#[test]
+fn the_static_orange_and_bottle_succeed_in_most_seeded_trials_and_failures_are_named() {
+    // Contact physics and the camera model of issue 12: not every trial succeeds, but a
+    // grasp strategy that works succeeds in most; each failure names its reason.
+    let model = PandaModel::embedded().expect("model");
+    let config = Config::embedded_sim().expect("config");
+    for class in [ObjectClass::Orange, ObjectClass::Bottle] {
+        let results: Vec<_> = (1..=8u64)
+            .map(|seed| {
+                run_trial(
+                    &config,
+                    &model,
+                    &spec(Scenario::Static, class, seed),
+                    false,
+                    false,
+                )
+                .expect("trial")
+            })
+            .collect();
+        let ok = results.iter().filter(|r| r.success).count();
+        assert!(ok > 4, "{}: {ok}/8 succeeded: {results:?}", class.name());
+        for r in results.iter().filter(|r| !r.success) {
+            assert!(r.failure.is_some(), "{r:?}");
+        }
+        for r in results.iter().filter(|r| r.success) {
+            assert!(r.grasped && r.placed && r.failure.is_none(), "{r:?}");
+        }
     }
 }
 
@@ -301,6 +358,7 @@ fn at_2_cm_per_s_the_trace_shows_the_disturbance_while_the_bowl_is_tracked() {
     let grasp_or_later = [
         "lift",
         "carry to place",
+        "lower to place",
         "release",
         "return",
         "done",

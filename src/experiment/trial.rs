@@ -272,11 +272,7 @@ pub fn run_trial_recorded(
             place,
             (s.workspace_min, s.workspace_max),
         )?),
-        Scenario::Conveyor => Box::new(ConveyorGrasp::new(
-            &config.tasks,
-            spec.class,
-            place,
-        )),
+        Scenario::Conveyor => Box::new(ConveyorGrasp::new(&config.tasks, spec.class, place)),
     };
     let mut sim_config = config.clone();
     sim_config.sim.pacing = SimPacing::Virtual;

@@ -50,11 +50,10 @@ pub fn planner_from_config(config: &Config) -> Box<dyn TaskPlanner> {
         )),
         PlannerKind::Conveyor => Box::new(TaskSequencer::new(
             Box::new(move |class| {
-                Ok(Box::new(ConveyorGrasp::new(
-                    &c.tasks,
-                    class,
-                    place_of(&c, class),
-                )) as Box<dyn TaskPlanner>)
+                Ok(
+                    Box::new(ConveyorGrasp::new(&c.tasks, class, place_of(&c, class)))
+                        as Box<dyn TaskPlanner>,
+                )
             }),
             speeds,
         )),

@@ -76,11 +76,7 @@ mod tests {
     #[test]
     fn a_side_grasp_turns_the_fingers_to_close_horizontally() {
         // Approach along +y, closing axis vertical (the bottle's pick demo's end).
-        let q = UnitQuaternion::from_basis_unchecked(&[
-            Vector3::x(),
-            -Vector3::z(),
-            Vector3::y(),
-        ]);
+        let q = UnitQuaternion::from_basis_unchecked(&[Vector3::x(), -Vector3::z(), Vector3::y()]);
         let g = grasp_orientation(&q);
         assert!(((g * Vector3::z()) - Vector3::y()).norm() < 1e-9);
         assert!((g * Vector3::y()).z.abs() < 1e-9, "{}", g * Vector3::y());

@@ -367,7 +367,10 @@ impl ContactWorld {
                     right_grip: self.contacts.right_grip,
                     between,
                     opening,
-                    width: (o.wall - WIDTH_TOLERANCE_BELOW_M / 2.0, w + WIDTH_TOLERANCE_ABOVE_M),
+                    width: (
+                        o.wall - WIDTH_TOLERANCE_BELOW_M / 2.0,
+                        w + WIDTH_TOLERANCE_ABOVE_M,
+                    ),
                 };
             }
         };
@@ -376,7 +379,10 @@ impl ContactWorld {
             right_grip: self.contacts.right_grip,
             between,
             opening,
-            width: (width - WIDTH_TOLERANCE_BELOW_M, width + WIDTH_TOLERANCE_ABOVE_M),
+            width: (
+                width - WIDTH_TOLERANCE_BELOW_M,
+                width + WIDTH_TOLERANCE_ABOVE_M,
+            ),
         }
     }
 

@@ -457,9 +457,9 @@ impl SimWorld {
         self.object.position = pose.translation.vector;
         self.object.orientation = pose.rotation;
         if contacts.hand_on_environment {
-            if self.failure.is_none() && std::env::var_os("GRASPD_DEBUG_COLLISION").is_some() {
+            if self.failure.is_none() {
                 let r = tcp.rotation;
-                eprintln!("collision at t={:.3} tcp={:?} x={:?} y={:?} z={:?}", self.t, tcp.translation.vector.as_slice(), (r*Vector3::x()).as_slice(), (r*Vector3::y()).as_slice(), (r*Vector3::z()).as_slice());
+                tracing::debug!(t = self.t, tcp = ?tcp.translation.vector, closing = ?(r * Vector3::y()), approach = ?(r * Vector3::z()), "the hand touched the table or the belt");
             }
             self.fail(WorldFailure::Collision);
         }
@@ -492,10 +492,11 @@ impl SimWorld {
                     });
                     outcome = Some(GraspOutcome::Captured);
                 } else {
-                    if std::env::var_os("GRASPD_DEBUG_COLLISION").is_some() {
-                        let rel = pose.rotation.inverse() * (tcp.translation.vector - pose.translation.vector);
-                        eprintln!("miss t={:.3} check={check:?} tcp-obj(obj frame)={:?} closing={:?} contacts={contacts:?}", self.t, rel.as_slice(), (tcp.rotation*Vector3::y()).as_slice());
-                    }
+                    tracing::debug!(
+                        t = self.t,
+                        ?check,
+                        "the fingers stopped without the object between them"
+                    );
                     self.fail(WorldFailure::MissedGrasp);
                     outcome = Some(GraspOutcome::Missed);
                 }
