@@ -301,3 +301,54 @@ fn the_bowl_is_grasped_by_its_wall_at_the_rim_and_lifted() {
         }
     }
 }
+
+#[test]
+fn coasting_a_resting_object_matches_stepping_it() {
+    // The bowl riding the belt and the orange resting on the table, the hand far away:
+    // `coast` (no integration) and `step` agree on where the object is after 1 s.
+    let belt = BeltBody {
+        x: 0.45,
+        height: 0.06,
+        start_y: -0.12,
+        length: 1.2,
+        width: 0.3,
+    };
+    let mut bowl = object(
+        ObjectClass::Bowl,
+        [0.15, 0.15, 0.065],
+        0.15,
+        Vector3::new(0.45, 0.0, 0.06 + 0.0325 + 0.001),
+    );
+    bowl.velocity = Vector3::new(0.0, 0.10, 0.0);
+    let orange = object(
+        ObjectClass::Orange,
+        [0.075; 3],
+        0.175,
+        Vector3::new(0.6, 0.2, 0.0375 + 0.001),
+    );
+    for (spec, belt_v) in [
+        (scene(bowl, hand(0.08), Some(belt)), [0.0, 0.10]),
+        (scene(orange, hand(0.08), None), [0.0, 0.0]),
+    ] {
+        let far = |i: usize| down(Vector3::new(0.3, -0.3 + 0.0001 * i as f64, 0.5));
+        let mut stepped = ContactWorld::new(&spec, &far(0)).expect("scene");
+        let mut coasted = ContactWorld::new(&spec, &far(0)).expect("scene");
+        for i in 0..300 {
+            stepped.step(&far(i), None, belt_v).expect("step");
+            coasted.step(&far(i), None, belt_v).expect("step");
+        }
+        for i in 300..1300 {
+            stepped.step(&far(i), None, belt_v).expect("step");
+            coasted.coast(&far(i), belt_v).expect("coast");
+        }
+        let a = stepped.object_pose().translation.vector;
+        let b = coasted.object_pose().translation.vector;
+        assert!((a - b).norm() < 0.001, "stepped {a}, coasted {b}");
+        // Stepping resumes from the coasted state without a jolt.
+        for i in 1300..1400 {
+            coasted.step(&far(i), None, belt_v).expect("step");
+        }
+        let v = coasted.object_velocity().0 - Vector3::new(belt_v[0], belt_v[1], 0.0);
+        assert!(v.norm() < 0.005, "after coasting: {v} relative to the support");
+    }
+}

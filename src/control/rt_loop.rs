@@ -573,8 +573,12 @@ impl<D: RobotDriver> ControlLoop<D> {
                 }
             }
         };
-        self.stats.latency = self.latency.summary();
-        self.stats.compute = self.compute.summary();
+        // The percentiles walk the whole histogram: a caller that runs the loop a tick
+        // at a time (the batch trial) gets them from `publish` every SUMMARY_EVERY ticks.
+        if !matches!(end, LoopEnd::TickLimit) || max_ticks.is_some_and(|m| m >= SUMMARY_EVERY) {
+            self.stats.latency = self.latency.summary();
+            self.stats.compute = self.compute.summary();
+        }
         if !matches!(end, LoopEnd::TickLimit) {
             self.stats.mode = LoopMode::Stopped;
         }

@@ -38,6 +38,9 @@ pub const WIDTH_TOLERANCE_BELOW_M: f64 = 0.003;
 /// something else holds them open.
 pub const WIDTH_TOLERANCE_ABOVE_M: f64 = 0.002;
 
+/// Noslip iterations while the hand touches the object (../shared/DEPENDENCIES.md).
+pub const NOSLIP_ITERATIONS: u32 = 5;
+
 /// What a geom belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Part {
@@ -96,6 +99,8 @@ pub enum FingerCommand {
 /// What one step's contacts said.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StepContacts {
+    /// The hand's housing touches the object.
+    pub hand_on_object: bool,
     /// The left finger (pad or link) touches the object.
     pub left_on_object: bool,
     /// The right finger (pad or link) touches the object.
@@ -125,7 +130,11 @@ pub struct ContactWorld {
     hand_qpos: i32,
     hand_dof: i32,
     object_body: i32,
+    object_qpos: i32,
     object_qvel: i32,
+    /// The belt plate's (qpos, dof) addresses along y and x.
+    belt_joints: Option<([i32; 2], [i32; 2])>,
+    noslip: bool,
     finger_qpos: i32,
     finger_dof: i32,
     fingers: i32,
@@ -174,6 +183,7 @@ impl ContactWorld {
         let hand_qpos = sim.joint_qpos_address(hand_joint);
         let hand_dof = sim.joint_dof_address(hand_joint);
         let object_joint = sim.id(Kind::Joint, "object")?;
+        let object_qpos = sim.joint_qpos_address(object_joint);
         let object_qvel = sim.joint_dof_address(object_joint);
         let finger_joint = sim.id(Kind::Joint, "finger_l")?;
         let right_joint = sim.id(Kind::Joint, "finger_r")?;
@@ -197,12 +207,18 @@ impl ContactWorld {
         for (i, vi) in v.iter().enumerate() {
             sim.set_qvel(object_qvel + i as i32, *vi);
         }
+        let mut belt_joints = None;
         if let Some((vy, _)) = belt {
             sim.set_ctrl(vy, v.y);
-            let belt_joint = sim.id(Kind::Joint, "belt_y")?;
-            let adr = sim.joint_dof_address(belt_joint);
-            sim.set_qvel(adr, v.y);
+            let jy = sim.id(Kind::Joint, "belt_y")?;
+            let jx = sim.id(Kind::Joint, "belt_x")?;
+            let qpos = [sim.joint_qpos_address(jy), sim.joint_qpos_address(jx)];
+            let dofs = [sim.joint_dof_address(jy), sim.joint_dof_address(jx)];
+            sim.set_qvel(dofs[0], v.y);
+            belt_joints = Some((qpos, dofs));
         }
+        // Noslip only while the hand touches the object (see `step`).
+        sim.set_noslip_iterations(0);
         let mut world = ContactWorld {
             sim,
             parts,
@@ -212,7 +228,10 @@ impl ContactWorld {
             hand_qpos,
             hand_dof,
             object_body,
+            object_qpos,
             object_qvel,
+            belt_joints,
+            noslip: false,
             finger_qpos,
             finger_dof,
             fingers,
@@ -275,9 +294,76 @@ impl ContactWorld {
             self.sim.set_ctrl(vy, belt_velocity[1]);
             self.sim.set_ctrl(vx, belt_velocity[0]);
         }
+        // The noslip solver keeps a squeezed object from creeping out of the pads
+        // (../shared/DEPENDENCIES.md: slip 1.8–2.4 mm in 2 s without it, 0.001–0.016 mm
+        // with 5 iterations); it costs a third of a step, so it runs while the hand
+        // touches the object (from the step after the first touch) and not otherwise.
+        let touching = self.contacts.left_on_object
+            || self.contacts.right_on_object
+            || self.contacts.hand_on_object;
+        if touching != self.noslip {
+            self.sim
+                .set_noslip_iterations(if touching { NOSLIP_ITERATIONS } else { 0 });
+            self.noslip = touching;
+        }
         self.sim.step(1)?;
         self.contacts = self.read_contacts();
         Ok(self.contacts)
+    }
+
+    /// One 1 ms step in which nothing can touch anything but the object its support (the
+    /// caller makes sure: the hand is out of reach of the object, the table and the
+    /// belt, the fingers are still, and the object rests on the table or rides the belt
+    /// without sliding): the hand goes to `tcp` with `tcp`'s velocity, the belt and the
+    /// object on it move by `belt_velocity` (m/s, base x and y), and nothing is
+    /// integrated. What a full step would compute for this state is exactly that, at a
+    /// fraction of the cost (the object's contact with its support keeps it at rest
+    /// relative to the support; `ContactWorld` tests compare both).
+    pub fn coast(
+        &mut self,
+        tcp: &Isometry3<f64>,
+        belt_velocity: [f64; 2],
+    ) -> Result<StepContacts, PhysicsError> {
+        let dt = self.sim.timestep();
+        let prev = self.tcp;
+        self.place_hand(tcp);
+        let p = tcp.translation.vector;
+        let q = tcp.rotation;
+        let v = (p - prev.translation.vector) / dt;
+        let w = q.inverse() * ((q * prev.rotation.inverse()).scaled_axis() / dt);
+        for (i, x) in [p.x, p.y, p.z, q.w, q.i, q.j, q.k].into_iter().enumerate() {
+            self.sim.set_qpos(self.hand_qpos + i as i32, x);
+        }
+        for (i, x) in [v.x, v.y, v.z, w.x, w.y, w.z].into_iter().enumerate() {
+            self.sim.set_qvel(self.hand_dof + i as i32, x);
+        }
+        if let Some((qpos, dofs)) = self.belt_joints {
+            let [vx, vy] = belt_velocity;
+            for (k, vk) in [(0, vy), (1, vx)] {
+                self.sim.set_qpos(qpos[k], self.sim.qpos(qpos[k]) + vk * dt);
+                self.sim.set_qvel(dofs[k], vk);
+            }
+            let (o, ov) = (self.object_qpos, self.object_qvel);
+            self.sim.set_qpos(o, self.sim.qpos(o) + vx * dt);
+            self.sim.set_qpos(o + 1, self.sim.qpos(o + 1) + vy * dt);
+            for (i, x) in [vx, vy, 0.0, 0.0, 0.0, 0.0].into_iter().enumerate() {
+                self.sim.set_qvel(ov + i as i32, x);
+            }
+        }
+        self.sim.kinematics();
+        self.sim.add_time(dt);
+        self.contacts = StepContacts {
+            object_on_environment: true,
+            ..StepContacts::default()
+        };
+        Ok(self.contacts)
+    }
+
+    /// The belt plate's velocity (m/s, base x and y; zero without a belt).
+    pub fn belt_velocity(&self) -> [f64; 2] {
+        self.belt_joints.map_or([0.0, 0.0], |(_, d)| {
+            [self.sim.qvel(d[1]), self.sim.qvel(d[0])]
+        })
     }
 
     fn read_contacts(&self) -> StepContacts {
@@ -318,6 +404,7 @@ impl ContactWorld {
                         c.right_on_object = true;
                         c.right_grip |= n.dot(&-closing_left) >= inner;
                     }
+                    (Part::Housing, Part::Object) => c.hand_on_object = true,
                     (Part::LeftLink, Part::Object) => c.left_on_object = true,
                     (Part::RightLink, Part::Object) => c.right_on_object = true,
                     (p, Part::Environment) if p.is_hand() => c.hand_on_environment = true,

@@ -83,6 +83,9 @@ mod ffi {
             quat: *const c_double,
         );
         pub fn gmj_set_ctrl(s: *mut GmjSim, actuator: c_int, value: c_double);
+        pub fn gmj_kinematics(s: *mut GmjSim);
+        pub fn gmj_set_noslip(s: *mut GmjSim, iterations: c_int);
+        pub fn gmj_add_time(s: *mut GmjSim, dt: c_double);
         pub fn gmj_body_pose(
             s: *const GmjSim,
             body: c_int,
@@ -330,6 +333,24 @@ impl Simulation {
         let quat = [q.w, q.i, q.j, q.k];
         // SAFETY: valid handle; `mocap` comes from mocap_id; arrays of 3 and 4.
         unsafe { ffi::gmj_set_mocap(self.raw, mocap, pos.as_ptr(), quat.as_ptr()) }
+    }
+
+    /// Recomputes the body poses for the current positions (no forces, no contacts).
+    pub fn kinematics(&mut self) {
+        // SAFETY: valid handle; mj_kinematics raises no errors.
+        unsafe { ffi::gmj_kinematics(self.raw) }
+    }
+
+    /// Sets the noslip solver's iterations (0: off).
+    pub fn set_noslip_iterations(&mut self, iterations: u32) {
+        // SAFETY: valid handle.
+        unsafe { ffi::gmj_set_noslip(self.raw, iterations.min(1000) as c_int) }
+    }
+
+    /// Advances the simulated time without stepping.
+    pub fn add_time(&mut self, dt: f64) {
+        // SAFETY: valid handle.
+        unsafe { ffi::gmj_add_time(self.raw, dt) }
     }
 
     /// Sets an actuator's control.

@@ -31,6 +31,7 @@
 //! sphere fell after 2.3 s, the bottle slipped 62 mm); `cone="elliptic" impratio="10"`
 //! held them (1.8–2.4 mm over 2 s), `noslip_iterations="5"` brought the slip to
 //! 0.001–0.016 mm and `solref="0.004 1"` the finger penetration from 7.4 to 0.3–0.6 mm.
+//! (`ContactWorld` runs the noslip iterations only while the hand touches the object.)
 //! The time step is the control loop's 1 ms.
 //!
 //! Collision groups (`contype`/`conaffinity` bits): 1 table and belt frame, 2 belt

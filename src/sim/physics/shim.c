@@ -40,6 +40,7 @@ static struct {
   delete_model_fn delete_model;
   step_fn step;
   step_fn forward;
+  step_fn kinematics;
   name2id_fn name2id;
   contact_force_fn contact_force;
   version_fn version;
@@ -93,6 +94,7 @@ int gmj_open(const char *path, char *err, int errlen) {
   LOAD(delete_model, delete_model_fn, "mj_deleteModel");
   LOAD(step, step_fn, "mj_step");
   LOAD(forward, step_fn, "mj_forward");
+  LOAD(kinematics, step_fn, "mj_kinematics");
   LOAD(name2id, name2id_fn, "mj_name2id");
   LOAD(contact_force, contact_force_fn, "mj_contactForce");
   LOAD(version, version_fn, "mj_versionString");
@@ -231,6 +233,16 @@ int gmj_forward(gmj_sim *s, char *err, int errlen) {
   armed = outer;
   return 0;
 }
+
+/* Body poses only (mj_kinematics) for the current qpos and mocap poses: no forces, no
+ * contacts, no integration. Cannot fail. */
+void gmj_kinematics(gmj_sim *s) { api.kinematics(s->m, s->d); }
+
+/* The noslip solver's iterations (0 turns it off). */
+void gmj_set_noslip(gmj_sim *s, int iterations) { s->m->opt.noslip_iterations = iterations; }
+
+/* Advances the clock without stepping. */
+void gmj_add_time(gmj_sim *s, double dt) { s->d->time += dt; }
 
 void gmj_set_mocap(gmj_sim *s, int mocap, const double pos[3], const double quat[4]) {
   memcpy(s->d->mocap_pos + 3 * mocap, pos, 3 * sizeof(double));

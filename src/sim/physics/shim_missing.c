@@ -30,6 +30,9 @@ double gmj_time(const gmj_sim *s) { (void)s; return 0.0; }
 int gmj_step(gmj_sim *s, int n, char *err, int errlen) { (void)s; (void)n; if (err && errlen > 0) err[0] = 0; return 2; }
 int gmj_forward(gmj_sim *s, char *err, int errlen) { (void)s; if (err && errlen > 0) err[0] = 0; return 2; }
 void gmj_set_mocap(gmj_sim *s, int m, const double *p, const double *q) { (void)s; (void)m; (void)p; (void)q; }
+void gmj_kinematics(gmj_sim *s) { (void)s; }
+void gmj_set_noslip(gmj_sim *s, int i) { (void)s; (void)i; }
+void gmj_add_time(gmj_sim *s, double dt) { (void)s; (void)dt; }
 void gmj_set_ctrl(gmj_sim *s, int a, double v) { (void)s; (void)a; (void)v; }
 void gmj_body_pose(const gmj_sim *s, int b, double *p, double *q) { (void)s; (void)b; (void)p; (void)q; }
 double gmj_qpos(const gmj_sim *s, int a) { (void)s; (void)a; return 0.0; }

@@ -103,6 +103,18 @@ pub const REST_TIMEOUT_S: f64 = 3.0;
 const FINGER_STOPPED_MPS: f64 = 0.002;
 /// … for this long (s) have stopped.
 const FINGER_STOPPED_S: f64 = 0.03;
+/// Radius of a sphere about the TCP that holds the whole Franka Hand (m): the housing's
+/// corner is at (32, 100, 103) mm from the TCP (`physics::scene`), 147 mm.
+pub const HAND_REACH_M: f64 = 0.15;
+/// Physics steps are skipped only while the hand is this much farther (m) from the
+/// object and its support than it can reach; the arm moves < 1 mm per step.
+pub const COAST_MARGIN_M: f64 = 0.02;
+/// … and while the object has rested on its support for this long (s) …
+pub const COAST_REST_S: f64 = 0.1;
+/// … moving slower than this relative to it (m/s) …
+const COAST_REST_SPEED: f64 = 0.001;
+/// … and turning slower than this (rad/s).
+const COAST_REST_SPIN: f64 = 0.02;
 /// The physics step (s): the control loop's period.
 const DT: f64 = 0.001;
 
@@ -148,6 +160,7 @@ pub struct SimWorld {
     tcp: Isometry3<f64>,
     hand_placed: bool,
     last_check: Option<GraspCheck>,
+    support_rest_s: f64,
 }
 
 fn symmetric(rng: &mut SmallRng, half: f64) -> f64 {
@@ -296,6 +309,7 @@ impl SimWorld {
             tcp,
             hand_placed: false,
             last_check: None,
+            support_rest_s: 0.0,
         })
     }
 
@@ -451,7 +465,12 @@ impl SimWorld {
             Motion::Opening => FingerCommand::Open,
         });
         let belt = self.belt_velocity();
-        let contacts = self.physics.step(tcp, command, belt)?;
+        let contacts = if command.is_none() && self.out_of_reach(tcp) {
+            self.physics.coast(tcp, belt)?
+        } else {
+            self.physics.step(tcp, command, belt)?
+        };
+        self.track_support_rest();
         self.wrench.set(&contacts.force, &contacts.moment);
         let pose = self.physics.object_pose();
         self.object.position = pose.translation.vector;
@@ -565,6 +584,46 @@ impl SimWorld {
             self.fell_off = true;
         }
         Ok(outcome)
+    }
+
+    /// True while nothing can touch anything but the object its support, so a physics
+    /// step may be skipped ([`ContactWorld::coast`]): before the grasp, the object at rest
+    /// on its support (relative to the belt) for [`COAST_REST_S`], and the hand's
+    /// bounding sphere ([`HAND_REACH_M`] about the TCP) more than [`COAST_MARGIN_M`] from
+    /// the object's bounding sphere and above the table and the belt.
+    fn out_of_reach(&self, tcp: &Isometry3<f64>) -> bool {
+        if self.held.is_some()
+            || self.released.is_some()
+            || self.closes > 0
+            || self.support_rest_s < COAST_REST_S
+        {
+            return false;
+        }
+        let s = self.object.size;
+        let object_r = 0.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+        let p = tcp.translation.vector;
+        let support = if self.on_belt {
+            self.config.belt.height.max(self.config.table_height)
+        } else {
+            self.config.table_height
+        };
+        (p - self.object.position).norm() > object_r + HAND_REACH_M + COAST_MARGIN_M
+            && p.z - HAND_REACH_M > support + COAST_MARGIN_M
+    }
+
+    /// How long the object has rested on its support (relative to the belt).
+    fn track_support_rest(&mut self) {
+        let (v, w) = self.physics.object_velocity();
+        let [bx, by] = self.physics.belt_velocity();
+        let relative = (v - Vector3::new(bx, by, 0.0)).norm();
+        if self.physics.contacts().object_on_environment
+            && relative < COAST_REST_SPEED
+            && w.norm() < COAST_REST_SPIN
+        {
+            self.support_rest_s += DT;
+        } else {
+            self.support_rest_s = 0.0;
+        }
     }
 
     /// Standing (its up axis within 20° of vertical, its bottom on the table top) and
