@@ -142,6 +142,10 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
         args.trials,
         args.seed,
     );
+    // Contact physics decides every grasp: without MuJoCo there is no simulation (no
+    // fallback), so say so before any trial starts.
+    graspd::sim::physics::engine::open()
+        .map_err(|e| anyhow::anyhow!("contact physics (MuJoCo) is unavailable: {e}"))?;
     if let Some(path) = &args.record {
         record_trial(path, args.trial, config, model, &specs, args.realtime)?;
     }

@@ -18,18 +18,20 @@
 //! the descent: the target follows the *live* prediction from fresh estimates,
 //! `p(t) = x̂(t) + h (1 − s(τ)) + δ (1 − s(τ))` with `s` the minimum-jerk profile over
 //! `T_descend` and `δ` the hover point's error at the descent's start (continuity).
-//! The hand starts closing at `t_m − T_close` (its known delay) so it is closed when
-//! the arm meets the object; it keeps tracking the object until closed.
+//! The hand starts closing when it arrives at the grasp point (fully open until then; see
+//! [`ConveyorGrasp::new`]) and keeps following the object until closed.
 //!
 //! **Abort.** An estimate older than `stale_s` during the approach stops the approach:
 //! the arm rises `hover_m` and the task aborts; nothing moves toward a stale target.
 //! During the descent the hand hides the object from the top camera, so the descent
 //! follows the prediction of an estimate up to `stale_s + descend_s` old.
-//! After the grasp: lift, carry to the place location, open, return.
+//! After the grasp: lift, carry to above the place location, lower the object onto it,
+//! open, return.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
+use super::grasp_point::grasp_offset;
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
@@ -47,6 +49,7 @@ enum Step {
     Descend,
     Lift,
     Carry,
+    Lower,
     Release,
     Return,
     Done,
@@ -62,6 +65,7 @@ impl Step {
             Step::Descend => "descend with the object, grasp",
             Step::Lift => "lift",
             Step::Carry => "carry to place",
+            Step::Lower => "lower to place",
             Step::Release => "release",
             Step::Return => "return",
             Step::Done => "done",
@@ -89,7 +93,6 @@ pub struct ConveyorGrasp {
     tasks: TasksConfig,
     class: ObjectClass,
     place: Vector3<f64>,
-    closing_time_s: f64,
     step: Step,
     step_start: f64,
     runner: MoveRunner,
@@ -102,6 +105,8 @@ pub struct ConveyorGrasp {
     meet_t: f64,
     descend_from: Vector3<f64>,
     offset: Vector3<f64>,
+    /// The TCP's grasp point minus the object's centre (the bowl's rim offset).
+    hold: Vector3<f64>,
     close_sent: bool,
     open_sent: bool,
     wait_started: bool,
@@ -115,19 +120,20 @@ pub struct ConveyorGrasp {
 }
 
 impl ConveyorGrasp {
-    /// The plan for an object of `class`, placed at `place`; the hand needs
-    /// `closing_time_s` to close.
-    pub fn new(
-        tasks: &TasksConfig,
-        class: ObjectClass,
-        place: Vector3<f64>,
-        closing_time_s: f64,
-    ) -> Self {
+    /// The plan for an object of `class`, placed at `place` (the object's centre when it
+    /// stands there).
+    ///
+    /// The hand starts closing when it reaches the meeting point, fully open until then,
+    /// and follows the object while it closes. (Paper B closes a closing time earlier, so
+    /// that the fingers meet the object on arrival; with contact physics the narrowing
+    /// fingers then land on the bowl's rim, or on the orange, whenever the estimate is off
+    /// by more than the few mm between the closing pads and the wall: open pads straddle
+    /// the wall within ±3 cm.)
+    pub fn new(tasks: &TasksConfig, class: ObjectClass, place: Vector3<f64>) -> Self {
         ConveyorGrasp {
             tasks: tasks.clone(),
             class,
             place,
-            closing_time_s,
             step: Step::GoWait,
             step_start: 0.0,
             runner: MoveRunner::default(),
@@ -139,6 +145,7 @@ impl ConveyorGrasp {
             meet_t: 0.0,
             descend_from: Vector3::zeros(),
             offset: Vector3::zeros(),
+            hold: Vector3::zeros(),
             close_sent: false,
             open_sent: false,
             wait_started: false,
@@ -228,11 +235,20 @@ impl ConveyorGrasp {
         })
     }
 
+    /// Where the TCP grasps the object of `track` at time `t` (the bowl by its rim).
+    fn grasp_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
+        let centre = track.predict(t);
+        let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
+        centre + grasp_offset(self.class, &q, &centre)
+    }
+
     /// The descent's target at time `t` from the live track.
     fn descent_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
         let tau = (t - self.step_start) / self.tasks.descend_s;
         let fade = 1.0 - min_jerk(tau);
-        track.predict(t) + Vector3::new(0.0, 0.0, self.tasks.hover_m * fade) + self.offset * fade
+        self.grasp_target(track, t)
+            + Vector3::new(0.0, 0.0, self.tasks.hover_m * fade)
+            + self.offset * fade
     }
 
     fn descent_point(&self, track: &ObjectTrack, now: f64) -> TrajectoryPoint {
@@ -377,7 +393,7 @@ impl TaskPlanner for ConveyorGrasp {
                         actions,
                     );
                 };
-                let close_at = self.meet_t - self.closing_time_s;
+                let close_at = self.meet_t;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
                     self.close_sent = true;
@@ -385,7 +401,8 @@ impl TaskPlanner for ConveyorGrasp {
                 if self.runner.stream(now, 0.0, actions) {
                     self.enter(Step::Descend, now);
                     self.descend_from = self.pose.map_or(Vector3::zeros(), |p| p.0);
-                    let live_hover = t.predict(now) + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                    let live_hover =
+                        self.grasp_target(&t, now) + Vector3::new(0.0, 0.0, self.tasks.hover_m);
                     self.offset = self.descend_from - live_hover;
                 }
             }
@@ -408,7 +425,7 @@ impl TaskPlanner for ConveyorGrasp {
                         actions,
                     );
                 }
-                let close_at = self.meet_t - self.closing_time_s;
+                let close_at = self.meet_t;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
                     self.close_sent = true;
@@ -416,10 +433,11 @@ impl TaskPlanner for ConveyorGrasp {
                 let point = self.descent_point(&t, now);
                 self.pose = Some((point.target.position, point.target.orientation));
                 actions.push(PlannerAction::Control(ControlCommand::Follow(point)));
+                // Closed: stopped on the object (holding) or fully closed.
                 if self.close_sent
                     && now > close_at + 0.05
                     && !input.gripper.moving
-                    && input.gripper.opening <= 0.0
+                    && (input.gripper.holding || input.gripper.opening <= 0.0)
                 {
                     if !input.gripper.holding {
                         return self.abort(
@@ -428,6 +446,8 @@ impl TaskPlanner for ConveyorGrasp {
                             actions,
                         );
                     }
+                    let centre = t.predict(now);
+                    self.hold = grasp_offset(self.class, &point.target.orientation, &centre);
                     let seg = self
                         .segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
                     self.pose = Some(seg.end());
@@ -437,13 +457,23 @@ impl TaskPlanner for ConveyorGrasp {
             }
             Step::Lift => {
                 if self.runner.stream(now, 0.0, actions) {
-                    let seg = self.segment(self.place);
+                    // Above the place location, then down onto it.
+                    let above = self.place + self.hold + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                    let seg = self.segment(above);
                     self.pose = Some(seg.end());
                     self.runner.start(Move::Segment(seg), now);
                     self.enter(Step::Carry, now);
                 }
             }
             Step::Carry => {
+                if self.runner.stream(now, 0.0, actions) {
+                    let seg = self.segment(self.place + self.hold);
+                    self.pose = Some(seg.end());
+                    self.runner.start(Move::Segment(seg), now);
+                    self.enter(Step::Lower, now);
+                }
+            }
+            Step::Lower => {
                 if self.runner.stream(now, self.tasks.settle_s, actions) {
                     self.enter(Step::Release, now);
                 }
@@ -548,7 +578,7 @@ mod tests {
     #[test]
     fn the_approach_waits_for_a_second_estimate_that_confirms_the_plan() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..20).map(belt_track).collect();
         let first_plan = tasks.min_detections as usize - 1;
         assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 1));
@@ -562,7 +592,7 @@ mod tests {
     #[test]
     fn one_outlier_estimate_does_not_send_the_arm_to_its_point() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let first_plan = tasks.min_detections as usize - 1;
         let mut tracks: Vec<_> = (0..20).map(belt_track).collect();
         // The estimate the first plan is made on jumped 8 cm across the belt.
@@ -576,7 +606,7 @@ mod tests {
     #[test]
     fn estimates_that_never_agree_never_start_the_approach() {
         let tasks = TasksConfig::default();
-        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros(), 0.2);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..20)
             .map(|k| {
                 let mut t = belt_track(k);

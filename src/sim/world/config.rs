@@ -63,9 +63,10 @@ pub struct PlaceConfig {
 impl Default for PlaceConfig {
     fn default() -> Self {
         PlaceConfig {
-            orange: [0.40, -0.35, 0.18],
-            bottle: [0.55, -0.30, 0.20],
-            bowl: [0.30, -0.40, 0.12],
+            // The nominal object's centre standing on the table, plus 1 cm (config/sim.toml).
+            orange: [0.40, -0.35, 0.0475],
+            bottle: [0.55, -0.30, 0.11],
+            bowl: [0.30, -0.40, 0.0425],
             tolerance_m: 0.05,
         }
     }
@@ -172,6 +173,8 @@ pub struct WorldConfig {
     pub place: PlaceConfig,
     /// Camera model of the batch simulation.
     pub perception: PerceptionConfig,
+    /// `[world.objects.<class>]`: the objects' sizes, masses and friction.
+    pub objects: crate::sim::physics::ObjectsConfig,
 }
 
 impl Default for WorldConfig {
@@ -184,6 +187,7 @@ impl Default for WorldConfig {
             belt: BeltConfig::default(),
             place: PlaceConfig::default(),
             perception: PerceptionConfig::default(),
+            objects: crate::sim::physics::ObjectsConfig::default(),
         }
     }
 }
@@ -381,6 +385,9 @@ impl WorldConfig {
                 }
             }
         }
+        self.objects
+            .check()
+            .map_err(|(k, m)| ConfigProblem::new(k, m))?;
         if !(p.tolerance_m.is_finite() && p.tolerance_m > 0.0) {
             return Err(ConfigProblem::new(
                 "world.place.tolerance_m",
