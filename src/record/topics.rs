@@ -468,6 +468,7 @@ impl<W: Write> TopicWriter<W> {
             LoopMode::Tracking => "tracking",
             LoopMode::Resting => "resting",
             LoopMode::Holding => "holding",
+            LoopMode::Faulted => "faulted",
             LoopMode::Stopped => "stopped",
         };
         self.write_json(
