@@ -119,7 +119,10 @@ mod tests {
         o.record_event(EventKind::TaskStep, "task: waiting → step 1");
         o.record_event(EventKind::Recovered, "recovered");
         let text = o.describe();
-        assert!(text.starts_with("2 objects placed, 1 task"), "{text}");
+        assert!(
+            text.starts_with("2 objects placed, 2 tasks aborted ("),
+            "{text}"
+        );
         assert!(
             text.contains("the hand closed without the orange ×2"),
             "{text}"

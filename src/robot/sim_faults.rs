@@ -139,7 +139,7 @@ mod tests {
     fn sim() -> SimRobot {
         let model = PandaModel::embedded().expect("model");
         let mut o = SimRobotOptions::from_config(
-            &super::SimConfig::default(),
+            &crate::robot::SimConfig::default(),
             JointVector::from(PANDA_READY_Q),
         );
         o.pacing = Pacing::Virtual;
