@@ -35,7 +35,10 @@ fn duration_elapsed_exits_zero() {
     assert!(log.contains("stopping (--duration elapsed)"), "{log}");
     assert!(log.contains("arm at rest"), "{log}");
     // The end-of-run summary: what was done, then the loop's statistics against the budget.
-    assert!(log.contains("summary: 0 objects placed; no faults"), "{log}");
+    assert!(
+        log.contains("summary: 0 objects placed; no faults"),
+        "{log}"
+    );
     assert!(log.contains("summary: loop: "), "{log}");
     assert!(log.contains("against a 300 µs budget"), "{log}");
 }
