@@ -9,7 +9,7 @@
 //!   reads the contacts (finger–object, hand–environment, the hand's wrench).
 //! - [`arm_coupling`]: the hand's wrench as an external joint torque `Jᵀ w` of the
 //!   simulated Panda.
-//! - [`config`]: `[world.objects.<class>]`.
+//! - [`config`]: the `[world.objects.<class>]` section.
 //!
 //! Why MuJoCo: its soft-contact model with elliptic friction cones is the field's standard
 //! for grasp simulation, and it builds in 15–20 s here (from the PyPI wheel) where the

@@ -12,6 +12,11 @@
 //! at its time derivative (a 1 ms difference). The object follows the belt through
 //! friction only. An object past the belt's end falls off.
 //!
+//! Before the grasp, while the hand cannot reach the object, the table or the belt and
+//! the object rests on its support, the physics coasts ([`ContactWorld::coast`]: the
+//! object moves with its support, nothing is integrated), which is what a step computes
+//! for that state at a fraction of the cost.
+//!
 //! Outcomes (the first one decides [`SimWorld::failure`]):
 //! - the fingers stop closing ([`GraspOutcome`]): captured if the object is between the
 //!   pads and the fingers stopped at its width ([`GraspCheck`]: both pads grip it with
