@@ -349,6 +349,9 @@ fn coasting_a_resting_object_matches_stepping_it() {
             coasted.step(&far(i), None, belt_v).expect("step");
         }
         let v = coasted.object_velocity().0 - Vector3::new(belt_v[0], belt_v[1], 0.0);
-        assert!(v.norm() < 0.005, "after coasting: {v} relative to the support");
+        assert!(
+            v.norm() < 0.005,
+            "after coasting: {v} relative to the support"
+        );
     }
 }
