@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use graspd::config::Config;
 use graspd::sim::render::scene::{MatchCounts, match_detections, random_world, render_labelled};
 use graspd::sim::render::{RenderOptions, SimRenderer};
-use graspd::vision::config::{YoloConfig, YoloLayout};
+use graspd::vision::config::{ExecutionProvider, YoloConfig, YoloLayout};
 use graspd::vision::detect::yolo::YoloDetector;
 use graspd::vision::detect::yolo::decode::Layout;
 use graspd::vision::detect::yolo::raw_head::RawMemory;
@@ -149,6 +149,84 @@ fn raw_v5_head_models_decode_to_the_planted_boxes_through_ort() {
     let e = YoloDetector::new(&c, &[]).err().expect("refused");
     assert!(matches!(e, DetectError::UnexpectedShape { .. }), "{e}");
     assert!(e.to_string().contains("raw v5 heads"), "{e}");
+}
+
+#[test]
+fn cpu_runs_and_a_provider_the_library_lacks_is_refused_naming_it() {
+    if runtime_available().is_none() {
+        return;
+    }
+    let frame = ImageFrame::new_rgb8("top", 128, 96);
+    let cpu = YoloConfig {
+        execution_provider: ExecutionProvider::Cpu,
+        ..config("yolo_v8_const.onnx")
+    };
+    let mut d = YoloDetector::new(&cpu, &[]).expect("cpu loads");
+    assert_eq!(d.detect(&frame).expect("runs").len(), 2);
+    assert!(runtime::provider_available(ExecutionProvider::Cpu));
+    let library = runtime::loaded_library()
+        .expect("loaded")
+        .display()
+        .to_string();
+    for (provider, ep, install) in [
+        (
+            ExecutionProvider::Cuda,
+            "CUDAExecutionProvider",
+            "onnxruntime-gpu",
+        ),
+        (
+            ExecutionProvider::Tensorrt,
+            "TensorrtExecutionProvider",
+            "onnxruntime-gpu",
+        ),
+        (
+            ExecutionProvider::Openvino,
+            "OpenVINOExecutionProvider",
+            "onnxruntime-openvino",
+        ),
+    ] {
+        let c = YoloConfig {
+            execution_provider: provider,
+            ..cpu.clone()
+        };
+        let result = YoloDetector::new(&c, &[]);
+        let key = format!(
+            "detector.yolo.execution_provider = \"{}\"",
+            provider.as_str()
+        );
+        if !runtime::provider_available(provider) {
+            // The PyPI `onnxruntime` wheel (CPU only): refused, never run on the CPU.
+            let e = result.err().expect("a missing provider is refused");
+            assert!(
+                matches!(
+                    e,
+                    DetectError::Runtime(RuntimeError::ProviderMissing { .. })
+                ),
+                "{e}"
+            );
+            let msg = e.to_string();
+            for part in [key.as_str(), ep, library.as_str(), install] {
+                assert!(msg.contains(part), "`{part}` not in: {msg}");
+            }
+            eprintln!("{}: {msg}", provider.as_str());
+        } else {
+            // A library built with it: either it runs or its start-up failure is named.
+            match result {
+                Ok(mut d) => {
+                    assert_eq!(d.detect(&frame).expect("runs").len(), 2);
+                    eprintln!("{}: available in {library}, runs", provider.as_str());
+                }
+                Err(e) => {
+                    assert!(
+                        matches!(e, DetectError::Runtime(RuntimeError::ProviderFailed { .. })),
+                        "{e}"
+                    );
+                    assert!(e.to_string().contains(&key), "{e}");
+                    eprintln!("{}: {e}", provider.as_str());
+                }
+            }
+        }
+    }
 }
 
 #[test]

@@ -46,3 +46,34 @@ fn capture_v4l2_errors_name_the_file_line_and_key() {
         Some(PathBuf::from("/dev/video0"))
     );
 }
+
+#[test]
+fn an_unknown_execution_provider_names_its_key_and_the_allowed_values() {
+    let text = "[detector.yolo]\nthreads = 1\nexecution_provider = \"gpu\"\n";
+    let e = Config::from_toml_str(text, "lab.toml").unwrap_err();
+    let msg = e.to_string();
+    for allowed in ["`cpu`", "`cuda`", "`tensorrt`", "`openvino`"] {
+        assert!(msg.contains(allowed), "{msg}");
+    }
+    match e {
+        ConfigError::Parse { key, line, .. } => {
+            assert_eq!(key.as_deref(), Some("detector.yolo.execution_provider"));
+            assert_eq!(line, 3);
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+    let c = Config::from_toml_str("[detector.yolo]\nexecution_provider = \"cuda\"\n", "l.toml")
+        .expect("valid");
+    assert_eq!(
+        c.detector.yolo.execution_provider,
+        crate::vision::config::ExecutionProvider::Cuda
+    );
+    assert_eq!(
+        Config::embedded_sim()
+            .unwrap()
+            .detector
+            .yolo
+            .execution_provider,
+        crate::vision::config::ExecutionProvider::Cpu
+    );
+}

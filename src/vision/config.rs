@@ -258,6 +258,42 @@ pub enum YoloLayout {
     V5Raw,
 }
 
+/// The ONNX Runtime execution provider of the YOLO session
+/// (`detector.yolo.execution_provider`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum ExecutionProvider {
+    /// ONNX Runtime's own CPU kernels (every ONNX Runtime build has them).
+    #[default]
+    Cpu,
+    /// NVIDIA CUDA (the `onnxruntime-gpu` build).
+    Cuda,
+    /// NVIDIA TensorRT, with CUDA for the nodes TensorRT does not take (`onnxruntime-gpu`).
+    Tensorrt,
+    /// Intel OpenVINO (the `onnxruntime-openvino` build).
+    Openvino,
+}
+
+impl ExecutionProvider {
+    /// Every provider, in the order the config documents them.
+    pub const ALL: [ExecutionProvider; 4] = [
+        ExecutionProvider::Cpu,
+        ExecutionProvider::Cuda,
+        ExecutionProvider::Tensorrt,
+        ExecutionProvider::Openvino,
+    ];
+
+    /// The name used in config files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ExecutionProvider::Cpu => "cpu",
+            ExecutionProvider::Cuda => "cuda",
+            ExecutionProvider::Tensorrt => "tensorrt",
+            ExecutionProvider::Openvino => "openvino",
+        }
+    }
+}
+
 /// YOLOv5's default anchors (P3/8, P4/16, P5/32; `w, h` pairs in input pixels), from
 /// the Ultralytics YOLOv5 model configs (`models/yolov5s.yaml`, `anchors:`).
 pub const YOLOV5_ANCHORS: [[f32; 6]; 3] = [
@@ -312,6 +348,9 @@ pub struct YoloConfig {
     pub runtime_library: Option<PathBuf>,
     /// Intra-op threads of ONNX Runtime.
     pub threads: usize,
+    /// `cpu`, `cuda`, `tensorrt` or `openvino`; one the loaded library lacks is refused
+    /// at start (never a silent fall-back to the CPU).
+    pub execution_provider: ExecutionProvider,
 }
 
 impl Default for YoloConfig {
@@ -327,6 +366,7 @@ impl Default for YoloConfig {
             max_detections: 50,
             runtime_library: None,
             threads: 1,
+            execution_provider: ExecutionProvider::Cpu,
         }
     }
 }
@@ -741,6 +781,24 @@ mod tests {
         assert_eq!(w.layout, YoloLayout::V5Raw);
         let w: Wrapper = toml::from_str("layout = \"v8\"").expect("parses");
         assert_eq!(w.layout, YoloLayout::V8);
+    }
+
+    #[test]
+    fn execution_providers_are_spelled_as_documented_and_default_to_cpu() {
+        assert_eq!(
+            YoloConfig::default().execution_provider,
+            ExecutionProvider::Cpu
+        );
+        for p in ExecutionProvider::ALL {
+            let y: YoloConfig = toml::from_str(&format!("execution_provider = \"{}\"", p.as_str()))
+                .expect("parses");
+            assert_eq!(y.execution_provider, p);
+        }
+        let e = toml::from_str::<YoloConfig>("execution_provider = \"gpu\"").unwrap_err();
+        let msg = e.to_string();
+        for name in ["gpu", "cpu", "cuda", "tensorrt", "openvino"] {
+            assert!(msg.contains(name), "{msg}");
+        }
     }
 }
 

@@ -5,8 +5,9 @@
 //! decode the outputs by their shapes ([`decode`]: v8 `[1, 4+C, A]`, v5 `[1, A, 5+C]`,
 //! raw v5 heads `[1, 3, S/s, S/s, 5+C]` or `[1, 3·(5+C), S/s, S/s]` per stride `s`,
 //! [`raw_head`]), threshold, class filter, NMS, boxes mapped back to the frame. The
-//! session is warmed up at start with one run on a grey input, which also fixes the
-//! output layout.
+//! session runs on `detector.yolo.execution_provider` ([`runtime::execution_providers`]:
+//! refused at start when the loaded library lacks it) and is warmed up at start with one
+//! run on a grey input, which also fixes the output layout.
 //!
 //! COCO exports (80 classes) get COCO's names when `class_names` is empty; the papers'
 //! objects are bottle (39), bowl (45) and orange (49) there (SPEC §3).
@@ -167,9 +168,12 @@ impl YoloDetector {
             });
         }
         let env = runtime::environment(config.runtime_library.as_deref())?;
+        let providers = runtime::execution_providers(config.execution_provider)?;
         let fail = inference_error(&model);
         let session = Session::builder(&env)
             .map_err(|e| fail(e.to_string()))?
+            .with_execution_providers(providers)
+            .map_err(|e| runtime::provider_failed(config.execution_provider, e.to_string()))?
             .with_optimization_level(GraphOptimizationLevel::Level3)
             .map_err(|e| fail(e.to_string()))?
             .with_intra_threads(config.threads)

@@ -4,11 +4,17 @@
 //! Search order: the configured `detector.yolo.runtime_library`, `ORT_DYLIB_PATH`, then
 //! the `onnxruntime/capi/libonnxruntime.so.*` of an installed Python `onnxruntime`
 //! (found through the site-packages folders Python reports). `ort` 2.0.0-rc.15 with
-//! `api-31` needs ONNX Runtime ≥ 1.31.
+//! `api-31` needs ONNX Runtime ≥ 1.31. The execution provider of
+//! `detector.yolo.execution_provider` must be in the loaded library
+//! ([`execution_providers`]); the PyPI `onnxruntime` wheel has the CPU only.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Mutex, OnceLock};
+
+use ort::ep::{self, ExecutionProvider as _};
+
+use crate::vision::config::ExecutionProvider;
 
 /// The ONNX Runtime release this project is tested with.
 pub const ORT_VERSION: &str = "1.31.1";
@@ -41,6 +47,43 @@ pub enum RuntimeError {
     /// The environment could not be created.
     #[error("cannot create the ONNX Runtime environment: {0}")]
     Environment(String),
+    /// `detector.yolo.execution_provider` names a provider the loaded library was not
+    /// built with.
+    #[error(
+        "detector.yolo.execution_provider = \"{provider}\": the ONNX Runtime library loaded \
+         from {path} has no {ep_name} (of cpu, cuda, tensorrt, openvino it has: {available}). \
+         {install}, or set execution_provider = \"cpu\""
+    )]
+    ProviderMissing {
+        /// The configured value (`cuda`, …).
+        provider: &'static str,
+        /// ONNX Runtime's name of the provider (`CUDAExecutionProvider`, …).
+        ep_name: &'static str,
+        /// The library that was loaded.
+        path: String,
+        /// The configured values the library does provide.
+        available: String,
+        /// What to install instead.
+        install: String,
+    },
+    /// The library has the provider but it failed to start (its own libraries, such as
+    /// CUDA or cuDNN, missing, or no device).
+    #[error(
+        "detector.yolo.execution_provider = \"{provider}\": {ep_name} of the ONNX Runtime \
+         library {path} failed to start: {why}. {install}, or set execution_provider = \"cpu\""
+    )]
+    ProviderFailed {
+        /// The configured value.
+        provider: &'static str,
+        /// ONNX Runtime's name of the provider that failed.
+        ep_name: &'static str,
+        /// The library that was loaded.
+        path: String,
+        /// What ONNX Runtime said.
+        why: String,
+        /// What to install.
+        install: String,
+    },
 }
 
 /// `libonnxruntime.so*` files in `dir/onnxruntime/capi/`, newest name first.
@@ -122,6 +165,7 @@ pub fn find_library(configured: Option<&Path>) -> Result<PathBuf, RuntimeError> 
 }
 
 static ENVIRONMENT: OnceLock<ort::environment::Environment> = OnceLock::new();
+static LIBRARY: OnceLock<PathBuf> = OnceLock::new();
 static INIT: Mutex<()> = Mutex::new(());
 
 /// The process's ONNX Runtime environment, loading the library on first use.
@@ -150,8 +194,123 @@ pub fn environment(
         .with_telemetry(false)
         .build()
         .map_err(|e| RuntimeError::Environment(e.to_string()))?;
+    let _ = LIBRARY.set(path);
     let _ = ENVIRONMENT.set(env.clone());
     Ok(env)
+}
+
+/// The ONNX Runtime library this process loaded, once [`environment`] succeeded.
+pub fn loaded_library() -> Option<&'static Path> {
+    LIBRARY.get().map(PathBuf::as_path)
+}
+
+fn library_name() -> String {
+    loaded_library().map_or_else(|| "(not loaded)".into(), |p| p.display().to_string())
+}
+
+/// ONNX Runtime's name of `provider`'s execution provider.
+pub fn ep_name(provider: ExecutionProvider) -> &'static str {
+    match provider {
+        ExecutionProvider::Cpu => ep::CPU::NAME,
+        ExecutionProvider::Cuda => ep::CUDA::NAME,
+        ExecutionProvider::Tensorrt => ep::TensorRT::NAME,
+        ExecutionProvider::Openvino => ep::OpenVINO::NAME,
+    }
+}
+
+/// What to install for `provider`.
+fn install_hint(provider: ExecutionProvider) -> String {
+    let exact = format!("=={ORT_VERSION}");
+    let (build, package, version, extra) = match provider {
+        ExecutionProvider::Cpu => ("CPU", "onnxruntime", exact.as_str(), ""),
+        ExecutionProvider::Cuda => (
+            "GPU",
+            "onnxruntime-gpu",
+            exact.as_str(),
+            ", and the CUDA and cuDNN its release notes name",
+        ),
+        ExecutionProvider::Tensorrt => (
+            "GPU",
+            "onnxruntime-gpu",
+            exact.as_str(),
+            ", and the CUDA, cuDNN and TensorRT its release notes name",
+        ),
+        // Intel's OpenVINO builds do not follow every ONNX Runtime patch release.
+        ExecutionProvider::Openvino => ("OpenVINO", "onnxruntime-openvino", ">=1.31", ""),
+    };
+    format!(
+        "Install ONNX Runtime's {build} build (`pip uninstall onnxruntime; pip install \
+         '{package}{version}'`{extra}) or point detector.yolo.runtime_library (or \
+         ORT_DYLIB_PATH) at its libonnxruntime.so"
+    )
+}
+
+/// Whether the loaded library was built with `provider` (load it first with
+/// [`environment`]); `false` when it cannot tell.
+pub fn provider_available(provider: ExecutionProvider) -> bool {
+    let available = match provider {
+        ExecutionProvider::Cpu => ep::CPU::is_available(),
+        ExecutionProvider::Cuda => ep::CUDA::is_available(),
+        ExecutionProvider::Tensorrt => ep::TensorRT::is_available(),
+        ExecutionProvider::Openvino => ep::OpenVINO::is_available(),
+    };
+    available.unwrap_or(false)
+}
+
+/// The execution providers to register for `provider`, after checking that the loaded
+/// library has them: none for `cpu` (ONNX Runtime's default); TensorRT is followed by
+/// CUDA for the nodes TensorRT does not take. Each fails session creation when it cannot
+/// be registered, so a session never falls back to the CPU silently.
+pub fn execution_providers(
+    provider: ExecutionProvider,
+) -> Result<Vec<ep::ExecutionProviderDispatch>, RuntimeError> {
+    let needed: &[ExecutionProvider] = match provider {
+        ExecutionProvider::Cpu => return Ok(Vec::new()),
+        ExecutionProvider::Tensorrt => &[ExecutionProvider::Tensorrt, ExecutionProvider::Cuda],
+        ExecutionProvider::Cuda | ExecutionProvider::Openvino => std::slice::from_ref(&provider),
+    };
+    if let Some(&missing) = needed.iter().find(|&&p| !provider_available(p)) {
+        let available: Vec<&str> = ExecutionProvider::ALL
+            .into_iter()
+            .filter(|&p| provider_available(p))
+            .map(ExecutionProvider::as_str)
+            .collect();
+        return Err(RuntimeError::ProviderMissing {
+            provider: provider.as_str(),
+            ep_name: ep_name(missing),
+            path: library_name(),
+            available: if available.is_empty() {
+                "none".into()
+            } else {
+                available.join(", ")
+            },
+            install: install_hint(provider),
+        });
+    }
+    Ok(needed
+        .iter()
+        .map(|p| {
+            match p {
+                ExecutionProvider::Cuda => ep::CUDA::default().build(),
+                ExecutionProvider::Tensorrt => ep::TensorRT::default().build(),
+                ExecutionProvider::Openvino => ep::OpenVINO::default().build(),
+                ExecutionProvider::Cpu => ep::CPU::default().build(),
+            }
+            .error_on_failure()
+        })
+        .collect())
+}
+
+/// The error for a provider that is in the library but failed to register (for
+/// `tensorrt`, ONNX Runtime's message says whether TensorRT or CUDA failed).
+pub fn provider_failed(provider: ExecutionProvider, why: String) -> RuntimeError {
+    RuntimeError::ProviderFailed {
+        provider: provider.as_str(),
+        ep_name: ep_name(provider),
+        path: library_name(),
+        why,
+        install: install_hint(provider),
+    }
 }
 
 #[cfg(test)]
@@ -169,6 +328,49 @@ mod tests {
                 let msg = e.to_string();
                 assert!(msg.contains("pip install onnxruntime==1.31.1"), "{msg}");
                 assert!(msg.contains("missing"), "{msg}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_missing_provider_names_key_library_and_what_to_install() {
+        for (provider, ep, install) in [
+            (
+                ExecutionProvider::Cuda,
+                "CUDAExecutionProvider",
+                "'onnxruntime-gpu==1.31.1'",
+            ),
+            (
+                ExecutionProvider::Tensorrt,
+                "TensorrtExecutionProvider",
+                "'onnxruntime-gpu==1.31.1'",
+            ),
+            (
+                ExecutionProvider::Openvino,
+                "OpenVINOExecutionProvider",
+                "'onnxruntime-openvino>=1.31'",
+            ),
+        ] {
+            let e = RuntimeError::ProviderMissing {
+                provider: provider.as_str(),
+                ep_name: ep_name(provider),
+                path: "/x/libonnxruntime.so.1.31.1".into(),
+                available: "cpu".into(),
+                install: install_hint(provider),
+            };
+            let msg = e.to_string();
+            let key = format!(
+                "detector.yolo.execution_provider = \"{}\"",
+                provider.as_str()
+            );
+            for part in [
+                key.as_str(),
+                ep,
+                "/x/libonnxruntime.so.1.31.1",
+                install,
+                "it has: cpu",
+            ] {
+                assert!(msg.contains(part), "{part} not in: {msg}");
             }
         }
     }
