@@ -15,7 +15,7 @@ use graspd::vision::config::{ExecutionProvider, YoloConfig, YoloLayout};
 use graspd::vision::detect::yolo::YoloDetector;
 use graspd::vision::detect::yolo::decode::Layout;
 use graspd::vision::detect::yolo::raw_head::RawMemory;
-use graspd::vision::detect::yolo::runtime::{self, RuntimeError};
+use graspd::vision::detect::yolo::runtime::{self, ProviderError, RuntimeError};
 use graspd::vision::detect::{DetectError, Detector};
 use graspd::vision::{BoundingBox, CameraModel, ImageFrame};
 
@@ -200,7 +200,7 @@ fn cpu_runs_and_a_provider_the_library_lacks_is_refused_naming_it() {
             assert!(
                 matches!(
                     e,
-                    DetectError::Runtime(RuntimeError::ProviderMissing { .. })
+                    DetectError::ExecutionProvider(ProviderError::Missing { .. })
                 ),
                 "{e}"
             );
@@ -218,7 +218,10 @@ fn cpu_runs_and_a_provider_the_library_lacks_is_refused_naming_it() {
                 }
                 Err(e) => {
                     assert!(
-                        matches!(e, DetectError::Runtime(RuntimeError::ProviderFailed { .. })),
+                        matches!(
+                            e,
+                            DetectError::ExecutionProvider(ProviderError::Failed { .. })
+                        ),
                         "{e}"
                     );
                     assert!(e.to_string().contains(&key), "{e}");

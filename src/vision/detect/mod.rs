@@ -67,6 +67,10 @@ pub enum DetectError {
     /// The ONNX Runtime library could not be found or loaded.
     #[error(transparent)]
     Runtime(#[from] yolo::runtime::RuntimeError),
+    /// The configured execution provider is not in the loaded library or failed to start
+    /// (a configuration error: no detector fall-back applies).
+    #[error(transparent)]
+    ExecutionProvider(#[from] yolo::runtime::ProviderError),
     /// ONNX Runtime refused the model or failed to run it.
     #[error("ONNX Runtime, model {path}: {why}")]
     Inference {

@@ -47,6 +47,13 @@ pub enum RuntimeError {
     /// The environment could not be created.
     #[error("cannot create the ONNX Runtime environment: {0}")]
     Environment(String),
+}
+
+/// Why the configured execution provider cannot run the session (never a fall-back to
+/// the CPU, nor to another detector).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum ProviderError {
     /// `detector.yolo.execution_provider` names a provider the loaded library was not
     /// built with.
     #[error(
@@ -54,7 +61,7 @@ pub enum RuntimeError {
          from {path} has no {ep_name} (of cpu, cuda, tensorrt, openvino it has: {available}). \
          {install}, or set execution_provider = \"cpu\""
     )]
-    ProviderMissing {
+    Missing {
         /// The configured value (`cuda`, …).
         provider: &'static str,
         /// ONNX Runtime's name of the provider (`CUDAExecutionProvider`, …).
@@ -72,7 +79,7 @@ pub enum RuntimeError {
         "detector.yolo.execution_provider = \"{provider}\": {ep_name} of the ONNX Runtime \
          library {path} failed to start: {why}. {install}, or set execution_provider = \"cpu\""
     )]
-    ProviderFailed {
+    Failed {
         /// The configured value.
         provider: &'static str,
         /// ONNX Runtime's name of the provider that failed.
@@ -263,7 +270,7 @@ pub fn provider_available(provider: ExecutionProvider) -> bool {
 /// be registered, so a session never falls back to the CPU silently.
 pub fn execution_providers(
     provider: ExecutionProvider,
-) -> Result<Vec<ep::ExecutionProviderDispatch>, RuntimeError> {
+) -> Result<Vec<ep::ExecutionProviderDispatch>, ProviderError> {
     let needed: &[ExecutionProvider] = match provider {
         ExecutionProvider::Cpu => return Ok(Vec::new()),
         ExecutionProvider::Tensorrt => &[ExecutionProvider::Tensorrt, ExecutionProvider::Cuda],
@@ -275,7 +282,7 @@ pub fn execution_providers(
             .filter(|&p| provider_available(p))
             .map(ExecutionProvider::as_str)
             .collect();
-        return Err(RuntimeError::ProviderMissing {
+        return Err(ProviderError::Missing {
             provider: provider.as_str(),
             ep_name: ep_name(missing),
             path: library_name(),
@@ -303,8 +310,8 @@ pub fn execution_providers(
 
 /// The error for a provider that is in the library but failed to register (for
 /// `tensorrt`, ONNX Runtime's message says whether TensorRT or CUDA failed).
-pub fn provider_failed(provider: ExecutionProvider, why: String) -> RuntimeError {
-    RuntimeError::ProviderFailed {
+pub fn provider_failed(provider: ExecutionProvider, why: String) -> ProviderError {
+    ProviderError::Failed {
         provider: provider.as_str(),
         ep_name: ep_name(provider),
         path: library_name(),
@@ -351,7 +358,7 @@ mod tests {
                 "'onnxruntime-openvino>=1.31'",
             ),
         ] {
-            let e = RuntimeError::ProviderMissing {
+            let e = ProviderError::Missing {
                 provider: provider.as_str(),
                 ep_name: ep_name(provider),
                 path: "/x/libonnxruntime.so.1.31.1".into(),
