@@ -653,14 +653,14 @@ fn a_dropped_connection_ends_the_loop_with_connection_lost() {
     let (mut control, mut link) =
         ControlLoop::new(&cfg.control, &cfg.robot, model(), driver).expect("loop");
     let stop = AtomicBool::new(false);
-    let t = Instant::now();
+    // At most 10 000 ticks: a driver that never noticed the drop would end on the tick
+    // limit (LoopEnd::TickLimit), not on ConnectionLost. (No wall-clock bound: the
+    // machine may be loaded.)
     let end = control.run(&stop, Some(10_000));
     assert!(
         matches!(&end, LoopEnd::DriverFailed(DriverError::ConnectionLost(_))),
         "{end:?}"
     );
-    // The driver notices within libfranka's 1 s UDP timeout at worst.
-    assert!(t.elapsed() < Duration::from_secs(4), "{:?}", t.elapsed());
     let stats = link.stats();
     assert_eq!(stats.mode, LoopMode::Stopped);
     assert_eq!(

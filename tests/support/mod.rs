@@ -276,7 +276,7 @@ impl<D: RobotDriver> RobotDriver for FaultyDriver<D> {
     }
 }
 
-/// The sim config for pipeline tests: HSV detector, Kalman filter (fast to build), a short
+/// The sim config for pipeline tests: HSV detector, Kalman filter (fast to build), a 1 s
 /// staleness limit. Debug builds cannot run the 1 kHz loop's model in 1 ms nor render
 /// 640×480 at 30 FPS, so there the cameras are rendered at a quarter of the size and late
 /// ticks are tolerated; `scripts/test.sh` runs the suite in release with the shipped limits.
@@ -286,7 +286,10 @@ pub fn test_config() -> Config {
     c.pipeline.planner = graspd::pipeline::config::PlannerKind::Idle;
     c.detector.backend = graspd::vision::config::DetectorBackend::Hsv;
     c.tracking.filter = graspd::estimate::FilterKind::Kf;
-    c.pipeline.stale_after_s = 0.3;
+    // 1 s, not the shipped 0.5 s: on a loaded 2-core machine frames can arrive several
+    // hundred ms late (seen: a no-fault run declared stale at 0.3 s beside a parallel
+    // `graspd run`); these tests check what happens once an estimate is stale, not how soon.
+    c.pipeline.stale_after_s = 1.0;
     // The VM stalls for a few ms now and then; only the deadline test wants the shipped limit.
     c.control.safety.max_consecutive_misses = 50;
     if cfg!(debug_assertions) {
