@@ -19,7 +19,7 @@ use serde::Serialize;
 
 use crate::config::{Config, SimPacing};
 use crate::control::stats::unit_quaternion_xyzw;
-use crate::control::{ControlCommand, ControlLoop, LoopMode, LoopStats};
+use crate::control::{ControlCommand, ControlLoop, LoopMode, LoopStats, RestReason};
 use crate::estimate::{FilterKind, Tracker};
 use crate::experiment::failure::{FailureReason, TrialFacts, classify};
 use crate::experiment::trace::TraceRow;
@@ -486,7 +486,12 @@ pub fn run_trial_observed(
             });
         }
         if st.mode != LoopMode::Tracking {
-            result.safety_stop = Some(format!("{:?}", st.rest_reason));
+            result.safety_stop = Some(match st.rest_reason {
+                Some(RestReason::Safety(v)) => format!("safety stop: {v}"),
+                Some(RestReason::Driver(kind)) => format!("driver error `{kind}`"),
+                Some(other) => format!("the loop left tracking: {other:?}"),
+                None => format!("the loop left tracking (mode {:?})", st.mode),
+            });
             break;
         }
         if let TaskStatus::Aborted(why) = &status {
