@@ -355,3 +355,55 @@ fn coasting_a_resting_object_matches_stepping_it() {
         );
     }
 }
+
+#[test]
+fn the_hand_boxes_are_the_geometry_that_touches_the_table() {
+    // `scene::hand_boxes` (the coasting rule's hand) must be the hand MuJoCo collides:
+    // for several orientations, the TCP placed so that the boxes' lowest point is 2 mm
+    // above the table top touches nothing, 2 mm below it touches the table.
+    use graspd::sim::physics::scene::hand_boxes;
+    let orange = object(
+        ObjectClass::Orange,
+        [0.075; 3],
+        0.175,
+        Vector3::new(0.9, 0.6, 0.0375 + 0.001),
+    );
+    let spec = scene(orange, hand(0.08), None);
+    let orientations = [
+        UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0), // pointing down
+        UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0), // closing axis vertical
+        UnitQuaternion::from_euler_angles(0.0, std::f64::consts::FRAC_PI_2, 0.0), // approach horizontal
+        UnitQuaternion::from_euler_angles(2.6, 0.4, 0.7),                         // tilted
+    ];
+    for q in orientations {
+        let r = q.to_rotation_matrix();
+        // Lowest point of the boxes relative to the TCP, at the opening the hand starts at.
+        let mut w = ContactWorld::new(
+            &spec,
+            &Isometry3::from_parts(Translation3::new(0.3, -0.3, 0.5), q),
+        )
+        .expect("scene");
+        let lowest = hand_boxes(w.opening())
+            .iter()
+            .map(|b| {
+                let c = r * b.centre;
+                c.z - (0..3).map(|i| r[(2, i)].abs() * b.half[i]).sum::<f64>()
+            })
+            .fold(f64::INFINITY, f64::min);
+        for (gap, touches) in [(0.002, false), (-0.002, true)] {
+            let tcp = Isometry3::from_parts(Translation3::new(0.3, -0.3, gap - lowest), q);
+            w.teleport_hand(&tcp).expect("teleport");
+            let mut touched = false;
+            for _ in 0..50 {
+                touched |= w
+                    .step(&tcp, None, [0.0, 0.0])
+                    .expect("step")
+                    .hand_on_environment;
+            }
+            assert_eq!(
+                touched, touches,
+                "orientation {q:?}, gap {gap} m, lowest {lowest} m"
+            );
+        }
+    }
+}

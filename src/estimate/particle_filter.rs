@@ -726,16 +726,21 @@ impl AxisFilter for ParticleFilter {
     }
 }
 
-/// The particle filter on x, y, z, seeded from `config.seed` (one stream per axis).
+/// The particle filter on x, y, z, seeded from `config.seed` (one stream per axis); z has
+/// `config.z_particles` particles (objects stand on a surface, see the key's doc).
 pub fn tracker(config: &TrackingConfig) -> AxisTracker<ParticleFilter> {
     let p = PfParams::from_config(config);
+    let pz = PfParams {
+        particles: config.z_particles.max(1),
+        ..p
+    };
     let axis_seed = |axis: u64| config.seed ^ axis.wrapping_mul(0x9E37_79B9_7F4A_7C15);
     AxisTracker::new(
         "pf",
         [
             ParticleFilter::new(p, axis_seed(1)),
             ParticleFilter::new(p, axis_seed(2)),
-            ParticleFilter::new(p, axis_seed(3)),
+            ParticleFilter::new(pz, axis_seed(3)),
         ],
         config,
     )

@@ -227,3 +227,44 @@ fn filter_names_round_trip() {
     let e = "ukf".parse::<FilterKind>().unwrap_err();
     assert!(e.to_string().contains("ukf") && e.to_string().contains("kf-lf"));
 }
+
+/// z RMSE (m) of the `pf` tracker over frames at t ≥ 2 s of a belt object at constant height,
+/// measured with 1 cm Gaussian noise and 3 % wrong detections (±10 cm), 30 FPS, 10 s.
+fn pf_z_rmse(z_particles: usize, seed: u64) -> f64 {
+    use rand::{Rng, SeedableRng, rngs::SmallRng};
+    use rand_distr::{Distribution, Normal};
+    let config = TrackingConfig {
+        seed,
+        z_particles,
+        ..Default::default()
+    };
+    let mut tr = build_tracker(FilterKind::Pf, &config);
+    let mut rng = SmallRng::seed_from_u64(seed ^ 0x5EED);
+    let noise = Normal::new(0.0, 0.01).unwrap();
+    let (mut sum, mut n) = (0.0, 0);
+    for k in 0..300 {
+        let t = k as f64 / 30.0;
+        let truth = cv(t);
+        let mut z = truth.map(|v| v + noise.sample(&mut rng));
+        if rng.random::<f64>() < 0.03 {
+            z.z += rng.random_range(-0.1..0.1);
+        }
+        let _ = tr.update(t, &Observation::at(z.x, z.y, z.z));
+        if t >= 2.0 {
+            let e = tr.estimate().unwrap().position.z - truth.z;
+            sum += e * e;
+            n += 1;
+        }
+    }
+    (sum / n as f64).sqrt()
+}
+
+#[test]
+fn z_with_few_particles_is_as_accurate_as_with_many() {
+    let seeds = 1..=6;
+    let few: f64 = seeds.clone().map(|s| pf_z_rmse(4096, s)).sum::<f64>() / 6.0;
+    let many: f64 = seeds.map(|s| pf_z_rmse(32768, s)).sum::<f64>() / 6.0;
+    eprintln!("z RMSE: 4096 particles {few:.5} m, 32768 particles {many:.5} m");
+    assert!(few <= 1.1 * many, "4096: {few} m, 32768: {many} m");
+    assert!(few < 0.004, "{few} m");
+}

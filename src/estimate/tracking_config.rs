@@ -56,8 +56,14 @@ pub enum Likelihood {
 pub struct TrackingConfig {
     /// Filter the daemon uses: `pf`, `pf-paper`, `kf`, `kf-lf`, `fir`, `avg`, `median` or `linfit`.
     pub filter: FilterKind,
-    /// Particles per axis. Paper B: 32768.
+    /// Particles of the x and y axes. Paper B: 32768.
     pub particles: usize,
+    /// Particles of the z axis. Objects stand on the table or ride the belt: their height
+    /// barely changes, and 4096 particles filter it as well as 32768 (test
+    /// `z_with_few_particles_is_as_accurate_as_with_many`; the 1 s prediction of a
+    /// noise-free track stays within the x axis' error, where 1024 wander by 2 mm) at an
+    /// eighth of the cost; paper B filters x and y only.
+    pub z_particles: usize,
     /// `marginalized` (default: velocity and acceleration tracked exactly per particle) or
     /// `bootstrap` (paper B: every state component sampled).
     pub pf_variant: PfVariant,
@@ -122,6 +128,7 @@ impl Default for TrackingConfig {
         TrackingConfig {
             filter: FilterKind::Pf,
             particles: 32768,
+            z_particles: 4096,
             pf_variant: PfVariant::Marginalized,
             q1: 4e-6,
             q2: 2e-6,
@@ -217,6 +224,12 @@ impl TrackingConfig {
                 format!("is {}; allowed 1 to {MAX_PARTICLES}", self.particles),
             )?;
         }
+        if !(1..=MAX_PARTICLES).contains(&self.z_particles) {
+            bad(
+                "z_particles",
+                format!("is {}; allowed 1 to {MAX_PARTICLES}", self.z_particles),
+            )?;
+        }
         non_negative("q1", self.q1)?;
         non_negative("q2", self.q2)?;
         non_negative("q3", self.q3)?;
@@ -309,6 +322,13 @@ mod tests {
                     ..Default::default()
                 },
                 "tracking.particles",
+            ),
+            (
+                TrackingConfig {
+                    z_particles: MAX_PARTICLES + 1,
+                    ..Default::default()
+                },
+                "tracking.z_particles",
             ),
             (
                 TrackingConfig {

@@ -538,6 +538,17 @@ impl RobotDriver for FrankaDriver {
     }
 
     fn recover(&mut self) -> Result<(), DriverError> {
+        // Logged here, by the driver, so that the control loop's code never logs: the
+        // loop keeps only the static refusal (`LoopStats::recover_refused`).
+        self.recover_latched().inspect_err(|e| {
+            tracing::warn!("the robot refused the error recovery: {e}");
+        })
+    }
+}
+
+impl FrankaDriver {
+    /// libfranka's `automaticErrorRecovery`, then fresh states until the errors clear.
+    fn recover_latched(&mut self) -> Result<(), DriverError> {
         if !matches!(self.phase, Phase::Failed(_)) {
             return Ok(()); // nothing latched
         }

@@ -175,8 +175,8 @@ impl<D: RobotDriver> ControlLoop<D> {
 
     /// The driver's error recovery, then one state that must pass the safety check.
     fn recover_driver(&mut self) -> Result<RobotState, &'static str> {
-        if let Err(e) = self.driver.recover() {
-            tracing::warn!("the robot refused the error recovery: {e}");
+        // The driver logs its own refusal with the robot's words (not this thread's code).
+        if self.driver.recover().is_err() {
             return Err("the robot refused the error recovery: the fault persists");
         }
         let state = self

@@ -68,6 +68,54 @@ pub const PAD_HALF_THICKNESS: f64 = 0.004;
 pub const PAD_HALF_SIZE: f64 = 0.0085;
 /// Distance from the TCP back to the hand housing's face (m): 0.1034 − 0.0584.
 pub const HOUSING_FACE_Z: f64 = -0.045;
+/// Half-extents of the hand housing box (m): 64 × 200 × 58 mm (an envelope estimate).
+pub const HOUSING_HALF: [f64; 3] = [0.032, 0.1, 0.029];
+/// Half-extents of a finger link across and along the closing axis (m); its height runs
+/// from the housing face down to the pad's top.
+const LINK_HALF_XY: [f64; 2] = [0.0105, 0.005];
+/// How far a finger link sits behind its pad face (m): only the pads grip.
+const LINK_SETBACK: f64 = 0.002;
+
+/// One box of the hand's collision geometry, in the hand (TCP) frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandBox {
+    /// Centre (m, hand frame: z the approach axis, y the closing axis).
+    pub centre: Vector3<f64>,
+    /// Half-extents along the hand frame's axes (m).
+    pub half: Vector3<f64>,
+}
+
+/// The hand's collision boxes (housing, both pads, both finger links) at an `opening`
+/// between the pad faces (m), in the hand frame: the same geometry [`mjcf`] writes.
+pub fn hand_boxes(opening: f64) -> [HandBox; 5] {
+    let (p, s) = (PAD_HALF_THICKNESS, PAD_HALF_SIZE);
+    let link_half_h = (-HOUSING_FACE_Z - s) / 2.0;
+    let link_z = HOUSING_FACE_Z + link_half_h;
+    let half_open = 0.5 * opening.max(0.0);
+    let pad = |sign: f64| HandBox {
+        centre: Vector3::new(0.0, sign * (half_open + p), 0.0),
+        half: Vector3::new(s, p, s),
+    };
+    let link = |sign: f64| HandBox {
+        centre: Vector3::new(
+            0.0,
+            sign * (half_open + LINK_SETBACK + LINK_HALF_XY[1]),
+            link_z,
+        ),
+        half: Vector3::new(LINK_HALF_XY[0], LINK_HALF_XY[1], link_half_h),
+    };
+    [
+        HandBox {
+            centre: Vector3::new(0.0, 0.0, HOUSING_FACE_Z - HOUSING_HALF[2]),
+            half: Vector3::from(HOUSING_HALF),
+        },
+        pad(1.0),
+        pad(-1.0),
+        link(1.0),
+        link(-1.0),
+    ]
+}
+
 /// Servo stiffness of the finger opening (N/m): saturates at the grasp force within
 /// 5 mm of position error, so the squeeze is the grasp force for any object size.
 const FINGER_KP_PER_N: f64 = 1.0 / 0.005;
@@ -245,7 +293,8 @@ pub fn mjcf(spec: &SceneSpec) -> String {
 fn hand_body(x: &mut String, half_open: f64) {
     let p = PAD_HALF_THICKNESS;
     let s = PAD_HALF_SIZE;
-    let housing_half_h = 0.029;
+    let [hx, hy, housing_half_h] = HOUSING_HALF;
+    let [lx, ly] = LINK_HALF_XY;
     // Finger link: from the housing face down to the pad's top, set back 2 mm from the
     // pad face so that only the pads grip.
     let link_half_h = (-HOUSING_FACE_Z - s) / 2.0;
@@ -259,7 +308,7 @@ fn hand_body(x: &mut String, half_open: f64) {
     <body name="hand" pos="0.3 0 0.5" gravcomp="1">
       <freejoint name="hand"/>
       <inertial pos="0 0 {}" mass="0.73" diaginertia="0.001 0.0025 0.0017"/>
-      <geom name="housing" type="box" pos="0 0 {}" size="0.032 0.1 {housing_half_h}" contype="8" conaffinity="7" mass="0"/>"#,
+      <geom name="housing" type="box" pos="0 0 {}" size="{hx} {hy} {housing_half_h}" contype="8" conaffinity="7" mass="0"/>"#,
         HOUSING_FACE_Z - housing_half_h,
         HOUSING_FACE_Z - housing_half_h
     );
@@ -270,11 +319,11 @@ fn hand_body(x: &mut String, half_open: f64) {
         <joint name="{name}" type="slide" axis="0 {sign} 0" range="0 {half_open}" armature="0.1" damping="1"/>
         <inertial pos="0 {} 0" mass="0.015" diaginertia="2.375e-6 2.375e-6 7.5e-7"/>
         <geom name="{name}_pad" type="box" pos="0 {} 0" size="{s} {p} {s}" contype="8" conaffinity="7" condim="4" friction="0.1 0.005 0.0001"/>
-        <geom name="{name}_link" type="box" pos="0 {} {link_z}" size="0.0105 0.005 {link_half_h}" contype="8" conaffinity="7"/>
+        <geom name="{name}_link" type="box" pos="0 {} {link_z}" size="{lx} {ly} {link_half_h}" contype="8" conaffinity="7"/>
       </body>"#,
             sign * p,
             sign * p,
-            sign * (0.002 + 0.005),
+            sign * (LINK_SETBACK + ly),
         );
     }
     x.push_str("    </body>\n");

@@ -12,8 +12,8 @@
 //! at its time derivative (a 1 ms difference). The object follows the belt through
 //! friction only. An object past the belt's end falls off.
 //!
-//! Before the grasp, while the hand cannot reach the object, the table or the belt and
-//! the object rests on its support, the physics coasts ([`ContactWorld::coast`]: the
+//! Before the grasp, while no box of the hand can reach the object, the table or the
+//! belt and the object rests on its support, the physics coasts ([`ContactWorld::coast`]: the
 //! object moves with its support, nothing is integrated), which is what a step computes
 //! for that state at a fraction of the cost.
 //!
@@ -42,7 +42,7 @@ use crate::object::ObjectClass;
 use crate::sim::belt_disturbance::BeltDisturbance;
 use crate::sim::physics::{
     BeltBody, ContactWorld, FingerCommand, GraspCheck, HandPhysics, HandWrench, ObjectBody,
-    PhysicsError, SceneSpec,
+    PhysicsError, SceneSpec, scene,
 };
 
 /// The trial's object.
@@ -108,9 +108,6 @@ pub const REST_TIMEOUT_S: f64 = 3.0;
 const FINGER_STOPPED_MPS: f64 = 0.002;
 /// … for this long (s) have stopped.
 const FINGER_STOPPED_S: f64 = 0.03;
-/// Radius of a sphere about the TCP that holds the whole Franka Hand (m): the housing's
-/// corner is at (32, 100, 103) mm from the TCP (`physics::scene`), 147 mm.
-pub const HAND_REACH_M: f64 = 0.15;
 /// Physics steps are skipped only while the hand is this much farther (m) from the
 /// object and its support than it can reach; the arm moves < 1 mm per step.
 pub const COAST_MARGIN_M: f64 = 0.02;
@@ -593,9 +590,10 @@ impl SimWorld {
 
     /// True while nothing can touch anything but the object its support, so a physics
     /// step may be skipped ([`ContactWorld::coast`]): before the grasp, the object at rest
-    /// on its support (relative to the belt) for [`COAST_REST_S`], and the hand's
-    /// bounding sphere ([`HAND_REACH_M`] about the TCP) more than [`COAST_MARGIN_M`] from
-    /// the object's bounding sphere and above the table and the belt.
+    /// on its support (relative to the belt) for [`COAST_REST_S`], and every box of the
+    /// hand's collision geometry ([`scene::hand_boxes`] at the fingers' opening, placed at
+    /// the TCP) more than [`COAST_MARGIN_M`] from the object's bounding sphere and above
+    /// the top of the table and the belt.
     fn out_of_reach(&self, tcp: &Isometry3<f64>) -> bool {
         if self.held.is_some()
             || self.released.is_some()
@@ -606,14 +604,24 @@ impl SimWorld {
         }
         let s = self.object.size;
         let object_r = 0.5 * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
-        let p = tcp.translation.vector;
         let support = if self.on_belt {
             self.config.belt.height.max(self.config.table_height)
         } else {
             self.config.table_height
         };
-        (p - self.object.position).norm() > object_r + HAND_REACH_M + COAST_MARGIN_M
-            && p.z - HAND_REACH_M > support + COAST_MARGIN_M
+        let object_local = tcp.inverse_transform_point(&self.object.position.into());
+        let r = tcp.rotation.to_rotation_matrix();
+        scene::hand_boxes(self.physics.opening()).iter().all(|b| {
+            // Lowest point of the box in the base frame.
+            let centre = tcp * nalgebra::Point3::from(b.centre);
+            let reach_z: f64 = (0..3).map(|i| r[(2, i)].abs() * b.half[i]).sum();
+            // Distance from the object's centre to the box (both in the hand frame).
+            let d = (object_local.coords - b.centre)
+                .abs()
+                .zip_map(&b.half, |x, h| (x - h).max(0.0))
+                .norm();
+            centre.z - reach_z > support + COAST_MARGIN_M && d > object_r + COAST_MARGIN_M
+        })
     }
 
     /// How long the object has rested on its support (relative to the belt).
