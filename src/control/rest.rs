@@ -14,12 +14,10 @@
 //! `D_i = min(D, M_ii / (2 h))`: a tick removes at most half of the joint's velocity.
 
 use crate::model::JointVector;
+use crate::robot::PERIOD_S;
 
 /// Joint speed (rad/s) below which the arm counts as still.
 pub const STILL_VELOCITY: f64 = 0.01;
-
-/// Control period (s).
-const PERIOD_S: f64 = 0.001;
 
 /// Braking then holding controller.
 #[derive(Debug, Clone)]

@@ -22,10 +22,7 @@ use nalgebra::Vector3;
 
 use super::config::SafetyConfig;
 use crate::model::{JointLimits, JointVector};
-use crate::robot::RobotState;
-
-/// Control period (s).
-const PERIOD_S: f64 = 0.001;
+use crate::robot::{PERIOD_S, RobotState};
 
 /// A violation of a safety rule, with the joint (0-based) or axis and the amounts.
 /// `Copy` and allocation-free so the 1 kHz loop can create and publish it.

@@ -98,6 +98,11 @@ pub enum DriverError {
     },
 }
 
+/// The control period (s): the Panda takes one torque command every 1 ms (FCI's 1 kHz);
+/// the control loop, its safety layer, the simulated arm and the simulator's physics all
+/// step with it.
+pub const PERIOD_S: f64 = 0.001;
+
 /// A robot that takes joint torque commands at 1 kHz.
 pub trait RobotDriver: Send {
     /// Human-readable name for logs (`sim`, `franka 172.16.0.2`).

@@ -544,6 +544,10 @@ impl RobotDriver for FrankaDriver {
             tracing::warn!("the robot refused the error recovery: {e}");
         })
     }
+
+    fn command_success_rate(&self) -> Option<f64> {
+        matches!(self.phase, Phase::Active { .. }).then_some(self.success_rate)
+    }
 }
 
 impl FrankaDriver {
@@ -577,10 +581,6 @@ impl FrankaDriver {
         self.phase = Phase::Idle;
         self.pending = None;
         Ok(())
-    }
-
-    fn command_success_rate(&self) -> Option<f64> {
-        matches!(self.phase, Phase::Active { .. }).then_some(self.success_rate)
     }
 }
 

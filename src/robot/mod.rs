@@ -17,7 +17,7 @@ pub mod sim_faults;
 pub mod sim_person;
 
 pub use config::{RobotBackend, RobotConfig, SimConfig, SimPacing};
-pub use driver::{DriverError, Pacing, RobotDriver, RobotState};
+pub use driver::{DriverError, PERIOD_S, Pacing, RobotDriver, RobotState};
 pub use franka_config::{
     CollisionBehavior, CollisionThresholds, FciVersionChoice, FrankaConfig, FrankaRealtime,
     RobotUse,

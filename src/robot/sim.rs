@@ -25,11 +25,8 @@ use rand::rngs::SmallRng;
 use rand_distr::{Distribution, Normal};
 
 use super::config::{SimConfig, SimPacing};
-use super::driver::{DriverError, Pacing, RobotDriver, RobotState};
+use super::driver::{DriverError, PERIOD_S, Pacing, RobotDriver, RobotState};
 use crate::model::{JointLimits, JointVector, PandaModel};
-
-/// Control period of the Panda (s).
-pub const PERIOD_S: f64 = 0.001;
 
 /// A scripted external joint torque (for instance a simulated person pushing the
 /// arm: `τ_ext = Jᵀ(q) F`). Called once per Runge–Kutta stage; must not allocate.

@@ -118,7 +118,7 @@ const COAST_REST_SPEED: f64 = 0.001;
 /// … and turning slower than this (rad/s).
 const COAST_REST_SPIN: f64 = 0.02;
 /// The physics step (s): the control loop's period.
-const DT: f64 = 0.001;
+const DT: f64 = crate::robot::PERIOD_S;
 
 /// Length of the belt in the render (m); objects past `spawn_y + BELT_LENGTH` fall off.
 const BELT_LENGTH: f64 = 1.2;
