@@ -39,6 +39,15 @@ pub struct TasksConfig {
     pub descend_s: f64,
     /// Detections the estimate must have before a plan starts.
     pub min_detections: u32,
+    /// The conveyor approach starts only once the track's constant-velocity motion explains
+    /// its own estimates of this last stretch of time (s), each within
+    /// `confirm_tolerance_m` in the belt plane; a young track, or one being pushed by a
+    /// disturbance, waits. When waiting longer would lose the meeting point (out of reach),
+    /// the approach starts on the agreement of two estimates alone.
+    pub confirm_window_s: f64,
+    /// The horizontal distance (m) within which the track's constant-velocity motion must
+    /// explain its estimates over `confirm_window_s`.
+    pub confirm_tolerance_m: f64,
     /// An estimate older than this is stale (s): nothing moves towards it.
     pub stale_s: f64,
     /// Where the arm waits for objects on the belt (TCP position, m); the start
@@ -68,6 +77,8 @@ impl Default for TasksConfig {
             lift_m: 0.15,
             descend_s: 1.1,
             min_detections: 8,
+            confirm_window_s: 0.5,
+            confirm_tolerance_m: 0.004,
             stale_s: 0.4,
             conveyor_wait: [0.45, 0.05, 0.30],
             approach_speed: 0.5,
@@ -97,6 +108,13 @@ impl TasksConfig {
             ("tasks.lift_m", self.lift_m, 0.0, 0.5),
             ("tasks.descend_s", self.descend_s, 0.1, 5.0),
             ("tasks.stale_s", self.stale_s, 0.05, 10.0),
+            ("tasks.confirm_window_s", self.confirm_window_s, 0.0, 2.0),
+            (
+                "tasks.confirm_tolerance_m",
+                self.confirm_tolerance_m,
+                0.0005,
+                0.1,
+            ),
             ("tasks.approach_speed", self.approach_speed, 0.01, 1.5),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {

@@ -5,8 +5,13 @@
 //! iterate `t_m ← now + T(|x̂(t_m) + h − p_arm|) + T_descend` (a fixed point: where will
 //! the object be when the arm can get there). The meeting point must lie in
 //! `[tasks] reach_min..reach_max`, else the task aborts and the arm stays clear.
-//! The arm starts only when two successive estimates agree — the older one's prediction
-//! at the newer one's time within [`TRACK_AGREEMENT_M`] of it — and both give a plan:
+//! The arm starts only when the estimate is confident: the track's constant-velocity
+//! motion explains its own estimates of the last `[tasks] confirm_window_s` within
+//! `confirm_tolerance_m` ([`explains_history`]: a young track, or one a disturbance is
+//! pushing, is not yet believed), unless waiting that long would lose the meeting point
+//! (it would leave the reachable box); and always when two successive estimates agree —
+//! the older one's prediction at the newer one's time within [`TRACK_AGREEMENT_M`] of
+//! it — and both give a plan:
 //! one estimate pulled away by an outlier detection must not send the arm to a wrong
 //! place. (Comparing the meeting points, or the velocities, would be too strict: a 1 cm/s
 //! velocity difference moves a meeting 2 s ahead by 2 cm; the Kalman filter's velocity
@@ -14,17 +19,30 @@
 //! pass out of reach in the batch trials. The descent corrects a velocity error from the
 //! live track anyway.)
 //!
-//! **Approach.** A segment to the hover point `x̂(t_m) + h` (h = `hover_m` above), then
-//! the descent: the target follows the *live* prediction from fresh estimates,
-//! `p(t) = x̂(t) + h (1 − s(τ)) + δ (1 − s(τ))` with `s` the minimum-jerk profile over
-//! `T_descend` and `δ` the hover point's error at the descent's start (continuity).
+//! **Approach.** A segment to the hover point `g(t_m − T_descend/2) + h` (`g` the grasp
+//! point on the predicted object, h = `hover_m` above), then the descent: the target
+//! follows the track, `p(t) = g(t) + (h + δ_z)(1 − s(τ)) ẑ + δ_xy (1 − τ)²` with `s` the
+//! minimum-jerk profile over `T_descend` and `δ` the hover point's offset from the live
+//! grasp point at the descent's start (continuity; about `v T_descend / 2`): the hand
+//! starts at rest, its horizontal speed rises evenly to the object's, and it is over the
+//! grasp point before it is low.
 //! The hand starts closing when it arrives at the grasp point (fully open until then; see
 //! [`ConveyorGrasp::new`]) and keeps following the object until closed.
 //!
-//! **Abort.** An estimate older than `stale_s` during the approach stops the approach:
-//! the arm rises `hover_m` and the task aborts; nothing moves toward a stale target.
-//! During the descent the hand hides the object from the top camera, so the descent
-//! follows the prediction of an estimate up to `stale_s + descend_s` old.
+//! **Through the occlusion.** From the approach on, the arm and then the hand hide the
+//! object from the top camera (the planned occlusion), so estimates stop or the tracker
+//! even declares the object lost. The approach and the descent follow the track held at
+//! the last estimate, predicted with the belt's motion model ([`belt_predict`]: constant
+//! velocity in the belt plane, the height held — the tracker's acceleration, extrapolated
+//! over seconds, would dominate and mislead), until the planned occlusion ends
+//! ([`BLIND_MARGIN_S`] after the meeting time: the hand has closed). A newer estimate
+//! corrects the held track's position when it lies within [`REACQUIRE_GATE_M`] of the
+//! prediction (and its velocity when it agrees, else it comes from a re-initialized
+//! track); one further away means the object left its path ([`occluded_track`]).
+//!
+//! **Abort.** The track lost (no estimate after the planned occlusion, or the object off
+//! its predicted path) stops the approach or the descent: the arm rises `hover_m` and the
+//! task aborts; nothing moves toward a lost target.
 //! After the grasp: lift, carry to above the place location, lower the object onto it,
 //! open, return.
 
@@ -81,6 +99,102 @@ pub const MAX_OBJECT_SPEED: f64 = 0.5;
 /// Two successive estimates agree when the older one, predicted to the newer one's
 /// time, is this close to it (m).
 pub const TRACK_AGREEMENT_M: f64 = 0.02;
+/// The planned occlusion ends this long after the meeting time (s): the hand's closing
+/// (`[gripper] closing_time_s` = 0.8 s in the shipped configs) plus 0.2 s.
+pub const BLIND_MARGIN_S: f64 = 1.0;
+/// A newer estimate during the planned occlusion further than this from the held track's
+/// prediction (m, belt plane) means the object left its path: half the bowl's 15 cm
+/// diameter, beyond which the open fingers (±3 cm about the wall) cannot take it anyway.
+pub const REACQUIRE_GATE_M: f64 = 0.075;
+/// During the planned occlusion a newer estimate's velocity replaces the held one only
+/// when within this (m/s) of it; a larger jump comes from a re-initialized track.
+pub const VELOCITY_AGREEMENT_MPS: f64 = 0.02;
+/// Estimates kept for the confidence test (30 fps × `confirm_window_s` ≤ 2 s, and more).
+const HISTORY_LEN: usize = 80;
+
+/// The belt's motion model over seconds: constant velocity in the belt plane, the height
+/// of the estimate held (the belt is horizontal).
+pub fn belt_predict(track: &ObjectTrack, t: f64) -> Vector3<f64> {
+    let dt = t - track.t;
+    Vector3::new(
+        track.position.x + track.velocity.x * dt,
+        track.position.y + track.velocity.y * dt,
+        track.position.z,
+    )
+}
+
+fn horizontal(d: &Vector3<f64>) -> f64 {
+    d.x.hypot(d.y)
+}
+
+/// Whether `track`'s constant-velocity motion ([`belt_predict`]) explains the estimates
+/// `(t, position)` of `history` from the last `window_s` before the track's time, each
+/// within `tolerance_m` in the belt plane, and the history reaches back past the window's
+/// start (the track is at least that old). `window_s` ≤ 0 turns the test off.
+pub fn explains_history(
+    track: &ObjectTrack,
+    history: impl IntoIterator<Item = (f64, Vector3<f64>)>,
+    window_s: f64,
+    tolerance_m: f64,
+) -> bool {
+    if window_s <= 0.0 {
+        return true;
+    }
+    let start = track.t - window_s;
+    let (mut covered, mut inside) = (false, 0usize);
+    for (t, p) in history {
+        if t > track.t {
+            continue;
+        }
+        if t <= start {
+            covered = true;
+            continue;
+        }
+        inside += 1;
+        if horizontal(&(belt_predict(track, t) - p)) > tolerance_m {
+            return false;
+        }
+    }
+    covered && inside >= 2
+}
+
+/// The track the approach and the descent follow during the planned occlusion (which
+/// ends at `blind_until`), from the `held` one and the newest `live` one, if any (see
+/// the module doc). `Err` = the track is lost: the reason, for the abort.
+pub fn occluded_track(
+    held: &ObjectTrack,
+    live: Option<&ObjectTrack>,
+    now: f64,
+    blind_until: f64,
+    stale_s: f64,
+) -> Result<ObjectTrack, String> {
+    if let Some(l) = live.filter(|l| l.t > held.t) {
+        let off = horizontal(&(belt_predict(held, l.t) - l.position));
+        if !off.is_finite() || off > REACQUIRE_GATE_M {
+            return Err(format!(
+                "the object's track was lost: a new estimate lies {off:.3} m off its predicted path"
+            ));
+        }
+        let velocity = if horizontal(&(l.velocity - held.velocity)) <= VELOCITY_AGREEMENT_MPS {
+            l.velocity
+        } else {
+            held.velocity
+        };
+        return Ok(ObjectTrack {
+            velocity,
+            acceleration: Vector3::zeros(),
+            ..*l
+        });
+    }
+    if now <= blind_until || held.age(now) <= stale_s {
+        Ok(*held)
+    } else {
+        Err(format!(
+            "the object's track was lost: no estimate for {:.2} s, past the planned occlusion",
+            held.age(now)
+        ))
+    }
+}
 
 fn min_jerk(tau: f64) -> f64 {
     let u = tau.clamp(0.0, 1.0);
@@ -113,6 +227,12 @@ pub struct ConveyorGrasp {
     plan_failing_since: Option<f64>,
     /// The estimate of the last plan not yet confirmed by a newer one.
     candidate: Option<ObjectTrack>,
+    /// The newest estimates `(t, position)`, oldest first, for the confidence test.
+    history: std::collections::VecDeque<(f64, Vector3<f64>)>,
+    /// The track the approach and descent follow (see [`occluded_track`]).
+    held: Option<ObjectTrack>,
+    /// When the planned occlusion ends (s).
+    blind_until: f64,
     abort_reason: String,
     log: Vec<StepRecord>,
     /// The meeting point planned (m) and its time (s), for reports.
@@ -151,6 +271,9 @@ impl ConveyorGrasp {
             wait_started: false,
             plan_failing_since: None,
             candidate: None,
+            history: std::collections::VecDeque::with_capacity(HISTORY_LEN),
+            held: None,
+            blind_until: f64::NEG_INFINITY,
             abort_reason: String::new(),
             log: Vec::new(),
             planned_meeting: None,
@@ -219,36 +342,71 @@ impl ConveyorGrasp {
     /// plain fixed-point iteration diverges when the object is fast). The prediction
     /// here is constant-velocity: over seconds, the tracker's acceleration estimate
     /// would dominate and mislead.
-    fn meeting(&self, track: &ObjectTrack, now: f64) -> Option<(f64, Vector3<f64>)> {
+    fn meeting(&self, track: &ObjectTrack, now: f64) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
         let (p, _) = self.pose?;
-        let hover = Vector3::new(0.0, 0.0, self.tasks.hover_m);
-        // The belt is horizontal: no vertical motion is extrapolated.
-        let v = Vector3::new(track.velocity.x, track.velocity.y, 0.0);
-        let at = |t: f64| track.position + v * (t - track.t);
         (1..=600).map(|k| now + 0.01 * k as f64).find_map(|t| {
-            let d = (at(t) + hover - p).norm();
+            let hover = self.hover_point(track, t);
+            let d = (hover - p).norm();
             let t_move = self
                 .tasks
                 .min_segment_s
                 .max(1.875 * d / self.tasks.approach_speed);
-            (now + t_move + self.tasks.descend_s <= t).then(|| (t, at(t)))
+            (now + t_move + self.tasks.descend_s <= t).then(|| (t, belt_predict(track, t), hover))
         })
+    }
+
+    /// The hover point of a meeting at `t_m`: `hover_m` above the grasp point of the
+    /// object half a descent earlier, so that the descent (see [`descent_target`]) starts
+    /// at rest and ends moving with the object without swinging back over it.
+    ///
+    /// [`descent_target`]: ConveyorGrasp::descent_target
+    fn hover_point(&self, track: &ObjectTrack, t_m: f64) -> Vector3<f64> {
+        self.grasp_target(track, t_m - 0.5 * self.tasks.descend_s)
+            + Vector3::new(0.0, 0.0, self.tasks.hover_m)
     }
 
     /// Where the TCP grasps the object of `track` at time `t` (the bowl by its rim).
     fn grasp_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
-        let centre = track.predict(t);
+        let centre = belt_predict(track, t);
         let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
         centre + grasp_offset(self.class, &q, &centre)
     }
 
+    /// The track to follow in the approach and the descent ([`occluded_track`]); updates
+    /// the held one.
+    fn follow_track(
+        &mut self,
+        live: Option<&ObjectTrack>,
+        now: f64,
+    ) -> Result<ObjectTrack, String> {
+        let held = self
+            .held
+            .or(live.copied())
+            .ok_or_else(|| "the object's track was lost: none held".to_string())?;
+        let t = occluded_track(&held, live, now, self.blind_until, self.tasks.stale_s)?;
+        self.held = Some(t);
+        Ok(t)
+    }
+
     /// The descent's target at time `t` from the live track.
+    ///
+    /// `p(t) = g(t) + (δ_z + h)(1 − s(τ)) ẑ + δ_xy (1 − τ)²`: the height comes down along
+    /// the minimum-jerk profile `s`, the horizontal offset `δ_xy` from the object's grasp
+    /// point `g(t)` (about `v T_descend / 2` behind the hover point, see
+    /// [`hover_point`](ConveyorGrasp::hover_point)) closes along `(1 − τ)²`: the hand's
+    /// horizontal speed rises evenly from rest to the object's, it never moves back over
+    /// the object, and it is above the grasp point well before it is low (a fade like the
+    /// height's swept the open fingers through the rim of a fast bowl).
     fn descent_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
-        let tau = (t - self.step_start) / self.tasks.descend_s;
+        let tau = ((t - self.step_start) / self.tasks.descend_s).clamp(0.0, 1.0);
         let fade = 1.0 - min_jerk(tau);
+        let close = (1.0 - tau) * (1.0 - tau);
         self.grasp_target(track, t)
-            + Vector3::new(0.0, 0.0, self.tasks.hover_m * fade)
-            + self.offset * fade
+            + Vector3::new(
+                self.offset.x * close,
+                self.offset.y * close,
+                (self.tasks.hover_m + self.offset.z) * fade,
+            )
     }
 
     fn descent_point(&self, track: &ObjectTrack, now: f64) -> TrajectoryPoint {
@@ -298,6 +456,10 @@ impl TaskPlanner for ConveyorGrasp {
         {
             self.last_t = t.t;
             self.detections += 1;
+            if self.history.len() == HISTORY_LEN {
+                self.history.pop_front();
+            }
+            self.history.push_back((t.t, t.position));
         }
         let fresh = track.filter(|t| t.age(now) <= self.tasks.stale_s);
         match self.step {
@@ -340,11 +502,12 @@ impl TaskPlanner for ConveyorGrasp {
                             "no meeting point within 6 s: the object is faster than the arm"
                                 .to_string(),
                         ),
-                        Some((_, at)) if !at.iter().all(|v| v.is_finite()) => {
+                        Some((_, at, hover))
+                            if !at.iter().chain(hover.iter()).all(|v| v.is_finite()) =>
+                        {
                             Err("the object's estimate is not finite".to_string())
                         }
-                        Some((t_m, at)) => {
-                            let hover = at + Vector3::new(0.0, 0.0, self.tasks.hover_m);
+                        Some((t_m, at, hover)) => {
                             if self.inside_reach(&at) && self.inside_reach(&hover) {
                                 Ok((t_m, at, hover))
                             } else {
@@ -371,6 +534,24 @@ impl TaskPlanner for ConveyorGrasp {
                 let confirmed = self.candidate.is_some_and(|c| {
                     c.t < t.t && (c.predict(t.t) - t.position).norm() <= TRACK_AGREEMENT_M
                 });
+                let confident = explains_history(
+                    &t,
+                    self.history.iter().copied(),
+                    self.tasks.confirm_window_s,
+                    self.tasks.confirm_tolerance_m,
+                );
+                // Waiting for confidence must not lose the meeting: if a plan made one
+                // window later would leave the reachable box, go on the agreement alone.
+                let urgent = || {
+                    self.meeting(&t, now + self.tasks.confirm_window_s)
+                        .is_none_or(|(_, at, hover)| {
+                            !(self.inside_reach(&at) && self.inside_reach(&hover))
+                        })
+                };
+                if confirmed && !confident && !urgent() {
+                    self.candidate = Some(t);
+                    return TaskStatus::Waiting;
+                }
                 if !confirmed {
                     // The first planned estimate of each frame is the one the next must match.
                     if self.candidate.is_none_or(|c| c.t < t.t) {
@@ -379,6 +560,8 @@ impl TaskPlanner for ConveyorGrasp {
                     return TaskStatus::Waiting;
                 }
                 self.meet_t = t_m;
+                self.blind_until = t_m + BLIND_MARGIN_S;
+                self.held = Some(t);
                 self.planned_meeting = Some((at, t_m));
                 let seg = self.segment_at(hover, self.tasks.approach_speed);
                 self.pose = Some(seg.end());
@@ -386,12 +569,9 @@ impl TaskPlanner for ConveyorGrasp {
                 self.enter(Step::Approach, now);
             }
             Step::Approach => {
-                let Some(t) = fresh else {
-                    return self.abort(
-                        now,
-                        "the object's estimate went stale during the approach".into(),
-                        actions,
-                    );
+                let t = match self.follow_track(track.as_ref(), now) {
+                    Ok(t) => t,
+                    Err(why) => return self.abort(now, format!("{why} (approach)"), actions),
                 };
                 let close_at = self.meet_t;
                 if !self.close_sent && now >= close_at {
@@ -407,24 +587,17 @@ impl TaskPlanner for ConveyorGrasp {
                 }
             }
             Step::Descend => {
-                let Some(t) = track else {
-                    return self.abort(
-                        now,
-                        "the object's track was lost during the descent".into(),
-                        actions,
-                    );
-                };
                 // From the hover point down the hand covers the object in the top camera's
                 // view (issue 12: the arm occludes), so fresh estimates stop; the descent
-                // follows the track's prediction for as long as the descent lasts.
-                if t.age(now) > self.tasks.stale_s + self.tasks.descend_s && !input.gripper.holding
-                {
-                    return self.abort(
-                        now,
-                        "the object's estimate went stale during the descent".into(),
-                        actions,
-                    );
-                }
+                // follows the held track through the planned occlusion.
+                let t = match self.follow_track(track.as_ref(), now) {
+                    Ok(t) => t,
+                    Err(why) => match self.held {
+                        // Closing on it or holding it: the hand decides now.
+                        Some(h) if input.gripper.holding || self.close_sent => h,
+                        _ => return self.abort(now, format!("{why} (descent)"), actions),
+                    },
+                };
                 let close_at = self.meet_t;
                 if !self.close_sent && now >= close_at {
                     actions.push(PlannerAction::CloseGripper);
@@ -446,7 +619,7 @@ impl TaskPlanner for ConveyorGrasp {
                             actions,
                         );
                     }
-                    let centre = t.predict(now);
+                    let centre = belt_predict(&t, now);
                     self.hold = grasp_offset(self.class, &point.target.orientation, &centre);
                     let seg = self
                         .segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
@@ -575,9 +748,17 @@ mod tests {
         None
     }
 
+    /// The tasks with the confidence test off: only the two-estimate agreement.
+    fn agreement_only() -> TasksConfig {
+        TasksConfig {
+            confirm_window_s: 0.0,
+            ..TasksConfig::default()
+        }
+    }
+
     #[test]
     fn the_approach_waits_for_a_second_estimate_that_confirms_the_plan() {
-        let tasks = TasksConfig::default();
+        let tasks = agreement_only();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..20).map(belt_track).collect();
         let first_plan = tasks.min_detections as usize - 1;
@@ -591,7 +772,7 @@ mod tests {
 
     #[test]
     fn one_outlier_estimate_does_not_send_the_arm_to_its_point() {
-        let tasks = TasksConfig::default();
+        let tasks = agreement_only();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let first_plan = tasks.min_detections as usize - 1;
         let mut tracks: Vec<_> = (0..20).map(belt_track).collect();
@@ -605,7 +786,7 @@ mod tests {
 
     #[test]
     fn estimates_that_never_agree_never_start_the_approach() {
-        let tasks = TasksConfig::default();
+        let tasks = agreement_only();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..20)
             .map(|k| {
@@ -616,5 +797,194 @@ mod tests {
             .collect();
         assert_eq!(frame_of_approach(&mut plan, &tracks), None);
         assert!(plan.planned_meeting.is_none());
+    }
+
+    #[test]
+    fn the_approach_waits_until_the_track_explains_its_recent_estimates() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        let tracks: Vec<_> = (0..40).map(belt_track).collect();
+        // Frames of the confidence window (0.5 s at 30 fps = 15) must lie behind the track.
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        assert!((15..=16).contains(&frame), "approach at frame {frame}");
+    }
+
+    #[test]
+    fn a_track_being_pushed_waits_for_the_push_to_pass() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        // From frame 5 to 30 the belt pushes the bowl 3 cm across (a smooth step); the
+        // track reports the belt's velocity (the lagging filter has not seen the push).
+        let push = |k: u32| 0.03 * min_jerk((k as f64 - 5.0) / 25.0);
+        let tracks: Vec<_> = (0..80)
+            .map(|k| {
+                let mut t = belt_track(k);
+                t.position.x += push(k);
+                t
+            })
+            .collect();
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        assert!(frame >= 30, "started during the push, at frame {frame}");
+        let (at, _) = plan.planned_meeting.expect("planned");
+        assert!(
+            (at.x - 0.53).abs() < 1e-6,
+            "planned off the pushed track: {at}"
+        );
+    }
+
+    #[test]
+    fn a_fast_object_near_the_end_of_reach_goes_on_agreement_alone() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        // 14 cm/s: a plan made one confidence window later would be out of reach.
+        let tracks: Vec<_> = (0..40)
+            .map(|k| {
+                let mut t = belt_track(k);
+                t.position.y = 0.05 + 0.14 * (t.t - 1.0);
+                t.velocity.y = 0.14;
+                t
+            })
+            .collect();
+        let first_plan = tasks.min_detections as usize - 1;
+        assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 1));
+        let (at, _) = plan.planned_meeting.expect("planned");
+        assert!(at.y <= tasks.reach_max[1], "{at}");
+    }
+
+    #[test]
+    fn a_constant_velocity_track_explains_its_history_a_young_or_bent_one_does_not() {
+        let history: Vec<_> = (0..20)
+            .map(|k| (belt_track(k).t, belt_track(k).position))
+            .collect();
+        let now = belt_track(19);
+        assert!(explains_history(&now, history.iter().copied(), 0.5, 0.004));
+        // Too young: nothing before the window's start.
+        assert!(!explains_history(
+            &now,
+            history[10..].iter().copied(),
+            0.5,
+            0.004
+        ));
+        // One estimate 5 mm off the line inside the window.
+        let mut bent = history.clone();
+        bent[15].1.x += 0.005;
+        assert!(!explains_history(&now, bent.iter().copied(), 0.5, 0.004));
+        // Outside the window it does not count.
+        let mut old = history.clone();
+        old[0].1.x += 0.05;
+        assert!(explains_history(&now, old.iter().copied(), 0.5, 0.004));
+        assert!(
+            explains_history(&now, std::iter::empty(), 0.0, 0.004),
+            "off"
+        );
+    }
+
+    #[test]
+    fn a_loss_during_the_planned_occlusion_is_predicted_through_not_declared() {
+        let held = belt_track(0); // t = 1.0 s, 6 cm/s along +y
+        let (blind_until, stale_s) = (3.0, 0.4);
+        // No estimate (the tracker lost the object under the hand): the held track goes on.
+        let t = occluded_track(&held, None, 2.9, blind_until, stale_s).expect("predicted");
+        assert_eq!(t, held);
+        assert!((belt_predict(&t, 2.9).y - (-0.25 + 0.06 * 1.9)).abs() < 1e-12);
+        // After the planned occlusion the same silence is a loss.
+        let lost = occluded_track(&held, None, 3.1, blind_until, stale_s).unwrap_err();
+        assert!(lost.contains("track was lost"), "{lost}");
+        // A fresh estimate within stale_s is fine after it, too.
+        assert!(occluded_track(&held, None, 1.3, 0.0, stale_s).is_ok());
+        // A re-initialized track (velocity near zero) corrects the position only.
+        let mut reinit = belt_track(30);
+        reinit.position.x += 0.01;
+        reinit.velocity = Vector3::new(0.0, 0.005, 0.0);
+        let t = occluded_track(&held, Some(&reinit), 2.1, blind_until, stale_s).expect("gated in");
+        assert_eq!((t.t, t.position), (reinit.t, reinit.position));
+        assert_eq!(t.velocity, held.velocity);
+        // A continuing track's velocity is taken.
+        let mut cont = belt_track(30);
+        cont.velocity.y = 0.065;
+        let t = occluded_track(&held, Some(&cont), 2.1, blind_until, stale_s).expect("gated in");
+        assert_eq!(t.velocity, cont.velocity);
+        // The object off its predicted path (pushed off the belt): lost, even in the window.
+        let mut gone = belt_track(30);
+        gone.position.x += 0.2;
+        let lost = occluded_track(&held, Some(&gone), 2.1, blind_until, stale_s).unwrap_err();
+        assert!(lost.contains("track was lost"), "{lost}");
+        assert_eq!(
+            crate::experiment::failure::FailureReason::of_planner_abort(&lost),
+            crate::experiment::failure::FailureReason::LostTrack
+        );
+    }
+
+    /// Steps `plan` from `from` to `to` (s) every 5 ms with `object` (the arm reported
+    /// at the last commanded position); returns the statuses seen and whether the hand
+    /// was told to close.
+    fn run_without_estimates(
+        plan: &mut ConveyorGrasp,
+        from: f64,
+        to: f64,
+        object: impl Fn(f64) -> Option<ObjectTrack>,
+    ) -> (Vec<TaskStatus>, bool) {
+        let mut actions = Vec::new();
+        let (mut seen, mut closed) = (Vec::new(), false);
+        let mut arm = plan.tasks.conveyor_wait;
+        let mut now = from;
+        while now < to {
+            actions.clear();
+            let status = plan.step(&input(now, arm, object(now)), &mut actions);
+            for a in &actions {
+                match a {
+                    PlannerAction::CloseGripper => closed = true,
+                    PlannerAction::Control(ControlCommand::Follow(p)) => {
+                        arm = p.target.position.into()
+                    }
+                    _ => {}
+                }
+            }
+            if seen.last() != Some(&status) {
+                seen.push(status);
+            }
+            now += 0.005;
+        }
+        (seen, closed)
+    }
+
+    #[test]
+    fn the_approach_and_descent_go_on_while_the_hand_hides_the_object() {
+        let tasks = agreement_only();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        let tracks: Vec<_> = (0..20).map(belt_track).collect();
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        let (_, meet_t) = plan.planned_meeting.expect("planned");
+        // From the approach on the tracker has nothing (the arm and hand hide the bowl).
+        let start = tracks[frame].t + FRAME_S;
+        let (seen, closed) = run_without_estimates(&mut plan, start, meet_t + 0.5, |_| None);
+        assert!(
+            !seen.iter().any(|s| matches!(s, TaskStatus::Aborted(_))),
+            "{seen:?}"
+        );
+        assert!(
+            seen.contains(&TaskStatus::Running(Step::Descend.name())),
+            "{seen:?}"
+        );
+        assert!(closed, "the hand closes at the meeting point");
+    }
+
+    #[test]
+    fn an_estimate_off_the_predicted_path_during_the_approach_aborts_as_lost() {
+        let tasks = agreement_only();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        let tracks: Vec<_> = (0..20).map(belt_track).collect();
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        let start = tracks[frame].t + FRAME_S;
+        let (seen, _) = run_without_estimates(&mut plan, start, start + 0.3, |now| {
+            let mut t = belt_track(0);
+            t.t = now - 0.05;
+            t.position = Vector3::new(0.75, 0.3, 0.05);
+            Some(t)
+        });
+        let Some(TaskStatus::Aborted(why)) = seen.last() else {
+            panic!("not aborted: {seen:?}");
+        };
+        assert!(why.contains("track was lost"), "{why}");
     }
 }
