@@ -463,3 +463,36 @@ fn the_hand_occludes_the_bowl_during_the_top_down_descent() {
     }
     assert!(occluded_in_descent > 0, "no occlusion during any descent");
 }
+
+#[test]
+fn at_14_cm_per_s_bowls_that_ran_out_of_reach_are_grasped() {
+    // Seeds whose 14 cm/s pf trial aborted out_of_reach (the arm waited for a plan until the
+    // bowl had passed) before the conveyor plan predicted through the hand's occlusion and
+    // descended without swinging back over the bowl (issue 13); now the hand takes them.
+    let config = Config::embedded_sim().expect("config");
+    let model = PandaModel::embedded().expect("model");
+    let mut grasped = 0;
+    for seed in [4, 8, 18] {
+        let s = TrialSpec {
+            speed: 0.14,
+            filter: FilterKind::Pf,
+            ..spec(Scenario::Conveyor, ObjectClass::Bowl, seed)
+        };
+        let r = run_trial(&config, &model, &s, false, false).expect("trial");
+        assert!(
+            !matches!(
+                r.failure,
+                Some(
+                    FailureReason::OutOfReach
+                        | FailureReason::NoMeetingPoint
+                        | FailureReason::LostTrack
+                        | FailureReason::StaleEstimate
+                )
+            ),
+            "seed {seed}: {r:?}"
+        );
+        grasped += usize::from(r.grasped);
+    }
+    assert!(grasped >= 2, "{grasped} of 3 grasped");
+}
+

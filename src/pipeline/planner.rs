@@ -14,6 +14,11 @@
 //! nothing), a `Track` or `Follow` command whose position is closer to the stale object
 //! position `p_o` than the arm is, `|p_cmd − p_o| < |p_arm − p_o| − 5 mm`, is dropped and
 //! counted: nothing moves toward a stale target, while retreating stays possible.
+//! Except during an occlusion the planner planned
+//! ([`TaskPlanner::planned_occlusion_until`]: the hand over the object hides it, the
+//! conveyor plan follows its prediction): the estimate going stale is then expected, the
+//! arm is not held and the planner's commands pass; the planner itself gives up when the
+//! loss outlasts the occlusion or a new estimate shows the object off its path.
 //!
 //! **Loop faults.** When the loop went to rest for a fault (safety violation, driver
 //! error, deadline misses) the reason is reported once and the planner is no longer
@@ -59,6 +64,7 @@ pub struct StaleGuard {
     stale_after_s: f64,
     last_fresh: Option<ObjectTrack>,
     stale: bool,
+    planned_occlusion: bool,
 }
 
 impl StaleGuard {
@@ -68,7 +74,19 @@ impl StaleGuard {
             stale_after_s,
             last_fresh: None,
             stale: false,
+            planned_occlusion: false,
         }
+    }
+
+    /// Whether the planner follows the object through an occlusion it planned now (see
+    /// the module doc): while set, no command counts as approaching the stale target.
+    pub fn set_planned_occlusion(&mut self, planned: bool) {
+        self.planned_occlusion = planned;
+    }
+
+    /// Whether a planned occlusion is set.
+    pub fn in_planned_occlusion(&self) -> bool {
+        self.planned_occlusion
     }
 
     /// Whether the target is stale now.
@@ -114,8 +132,12 @@ impl StaleGuard {
     }
 
     /// Whether a set-point at `target` is closer to the stale object than the arm at `arm`
-    /// is (by more than [`APPROACH_MARGIN_M`]); false while the estimate is fresh.
+    /// is (by more than [`APPROACH_MARGIN_M`]); false while the estimate is fresh, and
+    /// during a planned occlusion.
     pub fn approaches(&self, target: &Vector3<f64>, arm: &Vector3<f64>) -> bool {
+        if self.planned_occlusion {
+            return false;
+        }
         let (true, Some(last)) = (self.stale, self.last_fresh) else {
             return false;
         };
@@ -295,6 +317,11 @@ impl PlannerStage {
                 t
             });
             let (object, change) = guard.observe(track, now);
+            guard.set_planned_occlusion(
+                self.planner
+                    .planned_occlusion_until()
+                    .is_some_and(|until| now <= until),
+            );
             let arm = Vector3::from(stats.position);
             match change {
                 GuardChange::BecameStale { last, age_s } => {
@@ -311,6 +338,9 @@ impl PlannerStage {
                     // hand), so the message must not claim commands are dropped.
                     let consequence = if gripper_state.holding {
                         "; the hand holds it, so the carry goes on".to_string()
+                    } else if guard.in_planned_occlusion() {
+                        "; the hand hides it as planned, so the planner follows its prediction"
+                            .to_string()
                     } else {
                         format!(
                             "{} and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
@@ -502,6 +532,12 @@ mod tests {
         assert!(!g.approaches(&Vector3::new(0.4, 0.0, 0.5), &arm));
         let fresh = StaleGuard::new(0.5);
         assert!(!fresh.approaches(&Vector3::new(0.55, 0.15, 0.3), &arm));
+        // The planner follows the object through an occlusion it planned: let through.
+        g.set_planned_occlusion(true);
+        assert!(g.allows(&toward, &arm, false));
+        assert!(!g.approaches(&Vector3::new(0.55, 0.15, 0.3), &arm));
+        g.set_planned_occlusion(false);
+        assert!(!g.allows(&toward, &arm, false), "blocked again after it");
     }
 
     #[test]

@@ -440,6 +440,16 @@ impl TaskPlanner for ConveyorGrasp {
         self.planned_meeting.map(|(p, _)| p)
     }
 
+    fn planned_occlusion_until(&self) -> Option<f64> {
+        match self.step {
+            Step::Approach => Some(self.blind_until),
+            // Closing on the object: the hand decides the grasp, however long it takes.
+            Step::Descend if self.close_sent => Some(f64::INFINITY),
+            Step::Descend => Some(self.blind_until),
+            _ => None,
+        }
+    }
+
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         let now = input.now_s;
         if input.loop_stats.ticks > 0 {
@@ -840,7 +850,7 @@ mod tests {
         let tracks: Vec<_> = (0..40)
             .map(|k| {
                 let mut t = belt_track(k);
-                t.position.y = 0.05 + 0.14 * (t.t - 1.0);
+                t.position.y = 0.11 + 0.14 * (t.t - 1.0);
                 t.velocity.y = 0.14;
                 t
             })

@@ -92,6 +92,14 @@ pub trait TaskPlanner: Send {
     fn meeting_point(&self) -> Option<Vector3<f64>> {
         None
     }
+
+    /// Until when (s, task time) the planner follows the object through an occlusion it
+    /// planned (the hand over the object hides it from the cameras): a stale or lost
+    /// estimate is then expected, and the planner's commands toward the predicted object
+    /// are not moves toward a stale target. `None` (the default) = no such occlusion now.
+    fn planned_occlusion_until(&self) -> Option<f64> {
+        None
+    }
 }
 
 /// The command a planner sends when it gives up: rise `rise_m` straight up from where
