@@ -495,4 +495,3 @@ fn at_14_cm_per_s_bowls_that_ran_out_of_reach_are_grasped() {
     }
     assert!(grasped >= 2, "{grasped} of 3 grasped");
 }
-
