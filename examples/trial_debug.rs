@@ -37,6 +37,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             speed,
             filter,
             seed,
+            fidelity: Default::default(),
         };
         let r = run_trial(&config, &model, &spec, false, false)?;
         println!(

@@ -8,7 +8,9 @@ use graspd::config::Config;
 use graspd::estimate::FilterKind;
 use graspd::experiment::failure::FailureReason;
 use graspd::experiment::trace::HEADER;
-use graspd::experiment::trial::{Recording, Scenario, TrialSpec, run_trial, run_trial_recorded};
+use graspd::experiment::trial::{
+    Fidelity, Recording, Scenario, TrialSpec, run_trial, run_trial_recorded,
+};
 use graspd::model::PandaModel;
 use graspd::object::ObjectClass;
 
@@ -191,6 +193,7 @@ fn spec(scenario: Scenario, class: ObjectClass, seed: u64) -> TrialSpec {
         },
         filter: FilterKind::Kf,
         seed,
+        fidelity: Fidelity::Model,
     }
 }
 

@@ -27,6 +27,15 @@ pub enum ScenarioArg {
     Follow,
 }
 
+/// Values of `--fidelity`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum FidelityArg {
+    /// The fitted camera model: boxes projected through the true cameras (fast).
+    Model,
+    /// Both cameras rendered each frame with the arm and hand, boxes from the configured detector.
+    Render,
+}
+
 /// Arguments of `graspd sim`.
 #[derive(clap::Args)]
 pub struct SimArgs {
@@ -69,6 +78,10 @@ pub struct SimArgs {
     /// the fingers, the cameras that saw the object and the task step, per camera frame).
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Where the batch trials' boxes come from: `model` (the fitted camera model) or
+    /// `render` (render both cameras each frame and run the configured detector; slow).
+    #[arg(long, value_enum, default_value = "model")]
+    pub fidelity: FidelityArg,
     /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
@@ -192,6 +205,16 @@ pub fn run(args: &SimArgs) -> Result<()> {
         anyhow::bail!(
             "--record records a batch trial: use --scenario static, conveyor or all \
              (graspd run --record records the daemon)"
+        );
+    }
+    if args.fidelity == FidelityArg::Render
+        && !matches!(
+            args.scenario,
+            ScenarioArg::Static | ScenarioArg::Conveyor | ScenarioArg::All
+        )
+    {
+        anyhow::bail!(
+            "--fidelity render applies to the batch trials: use --scenario static, conveyor or all"
         );
     }
     let scenario = match args.scenario {

@@ -7,10 +7,12 @@ use anyhow::{Context, Result, bail};
 use graspd::config::Config;
 use graspd::estimate::FilterKind;
 use graspd::experiment::batch::{ResultRow, aggregate, run_batch, specs};
+use graspd::experiment::trial::Fidelity;
 use graspd::model::PandaModel;
 use graspd::object::ObjectClass;
+use graspd::vision::DetectError;
 
-use super::sim::{ScenarioArg, SimArgs};
+use super::sim::{FidelityArg, ScenarioArg, SimArgs};
 
 /// Paper B Table 5: grasp success (%) with PF and KF at 2, 6, 10, 14 cm/s.
 const PAPER_B_PF: [(f64, f64); 4] = [(0.02, 98.2), (0.06, 95.4), (0.10, 91.6), (0.14, 88.6)];
@@ -50,11 +52,12 @@ fn paper_rate(row: &ResultRow) -> Option<f64> {
 
 fn print_rows(rows: &[ResultRow]) {
     println!(
-        "{:<9} {:<7} {:>7} {:<6} {:>6} {:>9} {:>8} {:>10} {:>9} {:>8}",
+        "{:<9} {:<7} {:>7} {:<8} {:<8} {:>6} {:>9} {:>8} {:>10} {:>9} {:>8}",
         "scenario",
         "object",
         "speed",
         "filter",
+        "fidelity",
         "trials",
         "successes",
         "rate %",
@@ -70,11 +73,12 @@ fn print_rows(rows: &[ResultRow]) {
             format!("{:.2}", r.speed)
         };
         println!(
-            "{:<9} {:<7} {:>7} {:<6} {:>6} {:>9} {:>8.1} {:>8.1}mm {:>9.2} {:>8}",
+            "{:<9} {:<7} {:>7} {:<8} {:<8} {:>6} {:>9} {:>8.1} {:>8.1}mm {:>9.2} {:>8}",
             r.scenario,
             r.object,
             speed,
             r.filter,
+            r.fidelity,
             r.trials,
             r.successes,
             100.0 * r.success_rate,
@@ -85,6 +89,20 @@ fn print_rows(rows: &[ResultRow]) {
         if let Some(f) = &r.top_failure {
             println!("          most frequent failure: {f}");
         }
+    }
+}
+
+/// `--fidelity render` runs the configured detector in every trial: start it once here
+/// so that a missing model or runtime stops the batch before any trial, with the fix.
+fn check_detector(config: &Config) -> Result<()> {
+    match graspd::vision::detect::from_config(&config.detector) {
+        Ok(_) => Ok(()),
+        Err(e @ DetectError::ModelMissing { .. }) => bail!(
+            "--fidelity render runs the configured detector: {e} (the repository ships \
+             models/sim_detector.onnx: run graspd from the repository root, or give its \
+             absolute path as detector.yolo.model in a --config file; --fidelity model needs no detector)"
+        ),
+        Err(e) => bail!("--fidelity render runs the configured detector, which cannot start: {e}"),
     }
 }
 
@@ -134,6 +152,10 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
             );
         }
     }
+    let fidelity = match args.fidelity {
+        FidelityArg::Model => Fidelity::Model,
+        FidelityArg::Render => Fidelity::Render,
+    };
     let specs = specs(
         &statics,
         &movers,
@@ -141,7 +163,11 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
         &filters,
         args.trials,
         args.seed,
+        fidelity,
     );
+    if fidelity == Fidelity::Render {
+        check_detector(config)?;
+    }
     // Contact physics decides every grasp: without MuJoCo there is no simulation (no
     // fallback), so say so before any trial starts.
     graspd::sim::physics::engine::open()
@@ -187,7 +213,7 @@ pub fn run(args: &SimArgs, config: &Config, model: &PandaModel) -> Result<()> {
             .iter()
             .map(|r| {
                 serde_json::json!({
-                    "scenario": r.scenario, "object": r.object, "speed": r.speed, "filter": r.filter,
+                    "scenario": r.scenario, "object": r.object, "speed": r.speed, "filter": r.filter, "fidelity": r.fidelity,
                     "trials": r.trials, "successes": r.successes, "success_rate": r.success_rate,
                     "failures": r.failures.iter().map(|(f, n)| (f.name(), *n)).collect::<std::collections::BTreeMap<_, _>>(),
                 })

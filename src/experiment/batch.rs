@@ -9,7 +9,9 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use serde::Serialize;
 
-use super::trial::{Recording, Scenario, TrialError, TrialResult, TrialSpec, run_trial_recorded};
+use super::trial::{
+    Fidelity, Recording, Scenario, TrialError, TrialResult, TrialSpec, run_trial_recorded,
+};
 use crate::config::Config;
 use crate::estimate::FilterKind;
 use crate::experiment::failure::FailureReason;
@@ -27,6 +29,8 @@ pub struct ResultRow {
     pub speed: f64,
     /// Tracking filter.
     pub filter: String,
+    /// Where the boxes came from: `model` or `render`.
+    pub fidelity: String,
     /// Trials run.
     pub trials: usize,
     /// Successful trials.
@@ -105,9 +109,9 @@ pub fn run_batch(
     Ok(results.into_iter().flatten().collect())
 }
 
-/// Aggregates results into rows, one per scenario × object × speed × filter.
+/// Aggregates results into rows, one per scenario × object × speed × filter × fidelity.
 pub fn aggregate(specs: &[TrialSpec], results: &[TrialResult]) -> Vec<ResultRow> {
-    type Key = (Scenario, &'static str, u64, &'static str);
+    type Key = (Scenario, &'static str, u64, &'static str, Fidelity);
     let mut groups: BTreeMap<Key, Vec<&TrialResult>> = BTreeMap::new();
     for (s, r) in specs.iter().zip(results) {
         let filter = if s.scenario == Scenario::Static {
@@ -120,12 +124,13 @@ pub fn aggregate(specs: &[TrialSpec], results: &[TrialResult]) -> Vec<ResultRow>
             s.class.name(),
             (s.speed * 1e6).round() as u64,
             filter,
+            s.fidelity,
         );
         groups.entry(key).or_default().push(r);
     }
     groups
         .into_iter()
-        .map(|((scenario, object, speed, filter), rs)| {
+        .map(|((scenario, object, speed, filter, fidelity), rs)| {
             let successes = rs.iter().filter(|r| r.success).count();
             let errors: Vec<f64> = rs.iter().filter_map(|r| r.grasp_error_m).collect();
             let cycles: Vec<f64> = rs
@@ -159,6 +164,7 @@ pub fn aggregate(specs: &[TrialSpec], results: &[TrialResult]) -> Vec<ResultRow>
                 object: object.into(),
                 speed: speed as f64 / 1e6,
                 filter: filter.into(),
+                fidelity: fidelity.name().into(),
                 trials: rs.len(),
                 successes,
                 success_rate: successes as f64 / rs.len().max(1) as f64,
@@ -172,7 +178,8 @@ pub fn aggregate(specs: &[TrialSpec], results: &[TrialResult]) -> Vec<ResultRow>
 }
 
 /// The specs of a batch: static trials per object, conveyor trials per object × speed
-/// × filter; seeds `seed, seed+1, …` per group so groups are comparable.
+/// × filter; seeds `seed, seed+1, …` per group so groups are comparable (and so are
+/// batches of either fidelity).
 pub fn specs(
     static_objects: &[crate::object::ObjectClass],
     conveyor_objects: &[crate::object::ObjectClass],
@@ -180,6 +187,7 @@ pub fn specs(
     filters: &[FilterKind],
     trials: usize,
     seed: u64,
+    fidelity: Fidelity,
 ) -> Vec<TrialSpec> {
     let mut out = Vec::new();
     for &class in static_objects {
@@ -190,6 +198,7 @@ pub fn specs(
                 speed: 0.0,
                 filter: FilterKind::Kf,
                 seed: seed + k as u64,
+                fidelity,
             });
         }
     }
@@ -203,6 +212,7 @@ pub fn specs(
                         speed,
                         filter,
                         seed: seed + k as u64,
+                        fidelity,
                     });
                 }
             }

@@ -30,9 +30,10 @@ use crate::plan::conveyor::ConveyorGrasp;
 use crate::plan::pick_place::PickPlace;
 use crate::plan::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
 use crate::robot::{SimRobot, SimRobotOptions};
-use crate::sim::camera_model::{PerceptionModel, PerceptionStats};
-use crate::sim::occlusion::{Capsule, panda_capsules};
-use crate::sim::world::{GraspOutcome, SimWorld, WorldFailure};
+use crate::sim::camera_model::{FrameScene, PerceptionModel, PerceptionStats};
+use crate::sim::occlusion::{panda_capsules, panda_render_parts};
+use crate::sim::render::RenderOptions;
+use crate::sim::world::{GraspOutcome, SimWorld, World, WorldFailure};
 use crate::vision::Localizer;
 
 /// Static objects on the table, or objects on the belt.
@@ -55,6 +56,27 @@ impl Scenario {
     }
 }
 
+/// Where a trial's boxes come from (`graspd sim --fidelity`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Hash, PartialOrd, Ord)]
+#[serde(rename_all = "lowercase")]
+pub enum Fidelity {
+    /// The fitted camera model (`sim::camera_model`): fast.
+    #[default]
+    Model,
+    /// Both cameras rendered each frame with the arm and hand, and the configured detector.
+    Render,
+}
+
+impl Fidelity {
+    /// The name used on the command line and in JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Fidelity::Model => "model",
+            Fidelity::Render => "render",
+        }
+    }
+}
+
 /// What to run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrialSpec {
@@ -68,6 +90,9 @@ pub struct TrialSpec {
     pub filter: FilterKind,
     /// Seed of everything random in the trial.
     pub seed: u64,
+    /// Where the boxes come from (the world, the objects and the true cameras are the
+    /// same for both).
+    pub fidelity: Fidelity,
 }
 
 /// One sample of the end-effector profile (for plots like paper A Figs. 6–7).
@@ -176,13 +201,12 @@ impl TrialObserver for () {
 fn perceive(
     now: f64,
     perception: &mut PerceptionModel,
-    world: &SimWorld,
-    capsules: &[Capsule],
+    scene: &FrameScene<'_>,
     tracker: &mut dyn Tracker,
     points: &mut Vec<Vector3<f64>>,
     arrived: &mut Vec<(f64, Option<crate::estimate::Observation>)>,
 ) -> bool {
-    perception.step(now, world.object(), capsules, points, arrived);
+    perception.step(now, scene, points, arrived);
     let changed = !arrived.is_empty();
     for (t, obs) in arrived.drain(..) {
         match obs {
@@ -246,6 +270,9 @@ pub enum TrialError {
     /// The contact physics could not start or failed.
     #[error(transparent)]
     Physics(#[from] crate::sim::physics::PhysicsError),
+    /// `--fidelity render`: the configured detector could not start.
+    #[error("the render fidelity runs the configured detector, which cannot start: {0}")]
+    Detect(#[from] crate::vision::DetectError),
     /// A trial's trace could not be written.
     #[error("cannot write a trial's trace: {0}")]
     Trace(#[from] std::io::Error),
@@ -304,6 +331,14 @@ pub fn run_trial_observed(
         &config.cameras,
         spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 1,
     )?;
+    if spec.fidelity == Fidelity::Render {
+        let detector = crate::vision::detect::from_config(&config.detector)?;
+        let options = RenderOptions {
+            noise_std: config.capture.sim_noise as f32,
+            seed: spec.seed,
+        };
+        perception = perception.rendering(detector, options);
+    }
     let mut tracking = config.tracking.clone();
     tracking.seed = spec.seed;
     let mut tracker = crate::estimate::build_tracker(spec.filter, &tracking);
@@ -334,6 +369,7 @@ pub fn run_trial_observed(
 
     let mut points = Vec::new();
     let mut capsules = Vec::new();
+    let mut picture: Option<World> = None;
     let mut arrived = Vec::new();
     let mut actions = Vec::new();
     let mut result = TrialResult {
@@ -370,13 +406,23 @@ pub fn run_trial_observed(
         if seeing_now {
             if perception.capture_due(now) {
                 let q = JointVector::from(control.stats().q);
-                panda_capsules(model, &q, &mut capsules);
+                if perception.renders() {
+                    let w = picture.insert(world.render_world());
+                    let opening = world.finger_opening();
+                    panda_render_parts(model, &q, opening, &mut capsules, &mut w.robot);
+                } else {
+                    panda_capsules(model, &q, &mut capsules);
+                }
             }
+            let scene = FrameScene {
+                object: world.object(),
+                capsules: &capsules,
+                world: picture.as_ref(),
+            };
             tracker_changed |= perceive(
                 now,
                 &mut perception,
-                &world,
-                &capsules,
+                &scene,
                 tracker.as_mut(),
                 &mut points,
                 &mut arrived,

@@ -111,20 +111,7 @@ impl Pairer {
     }
 }
 
-/// The highest-scoring box per class among `detections` (classes by name; others ignored).
-pub fn best_per_class(detections: &[Detection]) -> [Option<&Detection>; 3] {
-    let mut best: [Option<&Detection>; 3] = [None; 3];
-    for d in detections {
-        let Some(class) = ObjectClass::ALL.iter().find(|c| c.name() == d.class) else {
-            continue;
-        };
-        let slot = &mut best[class.index()];
-        if slot.is_none_or(|b| d.score > b.score) && d.score.is_finite() {
-            *slot = Some(d);
-        }
-    }
-    best
-}
+pub use crate::vision::detect::best_per_class;
 
 /// Localizes every `allowed` class that at least two cameras detected (`detections[k]`:
 /// camera `k`'s; paper A's method: the top and the side camera only).

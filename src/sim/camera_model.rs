@@ -20,6 +20,15 @@
 //! stamped with the capture time + jitter (`stamp_jitter_s`). This stands in for
 //! rendering + YOLO in the batch runs (`graspd run` renders and detects for real), so
 //! thousands of trials fit in minutes.
+//!
+//! [`PerceptionModel::rendering`] (`graspd sim --fidelity render`) replaces steps 1–4: each
+//! frame renders the world with the arm and hand ([`crate::sim::render::SimRenderer`],
+//! the daemon's sim cameras' renderer) through the same true cameras and runs the detector
+//! on both images; the highest-scoring box of the object's class per camera goes to the
+//! same localization, latency and stamps. Drops, occlusion, truncation and wrong boxes
+//! are then whatever the detector makes of the images; the detector's own run time is not
+//! simulated time (the configured latency stands for it, as in the model), so the two
+//! fidelities differ only in where the boxes come from.
 
 use std::collections::VecDeque;
 
@@ -28,16 +37,19 @@ use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 
-use super::world::{PerceptionConfig, TrialObject};
+use super::world::{PerceptionConfig, TrialObject, World};
 use crate::estimate::Observation;
 use crate::object::ObjectClass;
 use crate::sim::camera_error::{
     CalibrationError, DropoutChain, jittered, outlier_shift, true_camera,
 };
 use crate::sim::occlusion::{Capsule, hidden};
+use crate::sim::render::{RenderOptions, SimRenderer};
 use crate::vision::config::CameraConfig;
+use crate::vision::detect::best_per_class;
+use crate::vision::frame::ImageFrame;
 use crate::vision::localize::shape::{localize_shape_corrected, projected_box};
-use crate::vision::{BoundingBox, CameraModel, LocalizeError, Localizer};
+use crate::vision::{BoundingBox, CameraModel, Detector, LocalizeError, Localizer};
 
 /// Counters of the camera model.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
@@ -56,6 +68,28 @@ pub struct PerceptionStats {
     pub outliers: u64,
     /// Pairs the localizer refused.
     pub localize_errors: u64,
+    /// Camera frames the detector refused (render fidelity).
+    pub detector_errors: u64,
+}
+
+/// The rendered cameras of `--fidelity render`: a renderer per true camera, the detector.
+struct Rendered {
+    renderers: [SimRenderer; 2],
+    detector: Box<dyn Detector>,
+    options: RenderOptions,
+    image: ImageFrame,
+}
+
+/// What a frame is captured of: the object and the arm's and hand's capsules (the model's
+/// occlusion); the render fidelity draws `world` (table, belt, object, arm and hand).
+#[derive(Clone, Copy)]
+pub struct FrameScene<'a> {
+    /// The object as it really is.
+    pub object: &'a TrialObject,
+    /// The arm's and hand's capsules.
+    pub capsules: &'a [Capsule],
+    /// The world to render (`None` with the camera model).
+    pub world: Option<&'a World>,
 }
 
 /// The camera model of one trial.
@@ -73,6 +107,7 @@ pub struct PerceptionModel {
     stamp_noise: Option<Normal<f64>>,
     last_cameras: u8,
     visible: Vec<Vector3<f64>>,
+    rendered: Option<Box<Rendered>>,
 }
 
 fn surface_points(o: &TrialObject, out: &mut Vec<Vector3<f64>>) {
@@ -127,7 +162,32 @@ impl PerceptionModel {
             stats: PerceptionStats::default(),
             last_cameras: 0,
             visible: Vec::new(),
+            rendered: None,
         })
+    }
+
+    /// From now on the boxes come from rendering the scene's world through the true
+    /// cameras with `options`' noise and running `detector` on the images (see the module
+    /// doc), instead of the fitted camera model.
+    pub fn rendering(mut self, detector: Box<dyn Detector>, options: RenderOptions) -> Self {
+        let [top, side] = &self.truth;
+        self.rendered = Some(Box::new(Rendered {
+            renderers: [SimRenderer::new(top), SimRenderer::new(side)],
+            detector,
+            options,
+            image: ImageFrame::new_rgb8("", 0, 0),
+        }));
+        self
+    }
+
+    /// The cameras as they really are (top, side).
+    pub fn true_cameras(&self) -> &[CameraModel; 2] {
+        &self.truth
+    }
+
+    /// True when the boxes come from rendered images and the detector.
+    pub fn renders(&self) -> bool {
+        self.rendered.is_some()
     }
 
     /// True when a frame is due at `now` (the caller then updates the arm's capsules).
@@ -187,15 +247,39 @@ impl PerceptionModel {
         b.is_valid().then_some(b)
     }
 
+    /// The detector's box of `class` in camera `i`'s render of `world`.
+    fn rendered_box(&mut self, i: usize, class: ObjectClass, world: &World) -> Option<BoundingBox> {
+        // Each camera's own noise: the frame index of the pair, interleaved.
+        let frame = self.stats.frames * 2 + i as u64;
+        let r = self.rendered.as_deref_mut()?;
+        r.renderers[i].render(world, frame, &r.options, &mut r.image, None);
+        match r.detector.detect(&r.image) {
+            Ok(dets) => best_per_class(&dets)[class.index()].map(|d| d.bbox),
+            Err(_) => {
+                self.stats.detector_errors += 1;
+                None
+            }
+        }
+    }
+
     fn capture(
         &mut self,
-        object: &TrialObject,
-        capsules: &[Capsule],
+        scene: &FrameScene<'_>,
         points: &mut Vec<Vector3<f64>>,
     ) -> Option<Observation> {
+        let object = scene.object;
         surface_points(object, points);
-        let top = self.camera_box(0, object.class, points, capsules);
-        let side = self.camera_box(1, object.class, points, capsules);
+        let (top, side) = match (self.rendered.is_some(), scene.world) {
+            (true, Some(world)) => (
+                self.rendered_box(0, object.class, world),
+                self.rendered_box(1, object.class, world),
+            ),
+            (true, None) => (None, None),
+            (false, _) => (
+                self.camera_box(0, object.class, points, scene.capsules),
+                self.camera_box(1, object.class, points, scene.capsules),
+            ),
+        };
         self.last_cameras = u8::from(top.is_some()) + u8::from(side.is_some());
         let (top, side) = (top?, side?);
         match localize_shape_corrected(&self.localizer, object.class, &top, &side, points) {
@@ -210,14 +294,13 @@ impl PerceptionModel {
         }
     }
 
-    /// Advances to `now` (s): captures frames that are due (with the arm's and hand's
-    /// `capsules` where they are now), and returns the detections that have arrived by
-    /// `now` as `(capture stamp, observation or None for a missed frame)`.
+    /// Advances to `now` (s): captures frames that are due of `scene` (the arm and hand
+    /// where they are now), and returns the detections that have arrived by `now` as
+    /// `(capture stamp, observation or None for a missed frame)`.
     pub fn step(
         &mut self,
         now: f64,
-        object: &TrialObject,
-        capsules: &[Capsule],
+        scene: &FrameScene<'_>,
         points: &mut Vec<Vector3<f64>>,
         out: &mut Vec<(f64, Option<Observation>)>,
     ) {
@@ -226,7 +309,7 @@ impl PerceptionModel {
             let t = self.next_capture;
             self.next_capture += 1.0 / self.config.fps;
             self.stats.frames += 1;
-            let obs = self.capture(object, capsules, points);
+            let obs = self.capture(scene, points);
             if obs.is_none() {
                 self.stats.missed += 1;
             }

@@ -27,6 +27,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::model::{Frame, JointVector, PandaModel};
+use crate::sim::world::{PartShape, RobotPart};
 
 /// A capsule in the base frame: the segment `a`–`b` swept by a sphere of `radius`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +61,55 @@ const PANDA_CAPSULES: [(On, [f64; 3], usize, f64, f64); 11] = [
     (On::Hand, [0.0, 0.0, 0.04], 1, 0.04, 0.10),
     (On::Hand, [0.0, 0.0, 0.10], 1, 0.02, 0.10),
 ];
+
+/// The last this many of [`panda_capsules`]' capsules are the hand's (the renderer draws
+/// the hand as [`crate::sim::physics::scene::hand_boxes`] instead).
+pub const HAND_CAPSULES: usize = 2;
+
+/// Colour of the Panda's white link and hand covers (linear RGB; an eyeballed match to
+/// product photos: the renderer's look, not a realism parameter of the trials).
+const PANDA_WHITE: [f32; 3] = [0.82, 0.82, 0.80];
+/// Colour of the fingers (dark grey, as on the Franka Hand).
+const FINGER_GREY: [f32; 3] = [0.18, 0.18, 0.19];
+
+/// What the renderer draws of the robot at joint angles `q` with the fingers `opening`
+/// (m) apart, into `out` (cleared first): the links' capsules (as [`panda_capsules`]) and
+/// the hand's boxes (the contact physics' hand, at the TCP).
+pub fn panda_render_parts(
+    model: &PandaModel,
+    q: &JointVector,
+    opening: f64,
+    capsules: &mut Vec<Capsule>,
+    out: &mut Vec<RobotPart>,
+) {
+    out.clear();
+    panda_capsules(model, q, capsules);
+    let links = capsules.len().saturating_sub(HAND_CAPSULES);
+    out.extend(capsules[..links].iter().map(|c| RobotPart {
+        shape: PartShape::Capsule {
+            a: c.a.into(),
+            b: c.b.into(),
+            radius: c.radius,
+        },
+        colour: PANDA_WHITE,
+    }));
+    let tcp = model.pose(q, Frame::Tcp);
+    let r = tcp.rotation;
+    let orientation = [r.i, r.j, r.k, r.w];
+    for (k, (centre, half)) in crate::sim::physics::scene::hand_boxes(opening)
+        .into_iter()
+        .enumerate()
+    {
+        out.push(RobotPart {
+            shape: PartShape::Cuboid {
+                centre: tcp.transform_point(&Point3::from(centre)).coords.into(),
+                orientation,
+                half,
+            },
+            colour: if k == 0 { PANDA_WHITE } else { FINGER_GREY },
+        });
+    }
+}
 
 /// The arm's and hand's capsules at joint angles `q`, into `out` (cleared first).
 pub fn panda_capsules(model: &PandaModel, q: &JointVector, out: &mut Vec<Capsule>) {

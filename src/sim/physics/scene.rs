@@ -242,14 +242,57 @@ pub fn mjcf(spec: &SceneSpec) -> String {
     x
 }
 
+/// Half extents of the hand housing's box (m; x, y = closing axis, z = approach).
+pub const HOUSING_HALF_SIZE: [f64; 3] = [0.032, 0.1, 0.029];
+/// Half extents of a finger link across (x) and along (y) the closing axis (m).
+const FINGER_LINK_HALF: [f64; 2] = [0.0105, 0.005];
+/// A finger link's inner face is set back this far (m) from its pad's face.
+const FINGER_LINK_SETBACK: f64 = 0.002;
+
+/// Half height and centre z of a finger link (m, TCP frame): from the housing face down
+/// to the pad's top.
+fn finger_link_z() -> (f64, f64) {
+    let half_h = (-HOUSING_FACE_Z - PAD_HALF_SIZE) / 2.0;
+    (half_h, HOUSING_FACE_Z + half_h)
+}
+
+/// The hand's boxes with the fingers `opening` (m) apart, in the TCP frame, as the
+/// scene has them: `(centre, half extents)` of the housing, then of each finger's link
+/// and pad (+y finger first).
+pub fn hand_boxes(opening: f64) -> [([f64; 3], [f64; 3]); 5] {
+    let (p, s) = (PAD_HALF_THICKNESS, PAD_HALF_SIZE);
+    let (link_half_h, link_z) = finger_link_z();
+    let [hx, hy, hz] = HOUSING_HALF_SIZE;
+    let [lx, ly] = FINGER_LINK_HALF;
+    let half = (opening / 2.0).max(0.0);
+    let finger = |sign: f64| {
+        [
+            (
+                [0.0, sign * (half + FINGER_LINK_SETBACK + ly), link_z],
+                [lx, ly, link_half_h],
+            ),
+            ([0.0, sign * (half + p), 0.0], [s, p, s]),
+        ]
+    };
+    let [l1, p1] = finger(1.0);
+    let [l2, p2] = finger(-1.0);
+    [
+        ([0.0, 0.0, HOUSING_FACE_Z - hz], [hx, hy, hz]),
+        l1,
+        p1,
+        l2,
+        p2,
+    ]
+}
+
 fn hand_body(x: &mut String, half_open: f64) {
     let p = PAD_HALF_THICKNESS;
     let s = PAD_HALF_SIZE;
-    let housing_half_h = 0.029;
+    let [hx, hy, housing_half_h] = HOUSING_HALF_SIZE;
+    let [lx, ly] = FINGER_LINK_HALF;
     // Finger link: from the housing face down to the pad's top, set back 2 mm from the
     // pad face so that only the pads grip.
-    let link_half_h = (-HOUSING_FACE_Z - s) / 2.0;
-    let link_z = HOUSING_FACE_Z + link_half_h;
+    let (link_half_h, link_z) = finger_link_z();
     // The mocap body is only the target: friction needs the hand's real velocity, which a
     // mocap body does not have (MuJoCo moves it kinematically), so the hand is a free
     // body welded to the target (and gravity-compensated, as the arm holds it).
@@ -259,7 +302,7 @@ fn hand_body(x: &mut String, half_open: f64) {
     <body name="hand" pos="0.3 0 0.5" gravcomp="1">
       <freejoint name="hand"/>
       <inertial pos="0 0 {}" mass="0.73" diaginertia="0.001 0.0025 0.0017"/>
-      <geom name="housing" type="box" pos="0 0 {}" size="0.032 0.1 {housing_half_h}" contype="8" conaffinity="7" mass="0"/>"#,
+      <geom name="housing" type="box" pos="0 0 {}" size="{hx} {hy} {housing_half_h}" contype="8" conaffinity="7" mass="0"/>"#,
         HOUSING_FACE_Z - housing_half_h,
         HOUSING_FACE_Z - housing_half_h
     );
@@ -270,11 +313,11 @@ fn hand_body(x: &mut String, half_open: f64) {
         <joint name="{name}" type="slide" axis="0 {sign} 0" range="0 {half_open}" armature="0.1" damping="1"/>
         <inertial pos="0 {} 0" mass="0.015" diaginertia="2.375e-6 2.375e-6 7.5e-7"/>
         <geom name="{name}_pad" type="box" pos="0 {} 0" size="{s} {p} {s}" contype="8" conaffinity="7" condim="4" friction="0.1 0.005 0.0001"/>
-        <geom name="{name}_link" type="box" pos="0 {} {link_z}" size="0.0105 0.005 {link_half_h}" contype="8" conaffinity="7"/>
+        <geom name="{name}_link" type="box" pos="0 {} {link_z}" size="{lx} {ly} {link_half_h}" contype="8" conaffinity="7"/>
       </body>"#,
             sign * p,
             sign * p,
-            sign * (0.002 + 0.005),
+            sign * (FINGER_LINK_SETBACK + ly),
         );
     }
     x.push_str("    </body>\n");

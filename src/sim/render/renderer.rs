@@ -22,7 +22,7 @@
 use nalgebra::{UnitQuaternion, Vector2, Vector3};
 
 use crate::object::ObjectClass;
-use crate::sim::world::{SimObject, World};
+use crate::sim::world::{PartShape, RobotPart, SimObject, World};
 use crate::vision::bbox::BoundingBox;
 use crate::vision::camera::CameraModel;
 use crate::vision::frame::ImageFrame;
@@ -605,19 +605,10 @@ impl SimRenderer {
         rot: &UnitQuaternion<f64>,
         surface_z: f64,
     ) -> (usize, usize, usize, usize) {
-        let full = (0, self.width, 0, self.height);
         let c = Vector3::from(obj.position);
         let half = Vector3::from(obj.size) / 2.0;
         let shadow_r = obj.size[0].max(obj.size[1]) * 0.75;
-        let mut pts = Vec::with_capacity(12);
-        for k in 0..8 {
-            let s = Vector3::new(
-                if k & 1 == 0 { -1.0 } else { 1.0 },
-                if k & 2 == 0 { -1.0 } else { 1.0 },
-                if k & 4 == 0 { -1.0 } else { 1.0 },
-            );
-            pts.push(c + rot * half.component_mul(&s));
-        }
+        let mut pts = box_corners(&c, rot, &half);
         for (dx, dy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
             pts.push(Vector3::new(
                 c.x + dx * shadow_r,
@@ -625,13 +616,20 @@ impl SimRenderer {
                 surface_z,
             ));
         }
+        self.rect_of(&pts)
+    }
+
+    /// Screen rectangle `[x0, x1) × [y0, y1)` that contains the points `pts` (the whole
+    /// image when one is behind the camera or far outside its field).
+    fn rect_of(&self, pts: &[Vector3<f64>]) -> (usize, usize, usize, usize) {
+        let full = (0, self.width, 0, self.height);
         let (mut x0, mut y0, mut x1, mut y1) = (
             f64::INFINITY,
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::NEG_INFINITY,
         );
-        for p in &pts {
+        for p in pts {
             let q = self.model.to_camera(p);
             if q.z <= 1e-3 {
                 return full;
@@ -832,7 +830,12 @@ impl SimRenderer {
             }
         }
 
-        // 4. Noise: triangular approximation of N(0, σ²) from 2 × 10 bits per channel.
+        // 4. The arm and the hand, over the objects where they are nearer.
+        for part in &world.robot {
+            self.draw_part(part, &light, intensity, out, ids.as_deref_mut());
+        }
+
+        // 5. Noise: triangular approximation of N(0, σ²) from 2 × 10 bits per channel.
         if options.noise_std > 0.0 {
             let scale = options.noise_std / 417.6;
             let key = mix(options.seed ^ mix(frame.wrapping_add(0x5851_f42d_4c95_7f2d)));
@@ -848,6 +851,177 @@ impl SimRenderer {
             }
         }
     }
+}
+
+/// Entry distance of the unit ray `o + t d` into the capsule `a`–`b` of radius `r`, and
+/// the outward normal there (Quílez's ray–capsule intersection: the cylinder, then the
+/// nearer end cap's sphere).
+fn intersect_capsule(o: &V3, d: &V3, a: &V3, b: &V3, r: f32) -> Option<(f32, V3)> {
+    let ba = b - a;
+    let oa = o - a;
+    let baba = ba.dot(&ba);
+    let bard = ba.dot(d);
+    let baoa = ba.dot(&oa);
+    let rdoa = d.dot(&oa);
+    let oaoa = oa.dot(&oa);
+    let k2 = baba - bard * bard;
+    if k2 > 1e-12 && baba > 1e-12 {
+        let k1 = baba * rdoa - baoa * bard;
+        let k0 = baba * oaoa - baoa * baoa - r * r * baba;
+        let h = k1 * k1 - k2 * k0;
+        if h < 0.0 {
+            return None;
+        }
+        let t = (-k1 - h.sqrt()) / k2;
+        let y = baoa + t * bard;
+        if y > 0.0 && y < baba && t > 1e-6 {
+            let p = o + d * t;
+            let n = (p - a - ba * (y / baba)) / r;
+            return Some((t, n));
+        }
+    }
+    // The end caps: the sphere at the end on the ray's side of the cylinder.
+    let mut best: Option<(f32, V3)> = None;
+    for c in [a, b] {
+        let oc = o - c;
+        let hb = d.dot(&oc);
+        let h = hb * hb - (oc.dot(&oc) - r * r);
+        if h < 0.0 {
+            continue;
+        }
+        let t = -hb - h.sqrt();
+        if t > 1e-6 && best.is_none_or(|(bt, _)| t < bt) {
+            best = Some((t, (o + d * t - c) / r));
+        }
+    }
+    best
+}
+
+/// Entry distance of the ray `o + t d` (box frame) into the box `|x| ≤ half`, and the
+/// outward normal of the face it enters (box frame).
+fn intersect_cuboid(o: &V3, d: &V3, half: &V3) -> Option<(f32, V3)> {
+    let (mut t0, mut t1) = (f32::NEG_INFINITY, f32::INFINITY);
+    let mut axis = 0;
+    for k in 0..3 {
+        let (a, b) = slab(o[k], d[k], -half[k], half[k])?;
+        if a > t0 {
+            t0 = a;
+            axis = k;
+        }
+        t1 = t1.min(b);
+    }
+    if t0 > t1 || t0 <= 1e-6 {
+        return None;
+    }
+    let mut n = V3::zeros();
+    n[axis] = if d[axis] > 0.0 { -1.0 } else { 1.0 };
+    Some((t0, n))
+}
+
+impl SimRenderer {
+    /// Draws one part of the robot with the depth test (its pixels are background in the
+    /// id image: the objects' boxes are what the arm leaves visible).
+    fn draw_part(
+        &mut self,
+        part: &RobotPart,
+        light: &V3,
+        intensity: f32,
+        out: &mut ImageFrame,
+        mut ids: Option<&mut Vec<u8>>,
+    ) {
+        let f = |v: [f64; 3]| V3::new(v[0] as f32, v[1] as f32, v[2] as f32);
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        // The shape as a function of the pixel's ray, and the base-frame corners of its
+        // bounding box for the screen rectangle.
+        let (corners, shape): (Vec<Vector3<f64>>, Box<dyn Fn(&V3) -> Option<(f32, V3)>>) =
+            match part.shape {
+                PartShape::Capsule { a, b, radius } => {
+                    if !(finite(&a) && finite(&b) && radius.is_finite() && radius > 0.0) {
+                        return;
+                    }
+                    let (lo, hi) = (
+                        Vector3::from(a).inf(&Vector3::from(b)).add_scalar(-radius),
+                        Vector3::from(a).sup(&Vector3::from(b)).add_scalar(radius),
+                    );
+                    let (o, pa, pb, r) = (self.origin, f(a), f(b), radius as f32);
+                    (
+                        box_corners(
+                            &((lo + hi) / 2.0),
+                            &UnitQuaternion::identity(),
+                            &((hi - lo) / 2.0),
+                        ),
+                        Box::new(move |d: &V3| intersect_capsule(&o, d, &pa, &pb, r)),
+                    )
+                }
+                PartShape::Cuboid {
+                    centre,
+                    orientation,
+                    half,
+                } => {
+                    let [qx, qy, qz, qw] = orientation;
+                    let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
+                    if !(finite(&centre) && finite(&half) && q.norm() > 1e-9) {
+                        return;
+                    }
+                    let rot = UnitQuaternion::from_quaternion(q);
+                    let rinv = rot
+                        .inverse()
+                        .to_rotation_matrix()
+                        .into_inner()
+                        .cast::<f32>();
+                    let r = rot.to_rotation_matrix().into_inner().cast::<f32>();
+                    let o_local = rinv * (self.origin - f(centre));
+                    let h = f(half);
+                    (
+                        box_corners(&Vector3::from(centre), &rot, &Vector3::from(half)),
+                        Box::new(move |d: &V3| {
+                            intersect_cuboid(&o_local, &(rinv * d), &h).map(|(t, n)| (t, r * n))
+                        }),
+                    )
+                }
+            };
+        let (x0, x1, y0, y1) = self.rect_of(&corners);
+        let w = self.width;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let i = y * w + x;
+                let r = self.rays[i];
+                if r[0].is_nan() {
+                    continue;
+                }
+                let Some((t, n)) = shape(&V3::new(r[0], r[1], r[2])) else {
+                    continue;
+                };
+                if t >= self.depth[i] {
+                    continue;
+                }
+                self.depth[i] = t;
+                let shade = (0.35 + 0.65 * n.dot(light).max(0.0)) * intensity;
+                out.data[i * 3..i * 3 + 3].copy_from_slice(&rgb_u8(part.colour, shade));
+                if let Some(ids) = ids.as_deref_mut() {
+                    ids[i] = 0;
+                }
+            }
+        }
+    }
+}
+
+/// The 8 corners of the box `centre + rot · (±half)`.
+fn box_corners(
+    centre: &Vector3<f64>,
+    rot: &UnitQuaternion<f64>,
+    half: &Vector3<f64>,
+) -> Vec<Vector3<f64>> {
+    (0..8)
+        .map(|k| {
+            let s = Vector3::new(
+                if k & 1 == 0 { -1.0 } else { 1.0 },
+                if k & 2 == 0 { -1.0 } else { 1.0 },
+                if k & 4 == 0 { -1.0 } else { 1.0 },
+            );
+            centre + rot * half.component_mul(&s)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -68,6 +68,38 @@ pub struct Belt {
     pub colour: [f32; 3],
 }
 
+/// The shape of a [`RobotPart`] (base frame, m).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum PartShape {
+    /// The segment `a`–`b` swept by a sphere of `radius` (an arm link).
+    Capsule {
+        /// One end of the axis.
+        a: [f64; 3],
+        /// The other end.
+        b: [f64; 3],
+        /// Radius.
+        radius: f64,
+    },
+    /// A box (the hand's housing and fingers).
+    Cuboid {
+        /// Centre.
+        centre: [f64; 3],
+        /// Rotation box → base, `[qx, qy, qz, qw]`.
+        orientation: [f64; 4],
+        /// Half extents along the box's axes.
+        half: [f64; 3],
+    },
+}
+
+/// A piece of the arm or hand the renderer draws in front of or behind the objects.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RobotPart {
+    /// Where and what.
+    pub shape: PartShape,
+    /// Colour (linear RGB, 0–1).
+    pub colour: [f32; 3],
+}
+
 /// Everything the renderer draws.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct World {
@@ -77,6 +109,9 @@ pub struct World {
     pub belt: Option<Belt>,
     /// The objects.
     pub objects: Vec<SimObject>,
+    /// The arm's links and the hand, when they are in the picture (none by default).
+    #[serde(default)]
+    pub robot: Vec<RobotPart>,
     /// Direction towards the light (base frame, normalized by the renderer).
     pub light_direction: [f64; 3],
     /// Brightness of the light (1 = nominal).
@@ -102,6 +137,7 @@ impl Default for World {
                 colour: [0.10, 0.10, 0.11],
             }),
             objects: Vec::new(),
+            robot: Vec::new(),
             light_direction: [0.3, 0.2, 1.0],
             light_intensity: 1.0,
         }

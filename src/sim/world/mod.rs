@@ -12,7 +12,7 @@ pub mod description;
 pub mod sim_world;
 
 pub use config::{BeltConfig, PerceptionConfig, PlaceConfig, WorldConfig};
-pub use description::{Belt, SimObject, Table, World};
+pub use description::{Belt, PartShape, RobotPart, SimObject, Table, World};
 pub use sim_world::{
     GraspOutcome, SimWorld, TrialObject, WorldFailure, empty_render_world, place_location,
 };

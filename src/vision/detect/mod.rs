@@ -16,6 +16,7 @@ use serde::Serialize;
 use super::bbox::BoundingBox;
 use super::config::{DetectorBackend, DetectorConfig};
 use super::frame::ImageFrame;
+use crate::object::ObjectClass;
 
 /// One detected object.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -100,6 +101,22 @@ pub trait Detector: Send {
     fn stats(&self) -> DetectorStats;
     /// The detector's class names, in class-id order.
     fn class_names(&self) -> &[String];
+}
+
+/// The highest-scoring box per class among `detections` (classes by name, indexed by
+/// [`ObjectClass::index`]; others and NaN scores ignored).
+pub fn best_per_class(detections: &[Detection]) -> [Option<&Detection>; 3] {
+    let mut best: [Option<&Detection>; 3] = [None; 3];
+    for d in detections {
+        let Some(class) = ObjectClass::ALL.iter().find(|c| c.name() == d.class) else {
+            continue;
+        };
+        let slot = &mut best[class.index()];
+        if slot.is_none_or(|b| d.score > b.score) && d.score.is_finite() {
+            *slot = Some(d);
+        }
+    }
+    best
 }
 
 /// Checks that a frame is RGB8 with a buffer of the size its header says.
