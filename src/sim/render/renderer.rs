@@ -919,6 +919,55 @@ fn intersect_cuboid(o: &V3, d: &V3, half: &V3) -> Option<(f32, V3)> {
 }
 
 impl SimRenderer {
+    /// Screen rectangle `[x0, x1) × [y0, y1)` of the pixels whose rays pass through the
+    /// sphere `centre`, `radius` (base frame); `None` when none does. Rays are tested on
+    /// a grid of every [`GRID`]th pixel against the sphere grown by twice the distance
+    /// between grid rays at its range, and the rectangle of the hits is grown by a grid
+    /// step, so no pixel of the sphere is left out (the whole image when the camera is
+    /// inside the sphere).
+    fn sphere_rect(&self, centre: &V3, radius: f32) -> Option<(usize, usize, usize, usize)> {
+        const GRID: usize = 8;
+        if self.width == 0 || self.height == 0 {
+            return None;
+        }
+        let rel = centre - self.origin;
+        let dist = rel.norm();
+        if dist <= radius {
+            return Some((0, self.width, 0, self.height));
+        }
+        let step = GRID as f32 / self.model.fx.min(self.model.fy).max(1.0) as f32;
+        let grown = radius + 2.0 * step * dist;
+        let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
+        let sample = |x: usize, y: usize| -> bool {
+            let r = self.rays[y * self.width + x];
+            if r[0].is_nan() {
+                return false;
+            }
+            let d = V3::new(r[0], r[1], r[2]);
+            let along = rel.dot(&d);
+            along > -grown && (rel - d * along.max(0.0)).norm_squared() < grown * grown
+        };
+        let xs = (0..self.width).step_by(GRID).chain([self.width - 1]);
+        for x in xs {
+            for y in (0..self.height).step_by(GRID).chain([self.height - 1]) {
+                if sample(x, y) {
+                    x0 = x0.min(x);
+                    y0 = y0.min(y);
+                    x1 = x1.max(x);
+                    y1 = y1.max(y);
+                }
+            }
+        }
+        (x0 <= x1).then(|| {
+            (
+                x0.saturating_sub(GRID),
+                (x1 + GRID + 1).min(self.width),
+                y0.saturating_sub(GRID),
+                (y1 + GRID + 1).min(self.height),
+            )
+        })
+    }
+
     /// Draws one part of the robot with the depth test (its pixels are background in the
     /// id image: the objects' boxes are what the arm leaves visible).
     fn draw_part(
@@ -931,56 +980,49 @@ impl SimRenderer {
     ) {
         let f = |v: [f64; 3]| V3::new(v[0] as f32, v[1] as f32, v[2] as f32);
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        // The shape as a function of the pixel's ray, and the base-frame corners of its
-        // bounding box for the screen rectangle.
-        let (corners, shape): (Vec<Vector3<f64>>, Box<dyn Fn(&V3) -> Option<(f32, V3)>>) =
-            match part.shape {
-                PartShape::Capsule { a, b, radius } => {
-                    if !(finite(&a) && finite(&b) && radius.is_finite() && radius > 0.0) {
-                        return;
-                    }
-                    let (lo, hi) = (
-                        Vector3::from(a).inf(&Vector3::from(b)).add_scalar(-radius),
-                        Vector3::from(a).sup(&Vector3::from(b)).add_scalar(radius),
-                    );
-                    let (o, pa, pb, r) = (self.origin, f(a), f(b), radius as f32);
-                    (
-                        box_corners(
-                            &((lo + hi) / 2.0),
-                            &UnitQuaternion::identity(),
-                            &((hi - lo) / 2.0),
-                        ),
-                        Box::new(move |d: &V3| intersect_capsule(&o, d, &pa, &pb, r)),
-                    )
+        // The shape as a function of the pixel's ray, and its bounding sphere (base frame)
+        // for the screen rectangle.
+        let (bound, shape): ((V3, f32), Box<dyn Fn(&V3) -> Option<(f32, V3)>>) = match part.shape {
+            PartShape::Capsule { a, b, radius } => {
+                if !(finite(&a) && finite(&b) && radius.is_finite() && radius > 0.0) {
+                    return;
                 }
-                PartShape::Cuboid {
-                    centre,
-                    orientation,
-                    half,
-                } => {
-                    let [qx, qy, qz, qw] = orientation;
-                    let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
-                    if !(finite(&centre) && finite(&half) && q.norm() > 1e-9) {
-                        return;
-                    }
-                    let rot = UnitQuaternion::from_quaternion(q);
-                    let rinv = rot
-                        .inverse()
-                        .to_rotation_matrix()
-                        .into_inner()
-                        .cast::<f32>();
-                    let r = rot.to_rotation_matrix().into_inner().cast::<f32>();
-                    let o_local = rinv * (self.origin - f(centre));
-                    let h = f(half);
-                    (
-                        box_corners(&Vector3::from(centre), &rot, &Vector3::from(half)),
-                        Box::new(move |d: &V3| {
-                            intersect_cuboid(&o_local, &(rinv * d), &h).map(|(t, n)| (t, r * n))
-                        }),
-                    )
+                let (o, pa, pb, r) = (self.origin, f(a), f(b), radius as f32);
+                (
+                    ((pa + pb) / 2.0, (pb - pa).norm() / 2.0 + r),
+                    Box::new(move |d: &V3| intersect_capsule(&o, d, &pa, &pb, r)),
+                )
+            }
+            PartShape::Cuboid {
+                centre,
+                orientation,
+                half,
+            } => {
+                let [qx, qy, qz, qw] = orientation;
+                let q = nalgebra::Quaternion::new(qw, qx, qy, qz);
+                if !(finite(&centre) && finite(&half) && q.norm() > 1e-9) {
+                    return;
                 }
-            };
-        let (x0, x1, y0, y1) = self.rect_of(&corners);
+                let rot = UnitQuaternion::from_quaternion(q);
+                let rinv = rot
+                    .inverse()
+                    .to_rotation_matrix()
+                    .into_inner()
+                    .cast::<f32>();
+                let r = rot.to_rotation_matrix().into_inner().cast::<f32>();
+                let o_local = rinv * (self.origin - f(centre));
+                let h = f(half);
+                (
+                    (f(centre), h.norm()),
+                    Box::new(move |d: &V3| {
+                        intersect_cuboid(&o_local, &(rinv * d), &h).map(|(t, n)| (t, r * n))
+                    }),
+                )
+            }
+        };
+        let Some((x0, x1, y0, y1)) = self.sphere_rect(&bound.0, bound.1) else {
+            return;
+        };
         let w = self.width;
         for y in y0..y1 {
             for x in x0..x1 {
