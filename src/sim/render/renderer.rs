@@ -982,7 +982,7 @@ impl SimRenderer {
         let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
         // The shape as a function of the pixel's ray, and its bounding sphere (base frame)
         // for the screen rectangle.
-        let (bound, shape): ((V3, f32), Box<dyn Fn(&V3) -> Option<(f32, V3)>>) = match part.shape {
+        let (bound, shape): ((V3, f32), Box<RayHit>) = match part.shape {
             PartShape::Capsule { a, b, radius } => {
                 if !(finite(&a) && finite(&b) && radius.is_finite() && radius > 0.0) {
                     return;
@@ -1047,6 +1047,9 @@ impl SimRenderer {
         }
     }
 }
+
+/// A shape's entry distance and outward normal along a pixel's unit ray (base frame).
+type RayHit = dyn Fn(&V3) -> Option<(f32, V3)>;
 
 /// The 8 corners of the box `centre + rot · (±half)`.
 fn box_corners(
