@@ -180,11 +180,6 @@ impl PerceptionModel {
         self
     }
 
-    /// The cameras as they really are (top, side).
-    pub fn true_cameras(&self) -> &[CameraModel; 2] {
-        &self.truth
-    }
-
     /// True when the boxes come from rendered images and the detector.
     pub fn renders(&self) -> bool {
         self.rendered.is_some()
