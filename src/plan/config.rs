@@ -35,6 +35,15 @@ pub struct TasksConfig {
     pub side_standoff_m: f64,
     /// Lift after grasping (m).
     pub lift_m: f64,
+    /// Setting an object down, the last this many metres above the place location are
+    /// lowered at most at `touchdown_speed`, so the object meets the table at that speed
+    /// rather than the segment's; 0 lowers the whole way at `touchdown_speed`.
+    pub touchdown_m: f64,
+    /// Peak speed of that last part (m/s).
+    pub touchdown_speed: f64,
+    /// The release starts once the measured TCP is this far above the lowering's set-point
+    /// (m): the table holds the object up. Above the sag of a held object under its weight.
+    pub touchdown_contact_m: f64,
     /// Duration of the final descent onto a moving object (s).
     pub descend_s: f64,
     /// Detections the estimate must have before a plan starts.
@@ -66,6 +75,20 @@ impl Default for TasksConfig {
             hover_m: 0.10,
             side_standoff_m: 0.12,
             lift_m: 0.15,
+            // A bowl hanging tilted from its rim meets the table up to 3 cm before the
+            // planned place height (measured: `graspd sim --scenario conveyor`, the
+            // object's height at first contact during `lower to place`).
+            touchdown_m: 0.04,
+            // Measured, `graspd sim --scenario conveyor --speeds 0.06 --trials 40 --seed 1`
+            // (README "Safety stops"): the full-speed lowering (≈0.3 m/s at contact) had 9
+            // wrist stops in `lower to place`; 0.05 and 0.10 m/s had none but pressed the
+            // tilted bowl slowly instead of knocking it flat (25 and 15 `misplaced`);
+            // 0.15 m/s: no stop, no `misplaced`.
+            touchdown_speed: 0.15,
+            // 5 mm ≈ 2.6 N at the default 525 N/m; a held bowl sags ~3 mm below the
+            // set-point under its weight (measured in the same runs), the other way.
+            // Without this early end, 6 `misplaced` in the same 40 trials.
+            touchdown_contact_m: 0.005,
             descend_s: 1.1,
             min_detections: 8,
             stale_s: 0.4,
@@ -95,6 +118,14 @@ impl TasksConfig {
             ("tasks.hover_m", self.hover_m, 0.0, 0.5),
             ("tasks.side_standoff_m", self.side_standoff_m, 0.0, 0.5),
             ("tasks.lift_m", self.lift_m, 0.0, 0.5),
+            ("tasks.touchdown_m", self.touchdown_m, 0.0, 0.2),
+            ("tasks.touchdown_speed", self.touchdown_speed, 0.005, 1.5),
+            (
+                "tasks.touchdown_contact_m",
+                self.touchdown_contact_m,
+                0.001,
+                0.05,
+            ),
             ("tasks.descend_s", self.descend_s, 0.1, 5.0),
             ("tasks.stale_s", self.stale_s, 0.05, 10.0),
             ("tasks.approach_speed", self.approach_speed, 0.01, 1.5),

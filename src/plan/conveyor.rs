@@ -467,14 +467,21 @@ impl TaskPlanner for ConveyorGrasp {
             }
             Step::Carry => {
                 if self.runner.stream(now, 0.0, actions) {
-                    let seg = self.segment(self.place + self.hold);
-                    self.pose = Some(seg.end());
-                    self.runner.start(Move::Segment(seg), now);
+                    let from = self
+                        .pose
+                        .unwrap_or((self.place, UnitQuaternion::identity()));
+                    let lower = Move::set_down(from, (self.place + self.hold, from.1), &self.tasks);
+                    self.pose = Some(lower.end());
+                    self.runner.start(lower, now);
                     self.enter(Step::Lower, now);
                 }
             }
             Step::Lower => {
-                if self.runner.stream(now, self.tasks.settle_s, actions) {
+                let tcp_z = input.loop_stats.position[2];
+                if self
+                    .runner
+                    .stream_set_down(now, self.tasks.settle_s, tcp_z, actions)
+                {
                     self.enter(Step::Release, now);
                 }
             }

@@ -139,14 +139,86 @@ pub enum Move {
     Segment(Segment),
     /// A DMP rollout.
     Trajectory(Box<CartesianTrajectory>),
+    /// Setting an object down ([`Move::set_down`]): a segment to `touchdown_m` above the
+    /// place, at rest there, then the last `touchdown_m` slowly (at most `touchdown_speed`).
+    SetDown {
+        /// To above the place.
+        above: Segment,
+        /// The slow last part.
+        touchdown: Segment,
+        /// The object stands on the table once the measured TCP is this far (m) above the
+        /// streamed set-point: the move ends there ([`Move::touched_down`]).
+        contact_m: f64,
+    },
 }
 
 impl Move {
+    /// Lowers a held object from `from` onto the place pose `to` (`[tasks]` speeds): the
+    /// object meets the table in the last `touchdown_m`, at most at `touchdown_speed`,
+    /// instead of at the segment's speed. A held object touching the table at ≈0.3 m/s (a
+    /// bowl hanging tilted from its rim touches up to 3 cm early) is an impact that spins
+    /// the wrist past the guard's joint-velocity limit (measured: 22 of 35 conveyor safety
+    /// stops in 160 trials at 2–14 cm/s were joint 6 during `lower to place`, at 2.4–2.7
+    /// rad/s against 2.35). When `from` is less than `touchdown_m` above `to`, all of it is
+    /// slow. The planners start the release once the object stands on the table
+    /// ([`Move::touched_down`]) and let the move go on meanwhile.
+    pub fn set_down(
+        from: (Vector3<f64>, UnitQuaternion<f64>),
+        to: (Vector3<f64>, UnitQuaternion<f64>),
+        tasks: &super::TasksConfig,
+    ) -> Move {
+        let t = tasks;
+        let seg = |a: (Vector3<f64>, UnitQuaternion<f64>),
+                   b: (Vector3<f64>, UnitQuaternion<f64>),
+                   v: f64| {
+            Segment::new(
+                a.0,
+                a.1,
+                b.0,
+                b.1,
+                v,
+                t.segment_angular_speed,
+                t.min_segment_s,
+            )
+        };
+        let above = (to.0 + Vector3::new(0.0, 0.0, t.touchdown_m), to.1);
+        let slow = t.touchdown_speed.min(t.segment_speed);
+        if t.touchdown_m <= 0.0 || from.0.z <= above.0.z {
+            // At rest at once, then the slow part.
+            return Move::SetDown {
+                above: seg(from, from, slow),
+                touchdown: seg(from, to, slow),
+                contact_m: t.touchdown_contact_m,
+            };
+        }
+        Move::SetDown {
+            above: seg(from, above, t.segment_speed),
+            touchdown: seg(above, to, slow),
+            contact_m: t.touchdown_contact_m,
+        }
+    }
+
+    /// For a [`Move::SetDown`]: whether the object stands on the table at move time `t`,
+    /// the measured TCP height being `tcp_z` (m): the TCP is `contact_m` above the
+    /// set-point (the table holds the object up while the set-point goes on down). Always
+    /// false for other moves.
+    pub fn touched_down(&self, t: f64, tcp_z: f64) -> bool {
+        match self {
+            Move::SetDown { contact_m, .. } => {
+                tcp_z - self.point(t, 0.0).target.position.z > *contact_m
+            }
+            _ => false,
+        }
+    }
+
     /// Duration (s).
     pub fn duration(&self) -> f64 {
         match self {
             Move::Segment(s) => s.duration(),
             Move::Trajectory(t) => t.duration(),
+            Move::SetDown {
+                above, touchdown, ..
+            } => above.duration() + touchdown.duration(),
         }
     }
 
@@ -158,6 +230,7 @@ impl Move {
                 let p = t.final_pose();
                 (p.position, p.orientation)
             }
+            Move::SetDown { touchdown, .. } => touchdown.end(),
         }
     }
 
@@ -166,17 +239,70 @@ impl Move {
         match self {
             Move::Segment(s) => s.point(t, now),
             Move::Trajectory(traj) => trajectory_point(traj, t, now, None),
+            Move::SetDown { above, .. } if t < above.duration() => above.point(t, now),
+            Move::SetDown {
+                above, touchdown, ..
+            } => touchdown.point(t - above.duration(), now),
         }
     }
 
     /// True when every point lies in the box.
     pub fn inside(&self, min: &[f64; 3], max: &[f64; 3]) -> bool {
+        let segment_inside = |s: &Segment| {
+            let (a, b) = (s.point(0.0, 0.0).target.position, s.end().0);
+            (0..3).all(|i| a[i] >= min[i] && a[i] <= max[i] && b[i] >= min[i] && b[i] <= max[i])
+        };
         match self {
-            Move::Segment(s) => {
-                let (a, b) = (s.point(0.0, 0.0).target.position, s.end().0);
-                (0..3).all(|i| a[i] >= min[i] && a[i] <= max[i] && b[i] >= min[i] && b[i] <= max[i])
-            }
+            Move::Segment(s) => segment_inside(s),
             Move::Trajectory(t) => t.first_outside(min, max).is_none(),
+            Move::SetDown {
+                above, touchdown, ..
+            } => segment_inside(above) && segment_inside(touchdown),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plan::TasksConfig;
+
+    #[test]
+    fn set_down_meets_the_table_slowly_and_ends_at_the_place() {
+        let tasks = TasksConfig::default();
+        let q = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let place = Vector3::new(0.30, -0.40, 0.0425);
+        let from = place + Vector3::new(0.0, 0.0, tasks.hover_m);
+        let m = Move::set_down((from, q), (place, q), &tasks);
+        assert!(matches!(m, Move::SetDown { .. }), "{m:?}");
+        assert!((m.end().0 - place).norm() < 1e-12);
+        let (mut t, mut fastest_low, mut fastest) = (0.0, 0.0f64, 0.0f64);
+        while t <= m.duration() {
+            let p = m.point(t, t);
+            let v = p.linear_velocity.norm();
+            fastest = fastest.max(v);
+            if p.target.position.z < place.z + tasks.touchdown_m - 1e-9 {
+                fastest_low = fastest_low.max(v);
+            }
+            t += 0.001;
+        }
+        // The old single segment at `segment_speed` was still at ~0.2 m/s 2 cm above.
+        assert!(
+            fastest_low <= tasks.touchdown_speed + 1e-9,
+            "{fastest_low} m/s within {} m of the place",
+            tasks.touchdown_m
+        );
+        assert!(
+            fastest > tasks.touchdown_speed,
+            "the way down is not all slow"
+        );
+        assert!((m.point(m.duration() + 1.0, 0.0).target.position - place).norm() < 1e-12);
+        // Already low: one slow segment.
+        let low = place + Vector3::new(0.0, 0.0, 0.01);
+        let m = Move::set_down((low, q), (place, q), &tasks);
+        assert!(matches!(m, Move::Segment(_)));
+        assert!(
+            m.point(m.duration() / 2.0, 0.0).linear_velocity.norm() <= tasks.touchdown_speed + 1e-9
+        );
     }
 }

@@ -102,6 +102,25 @@ impl MoveRunner {
         )));
         t >= m.duration() + settle
     }
+
+    /// [`Self::stream`] for a set-down ([`Move::set_down`]), over as soon as the object
+    /// stands on the table ([`Move::touched_down`] with the measured TCP height `tcp_z`),
+    /// else like [`Self::stream`]. The move itself goes on (the release streams it): as
+    /// the fingers open, the hand follows it down the last few mm and pushes an object
+    /// that touched down tilted flat, instead of leaving it leaning on a finger.
+    pub(crate) fn stream_set_down(
+        &mut self,
+        now: f64,
+        settle: f64,
+        tcp_z: f64,
+        actions: &mut Vec<PlannerAction>,
+    ) -> bool {
+        let touched = self
+            .current
+            .as_ref()
+            .is_some_and(|(m, t0)| m.touched_down(now - t0, tcp_z));
+        self.stream(now, settle, actions) || touched
+    }
 }
 
 /// The static plan for one object of class orange or bottle.
@@ -272,7 +291,7 @@ impl PickPlace {
             }
             // The DMP ends at the place location or above it (it starts no lower than the
             // lift): put the object down there.
-            Step::Lower => self.segment(self.place + self.hold, q),
+            Step::Lower => Move::set_down((p, q), (self.place + self.hold, q), &self.tasks),
             Step::Return => {
                 let (hp, hq) = self.home.ok_or("no home pose")?;
                 self.segment(hp, hq)
@@ -386,6 +405,17 @@ impl TaskPlanner for PickPlace {
                     && let Err(e) = self.advance(now)
                 {
                     return self.abort(now, e, actions);
+                }
+            }
+            Step::Lower => {
+                let tcp_z = input.loop_stats.position[2];
+                if self
+                    .runner
+                    .stream_set_down(now, self.tasks.settle_s, tcp_z, actions)
+                {
+                    if let Err(e) = self.advance(now) {
+                        return self.abort(now, e, actions);
+                    }
                 }
             }
             _ => {
