@@ -463,3 +463,38 @@ fn the_hand_occludes_the_bowl_during_the_top_down_descent() {
     }
     assert!(occluded_in_descent > 0, "no occlusion during any descent");
 }
+
+#[test]
+fn a_held_bowl_is_set_down_without_tripping_the_velocity_guard() {
+    // Before `Move::set_down` these seeds (pf, 6 cm/s) ended in a safety stop of joint 6
+    // during `lower to place` (2.40–2.66 rad/s against 2.35): the bowl, hanging tilted from
+    // its rim, hit the table at ≈0.3 m/s. Now the last `touchdown_m` is at most
+    // `touchdown_speed`, and the release starts on contact.
+    let config = Config::embedded_sim().expect("config");
+    let model = PandaModel::embedded().expect("model");
+    let mut set_down = 0;
+    for seed in [7u64, 12, 14] {
+        let s = TrialSpec {
+            filter: FilterKind::Pf,
+            ..spec(Scenario::Conveyor, ObjectClass::Bowl, seed)
+        };
+        let r = run_trial(&config, &model, &s, true, false).expect("trial");
+        if !r.grasped {
+            continue;
+        }
+        let last = r.steps.last().map(|(name, _)| *name);
+        let lowering = matches!(last, Some("lower to place" | "release"));
+        assert!(
+            !(lowering && r.safety_stop.is_some()),
+            "seed {seed}: {:?} in {last:?}",
+            r.safety_stop
+        );
+        if r.steps.iter().any(|(name, _)| *name == "lower to place") {
+            set_down += 1;
+        }
+    }
+    assert!(
+        set_down > 0,
+        "no trial reached the set-down: the test proves nothing"
+    );
+}

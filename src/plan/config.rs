@@ -35,8 +35,8 @@ pub struct TasksConfig {
     pub side_standoff_m: f64,
     /// Lift after grasping (m).
     pub lift_m: f64,
-    /// Setting an object down, the last this many metres above the place location are
-    /// lowered at most at `touchdown_speed`, so the object meets the table at that speed
+    /// Setting an object down off the belt (the conveyor plan's `lower to place`), the last
+    /// this many metres above the place location are lowered at most at `touchdown_speed`, so the object meets the table at that speed
     /// rather than the segment's; 0 lowers the whole way at `touchdown_speed`.
     pub touchdown_m: f64,
     /// Peak speed of that last part (m/s).

@@ -25,8 +25,9 @@
 //! the arm rises `hover_m` and the task aborts; nothing moves toward a stale target.
 //! During the descent the hand hides the object from the top camera, so the descent
 //! follows the prediction of an estimate up to `stale_s + descend_s` old.
-//! After the grasp: lift, carry to above the place location, lower the object onto it,
-//! open, return.
+//! After the grasp: lift, carry to above the place location, lower the object onto it
+//! ([`Move::set_down`]: the last `touchdown_m` at most at `touchdown_speed`, the release
+//! starting once the table holds the object up), open, return.
 
 use nalgebra::{UnitQuaternion, Vector3};
 

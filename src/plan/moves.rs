@@ -157,7 +157,7 @@ impl Move {
     /// object meets the table in the last `touchdown_m`, at most at `touchdown_speed`,
     /// instead of at the segment's speed. A held object touching the table at ≈0.3 m/s (a
     /// bowl hanging tilted from its rim touches up to 3 cm early) is an impact that spins
-    /// the wrist past the guard's joint-velocity limit (measured: 22 of 35 conveyor safety
+    /// the wrist past the guard's joint-velocity limit (measured: 26 of 35 conveyor safety
     /// stops in 160 trials at 2–14 cm/s were joint 6 during `lower to place`, at 2.4–2.7
     /// rad/s against 2.35). When `from` is less than `touchdown_m` above `to`, all of it is
     /// slow. The planners start the release once the object stands on the table
@@ -297,12 +297,21 @@ mod tests {
             "the way down is not all slow"
         );
         assert!((m.point(m.duration() + 1.0, 0.0).target.position - place).norm() < 1e-12);
-        // Already low: one slow segment.
+        // Contact: the TCP held up above the set-point by more than `touchdown_contact_m`.
+        let t = m.duration() - 0.1;
+        let z = m.point(t, t).target.position.z;
+        assert!(!m.touched_down(t, z + tasks.touchdown_contact_m * 0.5));
+        assert!(m.touched_down(t, z + tasks.touchdown_contact_m * 1.5));
+        let plain = Move::Segment(Segment::new(from, q, place, q, 0.35, 1.2, 0.5));
+        assert!(!plain.touched_down(t, z + 1.0));
+        // Already low: all of it slow.
         let low = place + Vector3::new(0.0, 0.0, 0.01);
         let m = Move::set_down((low, q), (place, q), &tasks);
-        assert!(matches!(m, Move::Segment(_)));
-        assert!(
-            m.point(m.duration() / 2.0, 0.0).linear_velocity.norm() <= tasks.touchdown_speed + 1e-9
-        );
+        assert!((m.end().0 - place).norm() < 1e-12);
+        let mut t = 0.0;
+        while t <= m.duration() {
+            assert!(m.point(t, t).linear_velocity.norm() <= tasks.touchdown_speed + 1e-9);
+            t += 0.01;
+        }
     }
 }

@@ -291,7 +291,7 @@ impl PickPlace {
             }
             // The DMP ends at the place location or above it (it starts no lower than the
             // lift): put the object down there.
-            Step::Lower => Move::set_down((p, q), (self.place + self.hold, q), &self.tasks),
+            Step::Lower => self.segment(self.place + self.hold, q),
             Step::Return => {
                 let (hp, hq) = self.home.ok_or("no home pose")?;
                 self.segment(hp, hq)
@@ -405,17 +405,6 @@ impl TaskPlanner for PickPlace {
                     && let Err(e) = self.advance(now)
                 {
                     return self.abort(now, e, actions);
-                }
-            }
-            Step::Lower => {
-                let tcp_z = input.loop_stats.position[2];
-                if self
-                    .runner
-                    .stream_set_down(now, self.tasks.settle_s, tcp_z, actions)
-                {
-                    if let Err(e) = self.advance(now) {
-                        return self.abort(now, e, actions);
-                    }
                 }
             }
             _ => {
