@@ -102,6 +102,25 @@ impl MoveRunner {
         )));
         t >= m.duration() + settle
     }
+
+    /// [`Self::stream`] for a set-down ([`Move::set_down`]), over as soon as the object
+    /// stands on the table ([`Move::touched_down`] with the measured TCP height `tcp_z`),
+    /// else like [`Self::stream`]. The move itself goes on (the release streams it): as
+    /// the fingers open, the hand follows it down the last few mm and pushes an object
+    /// that touched down tilted flat, instead of leaving it leaning on a finger.
+    pub(crate) fn stream_set_down(
+        &mut self,
+        now: f64,
+        settle: f64,
+        tcp_z: f64,
+        actions: &mut Vec<PlannerAction>,
+    ) -> bool {
+        let touched = self
+            .current
+            .as_ref()
+            .is_some_and(|(m, t0)| m.touched_down(now - t0, tcp_z));
+        self.stream(now, settle, actions) || touched
+    }
 }
 
 /// The static plan for one object of class orange or bottle.
