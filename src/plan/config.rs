@@ -33,6 +33,13 @@ pub struct TasksConfig {
     pub hover_m: f64,
     /// Distance before the object the side approach stops at before moving in (m).
     pub side_standoff_m: f64,
+    /// The horizontal direction `[x, y]` (base frame, either sense) the fingers of a top
+    /// grasp close along. Default base x: the only direction both cameras see across
+    /// (the top camera looks down, the side camera along −y; y is the side camera's
+    /// depth and z the top camera's), so the one the estimate errs least in — measured
+    /// RMS 2.7 mm in x against 3.7 mm in y, static oranges
+    /// (`graspd sim --scenario static --objects orange --trials 60 --seed 1 --trace DIR`).
+    pub top_closing_axis: [f64; 2],
     /// Lift after grasping (m).
     pub lift_m: f64,
     /// Duration of the final descent onto a moving object (s).
@@ -65,6 +72,7 @@ impl Default for TasksConfig {
             settle_s: 0.15,
             hover_m: 0.10,
             side_standoff_m: 0.12,
+            top_closing_axis: [1.0, 0.0],
             lift_m: 0.15,
             descend_s: 1.1,
             min_detections: 8,
@@ -105,6 +113,13 @@ impl TasksConfig {
                     format!("is {v}; allowed {lo} to {hi}"),
                 ));
             }
+        }
+        let [ax, ay] = self.top_closing_axis;
+        if !(ax.is_finite() && ay.is_finite() && ax.hypot(ay) >= 1e-3) {
+            return Err(ConfigProblem::new(
+                "tasks.top_closing_axis",
+                format!("is [{ax}, {ay}]; must be a finite horizontal direction, not [0, 0]"),
+            ));
         }
         for i in 0..3 {
             if !self.conveyor_wait[i].is_finite() {

@@ -43,6 +43,38 @@ pub fn grasp_orientation(hand: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(approach), angle) * hand
 }
 
+/// The top grasp's orientation for a hand at orientation `hand` (approach pointing down):
+/// turned about the vertical so that the fingers close along `closing` (a horizontal
+/// direction in the base frame, either sense: the smaller turn), e.g. the direction the
+/// cameras localize best (`[tasks] top_closing_axis`). A hand not approaching from above
+/// (approach more than 45° from straight down) or a `closing` with no horizontal length
+/// is returned unchanged.
+pub fn top_grasp_orientation(
+    hand: &UnitQuaternion<f64>,
+    closing: &Vector3<f64>,
+) -> UnitQuaternion<f64> {
+    let approach = hand * Vector3::z();
+    if approach.z > -std::f64::consts::FRAC_1_SQRT_2 {
+        return *hand;
+    }
+    let Some(target) = Vector3::new(closing.x, closing.y, 0.0).try_normalize(1e-6) else {
+        return *hand;
+    };
+    let now = hand * Vector3::y();
+    let now = Vector3::new(now.x, now.y, 0.0);
+    // The turn about the vertical from the closing axis now to ±target, within ±90°.
+    let mut angle = now.y.atan2(now.x);
+    angle = target.y.atan2(target.x) - angle;
+    let half = std::f64::consts::FRAC_PI_2;
+    while angle > half {
+        angle -= std::f64::consts::PI;
+    }
+    while angle < -half {
+        angle += std::f64::consts::PI;
+    }
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle) * hand
+}
+
 /// The TCP's grasp position minus the object's tracked centre, for a hand with
 /// orientation `hand` grasping an object of `class` centred at `centre` (base frame).
 pub fn grasp_offset(
@@ -83,6 +115,32 @@ mod tests {
         // A top approach is left as it is.
         let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.3);
         assert!(grasp_orientation(&down).angle_to(&down) < 1e-12);
+    }
+
+    #[test]
+    fn a_top_grasp_turns_the_fingers_to_close_along_the_given_axis() {
+        // The orange pick demo's end: TCP down, closing axis at −45° in the table plane.
+        let demo = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            0.0, 0.923_886, 0.382_667, 0.0,
+        ));
+        let closing = demo * Vector3::y();
+        assert!((closing.x - closing.y.abs()).abs() < 1e-3, "{closing}");
+        for axis in [Vector3::x(), -Vector3::x()] {
+            let g = top_grasp_orientation(&demo, &axis);
+            // Closing along ±x, still approaching straight down, turned by 45° only.
+            assert!(((g * Vector3::y()).x.abs() - 1.0).abs() < 1e-9, "{}", g * Vector3::y());
+            assert!(((g * Vector3::z()) + Vector3::z()).norm() < 1e-6);
+            assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+        }
+        // Along y: the nearer sense, again 45°.
+        let g = top_grasp_orientation(&demo, &Vector3::y());
+        assert!(((g * Vector3::y()).y.abs() - 1.0).abs() < 1e-9);
+        assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+        // A side approach and a vertical axis are left as they are.
+        let side =
+            UnitQuaternion::from_basis_unchecked(&[Vector3::x(), -Vector3::z(), Vector3::y()]);
+        assert_eq!(top_grasp_orientation(&side, &Vector3::x()), side);
+        assert_eq!(top_grasp_orientation(&demo, &Vector3::z()), demo);
     }
 
     #[test]

@@ -2,14 +2,20 @@
 //!
 //! 1. move the hand to the object's X only;
 //! 2. turn it to the pick-up orientation (difference-based DMP of the class's pick demo);
-//! 3. move to the object's Y and Z (top approach: above it, then down; side approach:
-//!    level with it, short of it, then in along +y);
-//! 4. close the hand;
+//! 3. move to the object's Y and Z (top approach: above it, the fingers turned to close
+//!    along `[tasks] top_closing_axis`, then down; side approach: at the height the hand
+//!    is at to above a point short of it, down level with it, then in along +y);
+//! 4. close the hand; fingers that stop without holding the object end the plan;
 //! 5. lift, carry to above the place location;
 //! 6. turn to the place orientation (the place demo's DMP, started so that it ends at
 //!    the place location, or above it), lower the object onto the place location (its
-//!    centre when it stands on the table, `[world.place]`) and open the hand;
+//!    centre when it stands on the table, `[world.place]`), open the hand and back out
+//!    of it along the approach;
 //! 7. return to the start pose.
+//!
+//! The object's position the plan goes to is the mean of the estimates from the plan's
+//! start until the approach starts, while the arm is out of the cameras' way (see
+//! `Step::refines`); after that the hand covers the object in one camera.
 //!
 //! Point-to-point moves are minimum-jerk segments ([`super::segment`]); every motion
 //! is streamed to the loop as pose + twist + acceleration points. Each step is logged
@@ -18,7 +24,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
-use super::grasp_point::{grasp_offset, grasp_orientation};
+use super::grasp_point::{grasp_offset, grasp_orientation, top_grasp_orientation};
 use super::moves::{Move, NamedDmp, PlanError};
 use super::segment::Segment;
 use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
@@ -43,6 +49,7 @@ enum Step {
     MoveX,
     PickOrientation,
     Approach,
+    Descend,
     MoveIn,
     Grasp,
     Lift,
@@ -50,18 +57,31 @@ enum Step {
     PlaceOrientation,
     Lower,
     Release,
+    Retreat,
     Return,
     Done,
     Aborted,
 }
 
 impl Step {
+    /// True while the plan averages fresh estimates into the object's position: until
+    /// the approach starts. Then the hand comes over (orange) or beside (bottle) the
+    /// object and covers it in one camera, and a single camera's estimate drifts along
+    /// that camera's depth (the top camera's view lost over the orange: y off by 7 mm,
+    /// then 20 mm in 0.7 s, `graspd sim --scenario static --objects orange --trials 60
+    /// --seed 1 --trace DIR`, trial 1), while the mean of the two cameras' estimates
+    /// before it is off by the cameras' calibration only.
+    fn refines(self) -> bool {
+        matches!(self, Step::MoveX | Step::PickOrientation)
+    }
+
     fn name(self) -> &'static str {
         match self {
             Step::WaitObject => "wait for object",
             Step::MoveX => "1 move to object X",
             Step::PickOrientation => "2 pick orientation (DMP)",
             Step::Approach => "3a approach",
+            Step::Descend => "3a descend beside the object",
             Step::MoveIn => "3b move to object Y, Z",
             Step::Grasp => "4 grasp",
             Step::Lift => "5a lift",
@@ -69,6 +89,7 @@ impl Step {
             Step::PlaceOrientation => "6a place orientation (DMP)",
             Step::Lower => "6b lower to place",
             Step::Release => "6c release",
+            Step::Retreat => "6d retreat",
             Step::Return => "7 return",
             Step::Done => "done",
             Step::Aborted => "aborted",
@@ -126,6 +147,8 @@ pub struct PickPlace {
     hold: Vector3<f64>,
     detections: u32,
     last_detection_t: f64,
+    /// The estimates averaged into `object` so far: their sum and count.
+    refine: (Vector3<f64>, u32),
     abort_reason: String,
     log: Vec<StepRecord>,
     gripper_commanded: bool,
@@ -159,6 +182,7 @@ impl PickPlace {
             hold: Vector3::zeros(),
             detections: 0,
             last_detection_t: f64::NEG_INFINITY,
+            refine: (Vector3::zeros(), 0),
             abort_reason: String::new(),
             log: Vec::new(),
             gripper_commanded: false,
@@ -245,13 +269,27 @@ impl PickPlace {
                 Move::Trajectory(Box::new(t))
             }
             Step::Approach => {
-                let at = if side {
-                    Vector3::new(obj.x, obj.y - self.tasks.side_standoff_m, obj.z)
+                let [ax, ay] = self.tasks.top_closing_axis;
+                let (at, grasp) = if side {
+                    // Fingers closing horizontally (`grasp_point::grasp_orientation`), to
+                    // above the side standoff at the height the hand is at: the pick demo
+                    // ends over the table region the bottle stands in, and a straight line
+                    // from there down to the standoff sweeps the hand through the bottle's
+                    // top when it stands near the robot (bottles knocked over in the
+                    // approach, `graspd sim --scenario static --objects bottle --trials 60
+                    // --seed 1 --trace DIR`). `Step::Descend` then goes straight down.
+                    let at = Vector3::new(obj.x, obj.y - self.tasks.side_standoff_m, p.z);
+                    (at, grasp_orientation(&q))
                 } else {
-                    Vector3::new(obj.x, obj.y, obj.z + self.tasks.hover_m)
+                    // Fingers closing along the best-localized direction.
+                    let at = Vector3::new(obj.x, obj.y, obj.z + self.tasks.hover_m);
+                    (at, top_grasp_orientation(&q, &Vector3::new(ax, ay, 0.0)))
                 };
-                // Fingers closing horizontally (`grasp_point::grasp_orientation`).
-                self.segment(at, grasp_orientation(&q))
+                self.segment(at, grasp)
+            }
+            Step::Descend => {
+                let at = Vector3::new(obj.x, obj.y - self.tasks.side_standoff_m, obj.z);
+                self.segment(at, q)
             }
             Step::MoveIn => {
                 self.hold = obj - centre;
@@ -273,6 +311,18 @@ impl PickPlace {
             // The DMP ends at the place location or above it (it starts no lower than the
             // lift): put the object down there.
             Step::Lower => self.segment(self.place + self.hold, q),
+            // Back out of the open hand along the approach (up from the orange, back from
+            // the bottle's side) before the return: the straight line to the start pose
+            // drags the open fingers across the object just put down (bottles knocked over
+            // after their release in the same run).
+            Step::Retreat => {
+                let back = if side {
+                    self.tasks.side_standoff_m
+                } else {
+                    self.tasks.hover_m
+                };
+                self.segment(p - (q * Vector3::z()) * back, q)
+            }
             Step::Return => {
                 let (hp, hq) = self.home.ok_or("no home pose")?;
                 self.segment(hp, hq)
@@ -282,26 +332,28 @@ impl PickPlace {
         self.go(m, now)
     }
 
-    fn next_after(step: Step) -> Step {
+    fn next_after(&self, step: Step) -> Step {
         match step {
             Step::WaitObject => Step::MoveX,
             Step::MoveX => Step::PickOrientation,
             Step::PickOrientation => Step::Approach,
-            Step::Approach => Step::MoveIn,
+            Step::Approach if self.class == ObjectClass::Bottle => Step::Descend,
+            Step::Approach | Step::Descend => Step::MoveIn,
             Step::MoveIn => Step::Grasp,
             Step::Grasp => Step::Lift,
             Step::Lift => Step::Carry,
             Step::Carry => Step::PlaceOrientation,
             Step::PlaceOrientation => Step::Lower,
             Step::Lower => Step::Release,
-            Step::Release => Step::Return,
+            Step::Release => Step::Retreat,
+            Step::Retreat => Step::Return,
             Step::Return | Step::Done => Step::Done,
             Step::Aborted => Step::Aborted,
         }
     }
 
     fn advance(&mut self, now: f64) -> Result<(), String> {
-        let next = Self::next_after(self.step);
+        let next = self.next_after(self.step);
         self.enter(next, now);
         self.plan_step(now)
     }
@@ -318,16 +370,18 @@ impl TaskPlanner for PickPlace {
             self.home = Some(pose);
             self.pose = Some(pose);
         }
-        // Until the hand moves in, keep refining the object's position from fresh estimates
-        // (the filter averages more detections the longer the arm travels).
-        if matches!(
-            self.step,
-            Step::MoveX | Step::PickOrientation | Step::Approach
-        ) && let Some(track) = input
-            .object
-            .filter(|t| t.class == self.class && t.age(now) <= self.tasks.stale_s)
+        // While the arm is out of the cameras' way, refine the object's position: the mean
+        // of every fresh estimate since the plan started (see `Step::refines`).
+        if self.step.refines()
+            && let Some(track) = input
+                .object
+                .filter(|t| t.class == self.class && t.age(now) <= self.tasks.stale_s)
+            && track.t > self.last_detection_t
         {
-            self.object = Some(track.position);
+            self.last_detection_t = track.t;
+            self.refine.0 += track.position;
+            self.refine.1 += 1;
+            self.object = Some(self.refine.0 / f64::from(self.refine.1));
         }
         match self.step {
             Step::Done => return TaskStatus::Done,
@@ -347,6 +401,7 @@ impl TaskPlanner for PickPlace {
                     return TaskStatus::Waiting;
                 }
                 self.object = Some(track.position);
+                self.refine = (track.position, 1);
                 if let Err(e) = self.advance(now) {
                     return self.abort(now, e, actions);
                 }
@@ -357,15 +412,19 @@ impl TaskPlanner for PickPlace {
                     self.gripper_commanded = true;
                 }
                 self.runner.stream(now, 0.0, actions);
-                // Closed: stopped on the object (holding) or fully closed.
-                if now - self.step_start > 0.05
-                    && !input.gripper.moving
-                    && (input.gripper.holding || input.gripper.opening <= 0.0)
-                {
+                // Closed: the fingers stopped, on the object (holding) or not (fully closed,
+                // or stopped on something else, e.g. a pad resting on the object's top: then
+                // the hand never reports holding and the plan would wait until the trial's
+                // time ran out).
+                if now - self.step_start > 0.05 && !input.gripper.moving {
                     if !input.gripper.holding {
                         return self.abort(
                             now,
-                            format!("the hand closed without the {}", self.class.name()),
+                            format!(
+                                "the hand closed to {:.0} % of its stroke without the {}",
+                                100.0 * input.gripper.opening,
+                                self.class.name()
+                            ),
                             actions,
                         );
                     }
@@ -400,6 +459,244 @@ impl TaskPlanner for PickPlace {
             Step::Done => TaskStatus::Done,
             Step::Aborted => TaskStatus::Aborted(self.abort_reason.clone()),
             s => TaskStatus::Running(s.name()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{LoopStats, TrajectoryPoint};
+    use crate::gripper::GripperState;
+    use crate::plan::task::ObjectTrack;
+
+    const DT: f64 = 0.005;
+    const FRAME_S: f64 = 1.0 / 30.0;
+    /// The start pose of the shipped demos (Franka's ready posture's TCP).
+    const HOME: [f64; 3] = [0.306_89, 0.0, 0.486_88];
+
+    /// A hand that closes in 0.3 s to `closed` (fraction of the stroke), holding or not,
+    /// and opens in 0.3 s.
+    struct Hand {
+        state: GripperState,
+        until: f64,
+        target: f64,
+        closed: (f64, bool),
+    }
+
+    impl Hand {
+        fn act(&mut self, a: &PlannerAction, now: f64) {
+            match a {
+                PlannerAction::CloseGripper => {
+                    self.state.moving = true;
+                    self.until = now + 0.3;
+                    self.target = self.closed.0;
+                }
+                PlannerAction::OpenGripper => {
+                    self.state = GripperState {
+                        opening: self.state.opening,
+                        moving: true,
+                        holding: false,
+                    };
+                    self.until = now + 0.3;
+                    self.target = 1.0;
+                }
+                PlannerAction::Control(_) => {}
+            }
+        }
+
+        fn tick(&mut self, now: f64) {
+            if self.state.moving && now >= self.until {
+                self.state.moving = false;
+                self.state.opening = self.target;
+                self.state.holding = self.target < 1.0 && self.closed.1;
+            }
+        }
+    }
+
+    /// What a run commanded: the step and the point, every planner step.
+    type Commands = Vec<(Step, TrajectoryPoint)>;
+
+    /// Steps `plan` every 5 ms for up to `max_s` with a loop that is exactly where it was
+    /// commanded, `track(now, step)` as the newest estimate (new each camera frame), and
+    /// a hand that closes to `closed`; stops at the first status `stop` accepts.
+    fn run(
+        plan: &mut PickPlace,
+        track: impl Fn(f64, Step) -> Vector3<f64>,
+        closed: (f64, bool),
+        max_s: f64,
+        stop: impl Fn(&TaskStatus) -> bool,
+    ) -> (TaskStatus, Commands) {
+        let class = plan.class;
+        let mut pose = (
+            Vector3::from(HOME),
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(0.0, 1.0, 0.0, 0.0)),
+        );
+        let mut hand = Hand {
+            state: GripperState {
+                opening: 1.0,
+                moving: false,
+                holding: false,
+            },
+            until: 0.0,
+            target: 1.0,
+            closed,
+        };
+        let mut commands = Vec::new();
+        let mut actions = Vec::new();
+        let mut status = TaskStatus::Waiting;
+        let mut now = 0.0;
+        while now < max_s {
+            hand.tick(now);
+            let frame_t = (now / FRAME_S).floor() * FRAME_S;
+            let q = pose.1.coords;
+            let input = PlannerInput {
+                now_s: now,
+                loop_stats: LoopStats {
+                    ticks: 1,
+                    position: pose.0.into(),
+                    orientation: [q.x, q.y, q.z, q.w],
+                    ..LoopStats::default()
+                },
+                gripper: hand.state,
+                object: Some(ObjectTrack {
+                    class,
+                    t: frame_t,
+                    position: track(frame_t, plan.step),
+                    velocity: Vector3::zeros(),
+                    acceleration: Vector3::zeros(),
+                }),
+            };
+            actions.clear();
+            status = plan.step(&input, &mut actions);
+            for a in &actions {
+                hand.act(a, now);
+                if let PlannerAction::Control(ControlCommand::Follow(p)) = a {
+                    pose = (p.target.position, p.target.orientation);
+                    commands.push((plan.step, *p));
+                }
+            }
+            if stop(&status) {
+                break;
+            }
+            now += DT;
+        }
+        (status, commands)
+    }
+
+    fn plan(class: ObjectClass) -> PickPlace {
+        PickPlace::new(
+            &TasksConfig::default(),
+            &crate::motion::MotionConfig::default(),
+            class,
+            Vector3::new(0.40, -0.35, 0.0475),
+            ([-0.2, -0.8, 0.0], [0.9, 0.8, 1.0]),
+        )
+        .expect("the shipped demos load")
+    }
+
+    fn last_of(commands: &Commands, step: Step) -> TrajectoryPoint {
+        commands
+            .iter()
+            .rev()
+            .find(|(s, _)| *s == step)
+            .map(|(_, p)| *p)
+            .unwrap_or_else(|| panic!("no command in step {step:?}"))
+    }
+
+    #[test]
+    fn the_orange_is_grasped_at_the_mean_estimate_from_before_the_approach_along_x() {
+        let orange = Vector3::new(0.6, 0.2, 0.0375);
+        // ±3 mm of frame-to-frame noise while both cameras see it; once the approach
+        // starts the hand covers it in the top camera and the estimate drifts in y.
+        let track = |t: f64, step: Step| {
+            let k = (t / FRAME_S).round() as i64;
+            let noise = if k % 2 == 0 { 0.003 } else { -0.003 };
+            let drift = if matches!(step, Step::WaitObject | Step::MoveX | Step::PickOrientation)
+            {
+                0.0
+            } else {
+                0.02
+            };
+            orange + Vector3::new(noise, noise + drift, -noise)
+        };
+        let mut p = plan(ObjectClass::Orange);
+        let (_, commands) = run(&mut p, track, (0.93, true), 30.0, |s| {
+            *s == TaskStatus::Running(Step::Grasp.name())
+        });
+        let at = last_of(&commands, Step::MoveIn).target;
+        assert!((at.position - orange).norm() < 0.002, "{}", at.position);
+        let closing = at.orientation * Vector3::y();
+        assert!(closing.x.abs() > 0.999, "the fingers close along {closing}");
+    }
+
+    #[test]
+    fn fingers_that_stop_without_holding_end_the_plan_at_once() {
+        let orange = Vector3::new(0.6, 0.2, 0.0375);
+        let mut p = plan(ObjectClass::Orange);
+        // A pad resting on the orange's top: the fingers stop at 60 % and hold nothing.
+        let (status, commands) = run(&mut p, |_, _| orange, (0.6, false), 30.0, |s| {
+            matches!(s, TaskStatus::Aborted(_) | TaskStatus::Done)
+        });
+        let TaskStatus::Aborted(why) = status else {
+            panic!("the plan did not give up: {status:?}");
+        };
+        assert!(why.contains("60 %") && why.contains("orange"), "{why}");
+        // It gave up right after the close, not after a time-out.
+        let grasp_start = commands.iter().find(|(s, _)| *s == Step::Grasp).unwrap().1;
+        assert!(p.log().last().unwrap().end_s - grasp_start.time_s < 0.5);
+    }
+
+    #[test]
+    fn the_bottle_near_the_robot_is_approached_from_above_its_standoff() {
+        let bottle = Vector3::new(0.55, 0.11, 0.1);
+        let mut p = plan(ObjectClass::Bottle);
+        let (_, commands) = run(&mut p, |_, _| bottle, (0.8, true), 30.0, |s| {
+            *s == TaskStatus::Running(Step::Grasp.name())
+        });
+        let standoff_y = bottle.y - TasksConfig::default().side_standoff_m;
+        let top = bottle.z + 0.1;
+        // Until the move in, the hand (reaching 0.15 m about the TCP) stays short of the
+        // standoff or well above the bottle's top.
+        for (step, c) in &commands {
+            if *step == Step::MoveIn {
+                break;
+            }
+            let at = c.target.position;
+            assert!(
+                at.y <= standoff_y + 1e-3 || at.z >= top + 0.15,
+                "{step:?} sweeps the hand through the bottle at {at}"
+            );
+        }
+        let at = last_of(&commands, Step::MoveIn).target.position;
+        assert!((at - bottle).norm() < 1e-6, "{at}");
+    }
+
+    #[test]
+    fn after_the_release_the_hand_backs_out_along_its_approach() {
+        for (class, object, back) in [
+            (ObjectClass::Orange, Vector3::new(0.6, 0.2, 0.0375), 0.10),
+            (ObjectClass::Bottle, Vector3::new(0.55, 0.2, 0.1), 0.12),
+        ] {
+            let mut p = plan(class);
+            let (status, commands) =
+                run(&mut p, |_, _| object, (0.9, true), 40.0, |s| *s == TaskStatus::Done);
+            assert_eq!(status, TaskStatus::Done, "{class:?}");
+            let release = last_of(&commands, Step::Release).target;
+            let approach = release.orientation * Vector3::z();
+            // Every point until the hand is `back` away lies on the line back along the
+            // approach.
+            for (_, c) in commands.iter().skip_while(|(s, _)| *s != Step::Release) {
+                let d = c.target.position - release.position;
+                if d.norm() > back - 1e-6 {
+                    break;
+                }
+                let off_line = (d + approach * d.dot(&-approach)).norm();
+                assert!(
+                    d.dot(&approach) <= 1e-9 && off_line < 1e-6,
+                    "{class:?}: the hand leaves the object sideways ({d})"
+                );
+            }
         }
     }
 }
