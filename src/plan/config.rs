@@ -17,6 +17,9 @@ pub struct ObjectTaskConfig {
     pub place_demo: Option<PathBuf>,
 }
 
+/// Most re-grasps `[tasks] regrasp_tries` allows (each costs ~1.3 s of a plan).
+pub const MAX_REGRASP_TRIES: u32 = 5;
+
 /// `[tasks]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -40,6 +43,15 @@ pub struct TasksConfig {
     /// RMS 2.7 mm in x against 3.7 mm in y, static oranges
     /// (`graspd sim --scenario static --objects orange --trials 60 --seed 1 --trace DIR`).
     pub top_closing_axis: [f64; 2],
+    /// The hand is blocked when, at the end of the move in, it stopped this far (m)
+    /// short of the grasp point along its approach: a finger rests on the object's top
+    /// (the orange off the fingers' centre by more than their clearance). It then backs
+    /// out and comes in again re-centred, up to `regrasp_tries` times (`plan::grasp_point::
+    /// recentred`). A hand that reached the grasp point is within 1 mm of it; one resting
+    /// on an orange stops 12–20 mm short (`--trace` of the static orange runs).
+    pub blocked_m: f64,
+    /// How often a blocked hand backs out and comes in again before it closes anyway.
+    pub regrasp_tries: u32,
     /// Lift after grasping (m).
     pub lift_m: f64,
     /// Duration of the final descent onto a moving object (s).
@@ -73,6 +85,8 @@ impl Default for TasksConfig {
             hover_m: 0.10,
             side_standoff_m: 0.12,
             top_closing_axis: [1.0, 0.0],
+            blocked_m: 0.005,
+            regrasp_tries: 2,
             lift_m: 0.15,
             descend_s: 1.1,
             min_detections: 8,
@@ -102,6 +116,7 @@ impl TasksConfig {
             ("tasks.settle_s", self.settle_s, 0.0, 5.0),
             ("tasks.hover_m", self.hover_m, 0.0, 0.5),
             ("tasks.side_standoff_m", self.side_standoff_m, 0.0, 0.5),
+            ("tasks.blocked_m", self.blocked_m, 0.001, 0.05),
             ("tasks.lift_m", self.lift_m, 0.0, 0.5),
             ("tasks.descend_s", self.descend_s, 0.1, 5.0),
             ("tasks.stale_s", self.stale_s, 0.05, 10.0),
@@ -113,6 +128,15 @@ impl TasksConfig {
                     format!("is {v}; allowed {lo} to {hi}"),
                 ));
             }
+        }
+        if self.regrasp_tries > MAX_REGRASP_TRIES {
+            return Err(ConfigProblem::new(
+                "tasks.regrasp_tries",
+                format!(
+                    "is {}; allowed 0 to {MAX_REGRASP_TRIES}",
+                    self.regrasp_tries
+                ),
+            ));
         }
         let [ax, ay] = self.top_closing_axis;
         if !(ax.is_finite() && ay.is_finite() && ax.hypot(ay) >= 1e-3) {
@@ -137,5 +161,48 @@ impl TasksConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grasp_keys_are_checked() {
+        assert!(TasksConfig::default().check().is_ok());
+        for (bad, key) in [
+            (
+                TasksConfig {
+                    top_closing_axis: [0.0, 0.0],
+                    ..TasksConfig::default()
+                },
+                "tasks.top_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    top_closing_axis: [f64::NAN, 1.0],
+                    ..TasksConfig::default()
+                },
+                "tasks.top_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    blocked_m: 0.0,
+                    ..TasksConfig::default()
+                },
+                "tasks.blocked_m",
+            ),
+            (
+                TasksConfig {
+                    regrasp_tries: MAX_REGRASP_TRIES + 1,
+                    ..TasksConfig::default()
+                },
+                "tasks.regrasp_tries",
+            ),
+        ] {
+            let e = bad.check().expect_err(key);
+            assert_eq!(e.key, key);
+        }
     }
 }

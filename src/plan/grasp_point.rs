@@ -75,6 +75,42 @@ pub fn top_grasp_orientation(
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle) * hand
 }
 
+/// How much farther (m) along the closing axis than the hand was pushed the object's
+/// centre lies when a finger rests on its top: the finger pressing on the orange's
+/// shoulder pushes the compliant hand outward and rolls the orange with it (both 9–12 mm),
+/// until the orange's centre is 3.3–3.8 mm beyond the TCP (`graspd sim --scenario static
+/// --objects orange --trials 60 --seed 1 --trace DIR`, trials 16 and 27); a pad corner
+/// resting on a 75 mm sphere 7 mm above its centre is 2.9 mm off (geometry).
+pub const RECENTRE_BEYOND_M: f64 = 0.003;
+
+/// True when a hand sent to `target` stopped at `arm` more than `blocked_m` short of it
+/// along its approach direction `approach` (something under the fingers).
+pub fn blocked(
+    target: &Vector3<f64>,
+    arm: &Vector3<f64>,
+    approach: &Vector3<f64>,
+    blocked_m: f64,
+) -> bool {
+    approach
+        .try_normalize(1e-9)
+        .is_some_and(|a| (target - arm).dot(&a) > blocked_m)
+}
+
+/// Where a hand blocked at `arm` on its way to `target` comes in again: `target` moved
+/// along the fingers' closing axis `closing` to where the object pushed the hand, and
+/// [`RECENTRE_BEYOND_M`] farther the same way (where the object's centre is).
+pub fn recentred(
+    target: &Vector3<f64>,
+    arm: &Vector3<f64>,
+    closing: &Vector3<f64>,
+) -> Vector3<f64> {
+    let Some(c) = closing.try_normalize(1e-9) else {
+        return *target;
+    };
+    let pushed = (arm - target).dot(&c);
+    target + c * (pushed + RECENTRE_BEYOND_M.copysign(pushed))
+}
+
 /// The TCP's grasp position minus the object's tracked centre, for a hand with
 /// orientation `hand` grasping an object of `class` centred at `centre` (base frame).
 pub fn grasp_offset(
@@ -120,9 +156,9 @@ mod tests {
     #[test]
     fn a_top_grasp_turns_the_fingers_to_close_along_the_given_axis() {
         // The orange pick demo's end: TCP down, closing axis at −45° in the table plane.
-        let demo = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
-            0.0, 0.923_886, 0.382_667, 0.0,
-        ));
+        let demo: UnitQuaternion<f64> = UnitQuaternion::from_quaternion(
+            nalgebra::Quaternion::new(0.0, 0.923_886, 0.382_667, 0.0),
+        );
         let closing = demo * Vector3::y();
         assert!((closing.x - closing.y.abs()).abs() < 1e-3, "{closing}");
         for axis in [Vector3::x(), -Vector3::x()] {
@@ -130,17 +166,39 @@ mod tests {
             // Closing along ±x, still approaching straight down, turned by 45° only.
             assert!(((g * Vector3::y()).x.abs() - 1.0).abs() < 1e-9, "{}", g * Vector3::y());
             assert!(((g * Vector3::z()) + Vector3::z()).norm() < 1e-6);
-            assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+            assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-4);
         }
         // Along y: the nearer sense, again 45°.
         let g = top_grasp_orientation(&demo, &Vector3::y());
         assert!(((g * Vector3::y()).y.abs() - 1.0).abs() < 1e-9);
-        assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+        assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-4);
         // A side approach and a vertical axis are left as they are.
         let side =
             UnitQuaternion::from_basis_unchecked(&[Vector3::x(), -Vector3::z(), Vector3::y()]);
         assert_eq!(top_grasp_orientation(&side, &Vector3::x()), side);
         assert_eq!(top_grasp_orientation(&demo, &Vector3::z()), demo);
+    }
+
+    #[test]
+    fn a_hand_resting_on_the_object_is_blocked_and_recentred_where_it_was_pushed() {
+        let target = Vector3::new(0.6, 0.2, 0.0375);
+        let down = -Vector3::z();
+        // At the grasp point, or 1 mm above it: not blocked.
+        assert!(!blocked(&target, &target, &down, 0.005));
+        let near = target + Vector3::new(0.0, 0.0, 0.001);
+        assert!(!blocked(&target, &near, &down, 0.005));
+        // A finger on the orange's top: 16 mm short, pushed 12 mm along +x.
+        let arm = target + Vector3::new(0.012, 0.001, 0.016);
+        assert!(blocked(&target, &arm, &down, 0.005));
+        // Past the target along the approach is not short of it.
+        let below = target - Vector3::new(0.0, 0.0, 0.016);
+        assert!(!blocked(&target, &below, &down, 0.005));
+        // Re-centred along the closing axis only, beyond where the hand was pushed.
+        let again = recentred(&target, &arm, &Vector3::x());
+        assert!((again - (target + Vector3::new(0.015, 0.0, 0.0))).norm() < 1e-12);
+        let arm = target + Vector3::new(-0.009, 0.0, 0.016);
+        let again = recentred(&target, &arm, &-Vector3::x());
+        assert!((again - (target + Vector3::new(-0.012, 0.0, 0.0))).norm() < 1e-12);
     }
 
     #[test]

@@ -24,13 +24,24 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
-use super::grasp_point::{grasp_offset, grasp_orientation, top_grasp_orientation};
+use super::grasp_point::{
+    blocked, grasp_offset, grasp_orientation, recentred, top_grasp_orientation,
+};
 use super::moves::{Move, NamedDmp, PlanError};
 use super::segment::Segment;
 use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
 use crate::control::ControlCommand;
 use crate::motion::Pose;
 use crate::object::ObjectClass;
+
+/// Before the end of a move in is judged (blocked or not), the arm must have come to
+/// rest: every joint slower than this (rad/s; 0.02 rad/s at the 0.5 m to the hand is
+/// 1 cm/s). A hand still sliding down the object's side is not blocked yet, and one
+/// re-centred while the object it pushed still rolls is re-centred on the wrong place (a
+/// static orange trial re-centred 13 mm off, then tripped the joint-velocity guard).
+const STILL_RAD_S: f64 = 0.02;
+/// … waiting for that at most this long (s) after the move in's settle time.
+const STILL_WAIT_S: f64 = 1.0;
 
 /// A step's record.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,6 +62,7 @@ enum Step {
     Approach,
     Descend,
     MoveIn,
+    Regrasp,
     Grasp,
     Lift,
     Carry,
@@ -83,6 +95,7 @@ impl Step {
             Step::Approach => "3a approach",
             Step::Descend => "3a descend beside the object",
             Step::MoveIn => "3b move to object Y, Z",
+            Step::Regrasp => "3c back out and re-centre",
             Step::Grasp => "4 grasp",
             Step::Lift => "5a lift",
             Step::Carry => "5b carry to place",
@@ -149,6 +162,12 @@ pub struct PickPlace {
     last_detection_t: f64,
     /// The estimates averaged into `object` so far: their sum and count.
     refine: (Vector3<f64>, u32),
+    /// Added to the grasp point after a blocked move in (`Step::Regrasp`).
+    correction: Vector3<f64>,
+    /// Re-grasps so far.
+    regrasps: u32,
+    /// When the current move ended (waiting for the arm to come to rest).
+    move_done_at: Option<f64>,
     abort_reason: String,
     log: Vec<StepRecord>,
     gripper_commanded: bool,
@@ -183,6 +202,9 @@ impl PickPlace {
             detections: 0,
             last_detection_t: f64::NEG_INFINITY,
             refine: (Vector3::zeros(), 0),
+            correction: Vector3::zeros(),
+            regrasps: 0,
+            move_done_at: None,
             abort_reason: String::new(),
             log: Vec::new(),
             gripper_commanded: false,
@@ -224,6 +246,7 @@ impl PickPlace {
         self.step = step;
         self.step_start = now;
         self.gripper_commanded = false;
+        self.move_done_at = None;
     }
 
     /// Gives up: the arm rises `hover_m` from where it is (out of the object's way,
@@ -258,7 +281,13 @@ impl PickPlace {
         let centre = self.object.ok_or("no object")?;
         // The bowl is taken by its rim (`grasp_point`); the others at their centre.
         let obj = centre + grasp_offset(self.class, &q, &centre);
+        let grasp = obj + self.correction;
         let side = self.class == ObjectClass::Bottle;
+        let back = if side {
+            self.tasks.side_standoff_m
+        } else {
+            self.tasks.hover_m
+        };
         let m = match self.step {
             Step::MoveX => self.segment(Vector3::new(obj.x, p.y, p.z), q),
             Step::PickOrientation => {
@@ -292,8 +321,24 @@ impl PickPlace {
                 self.segment(at, q)
             }
             Step::MoveIn => {
+                // The hold is the nominal grasp offset: the closing fingers centre the
+                // object between them whatever the correction.
                 self.hold = obj - centre;
-                self.segment(obj, q)
+                self.segment(grasp, q)
+            }
+            // Blocked on the way in: back out along the approach from where the arm is,
+            // to come in again re-centred where the object pushed the hand.
+            Step::Regrasp => {
+                let (arm, _) = self.arm.ok_or("no arm pose")?;
+                let again = recentred(&grasp, &arm, &(q * Vector3::y()));
+                tracing::debug!(
+                    short_m = (grasp - arm).norm(),
+                    shift_m = (again - grasp).norm(),
+                    "the hand is blocked on its way in: backing out to re-centre"
+                );
+                self.correction += again - grasp;
+                self.pose = Some((arm, q));
+                self.segment(again - (q * Vector3::z()) * back, q)
             }
             Step::Lift => self.segment(p + Vector3::new(0.0, 0.0, self.tasks.lift_m), q),
             Step::Carry => {
@@ -315,14 +360,7 @@ impl PickPlace {
             // the bottle's side) before the return: the straight line to the start pose
             // drags the open fingers across the object just put down (bottles knocked over
             // after their release in the same run).
-            Step::Retreat => {
-                let back = if side {
-                    self.tasks.side_standoff_m
-                } else {
-                    self.tasks.hover_m
-                };
-                self.segment(p - (q * Vector3::z()) * back, q)
-            }
+            Step::Retreat => self.segment(p - (q * Vector3::z()) * back, q),
             Step::Return => {
                 let (hp, hq) = self.home.ok_or("no home pose")?;
                 self.segment(hp, hq)
@@ -338,7 +376,7 @@ impl PickPlace {
             Step::MoveX => Step::PickOrientation,
             Step::PickOrientation => Step::Approach,
             Step::Approach if self.class == ObjectClass::Bottle => Step::Descend,
-            Step::Approach | Step::Descend => Step::MoveIn,
+            Step::Approach | Step::Descend | Step::Regrasp => Step::MoveIn,
             Step::MoveIn => Step::Grasp,
             Step::Grasp => Step::Lift,
             Step::Lift => Step::Carry,
@@ -352,8 +390,34 @@ impl PickPlace {
         }
     }
 
+    /// True once the arm may be judged at the end of the current move: at once, except at
+    /// the end of a move in, when the arm has come to rest ([`STILL_RAD_S`]) or waited
+    /// [`STILL_WAIT_S`] for it.
+    fn at_rest(&mut self, input: &PlannerInput, now: f64) -> bool {
+        if self.step != Step::MoveIn {
+            return true;
+        }
+        let since = *self.move_done_at.get_or_insert(now);
+        input.loop_stats.dq.iter().all(|v| v.abs() < STILL_RAD_S) || now - since >= STILL_WAIT_S
+    }
+
+    /// True when the move in ended blocked (`[tasks] blocked_m`) and a re-grasp is left.
+    fn regrasp_due(&self) -> bool {
+        let (Some((target, q)), Some((arm, _))) = (self.pose, self.arm) else {
+            return false;
+        };
+        self.step == Step::MoveIn
+            && self.regrasps < self.tasks.regrasp_tries
+            && blocked(&target, &arm, &(q * Vector3::z()), self.tasks.blocked_m)
+    }
+
     fn advance(&mut self, now: f64) -> Result<(), String> {
-        let next = self.next_after(self.step);
+        let next = if self.regrasp_due() {
+            self.regrasps += 1;
+            Step::Regrasp
+        } else {
+            self.next_after(self.step)
+        };
         self.enter(next, now);
         self.plan_step(now)
     }
@@ -449,6 +513,7 @@ impl TaskPlanner for PickPlace {
             }
             _ => {
                 if self.runner.stream(now, self.tasks.settle_s, actions)
+                    && self.at_rest(input, now)
                     && let Err(e) = self.advance(now)
                 {
                     return self.abort(now, e, actions);
@@ -527,6 +592,18 @@ mod tests {
         max_s: f64,
         stop: impl Fn(&TaskStatus) -> bool,
     ) -> (TaskStatus, Commands) {
+        run_with_arm(plan, track, |_, c| c, closed, max_s, stop)
+    }
+
+    /// [`run`] with the arm measured at `arm(step, commanded position)`.
+    fn run_with_arm(
+        plan: &mut PickPlace,
+        track: impl Fn(f64, Step) -> Vector3<f64>,
+        arm: impl Fn(Step, Vector3<f64>) -> Vector3<f64>,
+        closed: (f64, bool),
+        max_s: f64,
+        stop: impl Fn(&TaskStatus) -> bool,
+    ) -> (TaskStatus, Commands) {
         let class = plan.class;
         let mut pose = (
             Vector3::from(HOME),
@@ -554,7 +631,7 @@ mod tests {
                 now_s: now,
                 loop_stats: LoopStats {
                     ticks: 1,
-                    position: pose.0.into(),
+                    position: arm(plan.step, pose.0).into(),
                     orientation: [q.x, q.y, q.z, q.w],
                     ..LoopStats::default()
                 },
@@ -696,6 +773,59 @@ mod tests {
                     d.dot(&approach) <= 1e-9 && off_line < 1e-6,
                     "{class:?}: the hand leaves the object sideways ({d})"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn a_hand_blocked_on_the_orange_backs_out_and_comes_in_recentred() {
+        let orange = Vector3::new(0.6, 0.2, 0.0375);
+        // The estimate is 6 mm off along the closing axis (x): on the first way in a
+        // finger lands on the orange's top, the hand stops 16 mm high, pushed +9 mm
+        // (rolling the orange along).
+        let estimate = orange - Vector3::new(0.006, 0.0, 0.0);
+        let regrasped = std::cell::Cell::new(false);
+        let arm = |step: Step, c: Vector3<f64>| {
+            if step == Step::Regrasp {
+                regrasped.set(true);
+            }
+            if step == Step::MoveIn && !regrasped.get() && c.z < orange.z + 0.016 {
+                Vector3::new(c.x + 0.009, c.y, orange.z + 0.016)
+            } else {
+                c
+            }
+        };
+        for (tries, regrasps) in [(2, 1), (0, 0)] {
+            regrasped.set(false);
+            let tasks = TasksConfig {
+                regrasp_tries: tries,
+                ..TasksConfig::default()
+            };
+            let mut p = PickPlace::new(
+                &tasks,
+                &crate::motion::MotionConfig::default(),
+                ObjectClass::Orange,
+                Vector3::new(0.40, -0.35, 0.0475),
+                ([-0.2, -0.8, 0.0], [0.9, 0.8, 1.0]),
+            )
+            .unwrap();
+            let (status, commands) =
+                run_with_arm(&mut p, |_, _| estimate, arm, (0.93, true), 30.0, |s| {
+                    *s == TaskStatus::Running(Step::Grasp.name())
+                });
+            assert_eq!(status, TaskStatus::Running(Step::Grasp.name()));
+            assert_eq!(p.regrasps, regrasps);
+            let at = last_of(&commands, Step::MoveIn).target.position;
+            if tries == 0 {
+                // The old plan: it closes where it was blocked.
+                assert!((at - estimate).norm() < 1e-9, "{at}");
+            } else {
+                // In again 3 mm beyond where the orange pushed the hand (it rolled with
+                // the hand, its centre now there).
+                assert!((at - (estimate + Vector3::new(0.012, 0.0, 0.0))).norm() < 1e-9);
+                // Out along the approach, straight up above the new grasp point.
+                let out = last_of(&commands, Step::Regrasp).target.position;
+                assert!((out - (at + Vector3::new(0.0, 0.0, 0.1))).norm() < 1e-9, "{out}");
             }
         }
     }
