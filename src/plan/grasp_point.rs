@@ -156,15 +156,19 @@ mod tests {
     #[test]
     fn a_top_grasp_turns_the_fingers_to_close_along_the_given_axis() {
         // The orange pick demo's end: TCP down, closing axis at −45° in the table plane.
-        let demo: UnitQuaternion<f64> = UnitQuaternion::from_quaternion(
-            nalgebra::Quaternion::new(0.0, 0.923_886, 0.382_667, 0.0),
-        );
+        let demo: UnitQuaternion<f64> = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            0.0, 0.923_886, 0.382_667, 0.0,
+        ));
         let closing = demo * Vector3::y();
         assert!((closing.x - closing.y.abs()).abs() < 1e-3, "{closing}");
         for axis in [Vector3::x(), -Vector3::x()] {
             let g = top_grasp_orientation(&demo, &axis);
             // Closing along ±x, still approaching straight down, turned by 45° only.
-            assert!(((g * Vector3::y()).x.abs() - 1.0).abs() < 1e-9, "{}", g * Vector3::y());
+            assert!(
+                ((g * Vector3::y()).x.abs() - 1.0).abs() < 1e-9,
+                "{}",
+                g * Vector3::y()
+            );
             assert!(((g * Vector3::z()) + Vector3::z()).norm() < 1e-6);
             assert!((g.angle_to(&demo) - std::f64::consts::FRAC_PI_4).abs() < 1e-4);
         }

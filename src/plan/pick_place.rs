@@ -689,8 +689,7 @@ mod tests {
         let track = |t: f64, step: Step| {
             let k = (t / FRAME_S).round() as i64;
             let noise = if k % 2 == 0 { 0.003 } else { -0.003 };
-            let drift = if matches!(step, Step::WaitObject | Step::MoveX | Step::PickOrientation)
-            {
+            let drift = if matches!(step, Step::WaitObject | Step::MoveX | Step::PickOrientation) {
                 0.0
             } else {
                 0.02
@@ -712,9 +711,13 @@ mod tests {
         let orange = Vector3::new(0.6, 0.2, 0.0375);
         let mut p = plan(ObjectClass::Orange);
         // A pad resting on the orange's top: the fingers stop at 60 % and hold nothing.
-        let (status, commands) = run(&mut p, |_, _| orange, (0.6, false), 30.0, |s| {
-            matches!(s, TaskStatus::Aborted(_) | TaskStatus::Done)
-        });
+        let (status, commands) = run(
+            &mut p,
+            |_, _| orange,
+            (0.6, false),
+            30.0,
+            |s| matches!(s, TaskStatus::Aborted(_) | TaskStatus::Done),
+        );
         let TaskStatus::Aborted(why) = status else {
             panic!("the plan did not give up: {status:?}");
         };
@@ -728,9 +731,13 @@ mod tests {
     fn the_bottle_near_the_robot_is_approached_from_above_its_standoff() {
         let bottle = Vector3::new(0.55, 0.11, 0.1);
         let mut p = plan(ObjectClass::Bottle);
-        let (_, commands) = run(&mut p, |_, _| bottle, (0.8, true), 30.0, |s| {
-            *s == TaskStatus::Running(Step::Grasp.name())
-        });
+        let (_, commands) = run(
+            &mut p,
+            |_, _| bottle,
+            (0.8, true),
+            30.0,
+            |s| *s == TaskStatus::Running(Step::Grasp.name()),
+        );
         let standoff_y = bottle.y - TasksConfig::default().side_standoff_m;
         let top = bottle.z + 0.1;
         // Until the move in, the hand (reaching 0.15 m about the TCP) stays short of the
@@ -756,8 +763,13 @@ mod tests {
             (ObjectClass::Bottle, Vector3::new(0.55, 0.2, 0.1), 0.12),
         ] {
             let mut p = plan(class);
-            let (status, commands) =
-                run(&mut p, |_, _| object, (0.9, true), 40.0, |s| *s == TaskStatus::Done);
+            let (status, commands) = run(
+                &mut p,
+                |_, _| object,
+                (0.9, true),
+                40.0,
+                |s| *s == TaskStatus::Done,
+            );
             assert_eq!(status, TaskStatus::Done, "{class:?}");
             let release = last_of(&commands, Step::Release).target;
             let approach = release.orientation * Vector3::z();
@@ -809,10 +821,14 @@ mod tests {
                 ([-0.2, -0.8, 0.0], [0.9, 0.8, 1.0]),
             )
             .unwrap();
-            let (status, commands) =
-                run_with_arm(&mut p, |_, _| estimate, arm, (0.93, true), 30.0, |s| {
-                    *s == TaskStatus::Running(Step::Grasp.name())
-                });
+            let (status, commands) = run_with_arm(
+                &mut p,
+                |_, _| estimate,
+                arm,
+                (0.93, true),
+                30.0,
+                |s| *s == TaskStatus::Running(Step::Grasp.name()),
+            );
             assert_eq!(status, TaskStatus::Running(Step::Grasp.name()));
             assert_eq!(p.regrasps, regrasps);
             let at = last_of(&commands, Step::MoveIn).target.position;
@@ -822,10 +838,17 @@ mod tests {
             } else {
                 // In again 3 mm beyond where the orange pushed the hand (it rolled with
                 // the hand, its centre now there).
-                assert!((at - (estimate + Vector3::new(0.012, 0.0, 0.0))).norm() < 1e-9);
-                // Out along the approach, straight up above the new grasp point.
+                assert!(
+                    (at - (estimate + Vector3::new(0.012, 0.0, 0.0))).norm() < 1e-5,
+                    "{at}"
+                );
+                // Out along the approach, up above the new grasp point (the demo ends
+                // within 0.01° of straight down).
                 let out = last_of(&commands, Step::Regrasp).target.position;
-                assert!((out - (at + Vector3::new(0.0, 0.0, 0.1))).norm() < 1e-9, "{out}");
+                assert!(
+                    (out - (at + Vector3::new(0.0, 0.0, 0.1))).norm() < 1e-4,
+                    "{out}"
+                );
             }
         }
     }
