@@ -34,6 +34,11 @@ pub struct TasksConfig {
     pub settle_s: f64,
     /// Height above the object the top approach hovers at before descending (m).
     pub hover_m: f64,
+    /// Peak speed of the top grasp's descent from the hover point to the grasp point
+    /// (m/s). A finger that meets the orange's top at the segment speed knocked the
+    /// wrist past the joint-velocity guard (joint 7 at 2.49 rad/s against 2.35; 3 of 200
+    /// static oranges, `graspd sim --scenario static --objects orange --trials 200`).
+    pub descent_speed: f64,
     /// Distance before the object the side approach stops at before moving in (m).
     pub side_standoff_m: f64,
     /// The horizontal direction `[x, y]` (base frame, either sense) the fingers of a top
@@ -83,6 +88,7 @@ impl Default for TasksConfig {
             min_segment_s: 0.5,
             settle_s: 0.15,
             hover_m: 0.10,
+            descent_speed: 0.1,
             side_standoff_m: 0.12,
             top_closing_axis: [1.0, 0.0],
             blocked_m: 0.005,
@@ -115,6 +121,7 @@ impl TasksConfig {
             ("tasks.min_segment_s", self.min_segment_s, 0.05, 10.0),
             ("tasks.settle_s", self.settle_s, 0.0, 5.0),
             ("tasks.hover_m", self.hover_m, 0.0, 0.5),
+            ("tasks.descent_speed", self.descent_speed, 0.01, 1.5),
             ("tasks.side_standoff_m", self.side_standoff_m, 0.0, 0.5),
             ("tasks.blocked_m", self.blocked_m, 0.001, 0.05),
             ("tasks.lift_m", self.lift_m, 0.0, 0.5),

@@ -217,6 +217,11 @@ impl PickPlace {
     }
 
     fn segment(&self, to: Vector3<f64>, q: UnitQuaternion<f64>) -> Move {
+        self.segment_at(to, q, self.tasks.segment_speed)
+    }
+
+    /// [`Self::segment`] at peak speed `speed` (m/s).
+    fn segment_at(&self, to: Vector3<f64>, q: UnitQuaternion<f64>, speed: f64) -> Move {
         let (p0, q0) = self.pose.unwrap_or((to, q));
         let t = &self.tasks;
         Move::Segment(Segment::new(
@@ -224,7 +229,7 @@ impl PickPlace {
             q0,
             to,
             q,
-            t.segment_speed,
+            speed,
             t.segment_angular_speed,
             t.min_segment_s,
         ))
@@ -324,7 +329,11 @@ impl PickPlace {
                 // The hold is the nominal grasp offset: the closing fingers centre the
                 // object between them whatever the correction.
                 self.hold = obj - centre;
-                self.segment(grasp, q)
+                if side {
+                    self.segment(grasp, q)
+                } else {
+                    self.segment_at(grasp, q, self.tasks.descent_speed)
+                }
             }
             // Blocked on the way in: back out along the approach from where the arm is,
             // to come in again re-centred where the object pushed the hand.
