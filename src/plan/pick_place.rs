@@ -494,9 +494,9 @@ impl TaskPlanner for PickPlace {
                         return self.abort(
                             now,
                             format!(
-                                "the hand closed to {:.0} % of its stroke without the {}",
-                                100.0 * input.gripper.opening,
-                                self.class.name()
+                                "the hand closed without the {} (stopped at {:.0} % of its stroke)",
+                                self.class.name(),
+                                100.0 * input.gripper.opening
                             ),
                             actions,
                         );
