@@ -17,6 +17,9 @@ pub struct ObjectTaskConfig {
     pub place_demo: Option<PathBuf>,
 }
 
+/// Most re-grasps `[tasks] regrasp_tries` allows (each costs ~1.3 s of a plan).
+pub const MAX_REGRASP_TRIES: u32 = 5;
+
 /// `[tasks]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -31,8 +34,29 @@ pub struct TasksConfig {
     pub settle_s: f64,
     /// Height above the object the top approach hovers at before descending (m).
     pub hover_m: f64,
+    /// Peak speed of the top grasp's descent from the hover point to the grasp point
+    /// (m/s). A finger that meets the orange's top at the segment speed knocked the
+    /// wrist past the joint-velocity guard (joint 7 at 2.49 rad/s against 2.35; 3 of 200
+    /// static oranges, `graspd sim --scenario static --objects orange --trials 200`).
+    pub descent_speed: f64,
     /// Distance before the object the side approach stops at before moving in (m).
     pub side_standoff_m: f64,
+    /// The horizontal direction `[x, y]` (base frame, either sense) the fingers of a top
+    /// grasp close along. Default base x: the only direction both cameras see across
+    /// (the top camera looks down, the side camera along −y; y is the side camera's
+    /// depth and z the top camera's), so the one the estimate errs least in — measured
+    /// RMS 2.7 mm in x against 3.7 mm in y, static oranges
+    /// (`graspd sim --scenario static --objects orange --trials 60 --seed 1 --trace DIR`).
+    pub top_closing_axis: [f64; 2],
+    /// The hand is blocked when, at the end of the move in, it stopped this far (m)
+    /// short of the grasp point along its approach: a finger rests on the object's top
+    /// (the orange off the fingers' centre by more than their clearance). It then backs
+    /// out and comes in again re-centred, up to `regrasp_tries` times (`plan::grasp_point::
+    /// recentred`). A hand that reached the grasp point is within 1 mm of it; one resting
+    /// on an orange stops 12–20 mm short (`--trace` of the static orange runs).
+    pub blocked_m: f64,
+    /// How often a blocked hand backs out and comes in again before it closes anyway.
+    pub regrasp_tries: u32,
     /// Lift after grasping (m).
     pub lift_m: f64,
     /// Setting an object down off the belt (the conveyor plan's `lower to place`), the last
@@ -82,7 +106,11 @@ impl Default for TasksConfig {
             min_segment_s: 0.5,
             settle_s: 0.15,
             hover_m: 0.10,
+            descent_speed: 0.1,
             side_standoff_m: 0.12,
+            top_closing_axis: [1.0, 0.0],
+            blocked_m: 0.005,
+            regrasp_tries: 2,
             lift_m: 0.15,
             // A bowl hanging tilted from its rim meets the table up to 3 cm before the
             // planned place height (measured: `graspd sim --scenario conveyor`, the
@@ -127,7 +155,9 @@ impl TasksConfig {
             ("tasks.min_segment_s", self.min_segment_s, 0.05, 10.0),
             ("tasks.settle_s", self.settle_s, 0.0, 5.0),
             ("tasks.hover_m", self.hover_m, 0.0, 0.5),
+            ("tasks.descent_speed", self.descent_speed, 0.01, 1.5),
             ("tasks.side_standoff_m", self.side_standoff_m, 0.0, 0.5),
+            ("tasks.blocked_m", self.blocked_m, 0.001, 0.05),
             ("tasks.lift_m", self.lift_m, 0.0, 0.5),
             ("tasks.touchdown_m", self.touchdown_m, 0.0, 0.2),
             ("tasks.touchdown_speed", self.touchdown_speed, 0.005, 1.5),
@@ -155,6 +185,22 @@ impl TasksConfig {
                 ));
             }
         }
+        if self.regrasp_tries > MAX_REGRASP_TRIES {
+            return Err(ConfigProblem::new(
+                "tasks.regrasp_tries",
+                format!(
+                    "is {}; allowed 0 to {MAX_REGRASP_TRIES}",
+                    self.regrasp_tries
+                ),
+            ));
+        }
+        let [ax, ay] = self.top_closing_axis;
+        if !(ax.is_finite() && ay.is_finite() && ax.hypot(ay) >= 1e-3) {
+            return Err(ConfigProblem::new(
+                "tasks.top_closing_axis",
+                format!("is [{ax}, {ay}]; must be a finite horizontal direction, not [0, 0]"),
+            ));
+        }
         for i in 0..3 {
             if !self.conveyor_wait[i].is_finite() {
                 return Err(ConfigProblem::new(
@@ -171,5 +217,48 @@ impl TasksConfig {
             }
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_grasp_keys_are_checked() {
+        assert!(TasksConfig::default().check().is_ok());
+        for (bad, key) in [
+            (
+                TasksConfig {
+                    top_closing_axis: [0.0, 0.0],
+                    ..TasksConfig::default()
+                },
+                "tasks.top_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    top_closing_axis: [f64::NAN, 1.0],
+                    ..TasksConfig::default()
+                },
+                "tasks.top_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    blocked_m: 0.0,
+                    ..TasksConfig::default()
+                },
+                "tasks.blocked_m",
+            ),
+            (
+                TasksConfig {
+                    regrasp_tries: MAX_REGRASP_TRIES + 1,
+                    ..TasksConfig::default()
+                },
+                "tasks.regrasp_tries",
+            ),
+        ] {
+            let e = bad.check().expect_err(key);
+            assert_eq!(e.key, key);
+        }
     }
 }
