@@ -376,19 +376,16 @@ fn the_hand_boxes_are_the_geometry_that_touches_the_table() {
         UnitQuaternion::from_euler_angles(2.6, 0.4, 0.7),                         // tilted
     ];
     for q in orientations {
-        let r = q.to_rotation_matrix();
-        // Lowest point of the boxes relative to the TCP, at the opening the hand starts at.
         let mut w = ContactWorld::new(
             &spec,
             &Isometry3::from_parts(Translation3::new(0.3, -0.3, 0.5), q),
         )
         .expect("scene");
+        // Lowest point of the boxes relative to the TCP, at the opening the hand starts at.
+        let at_origin = Isometry3::from_parts(Translation3::identity(), q);
         let lowest = hand_boxes(w.opening())
             .iter()
-            .map(|b| {
-                let c = r * b.centre;
-                c.z - (0..3).map(|i| r[(2, i)].abs() * b.half[i]).sum::<f64>()
-            })
+            .map(|b| b.lowest_z(&at_origin))
             .fold(f64::INFINITY, f64::min);
         for (gap, touches) in [(0.002, false), (-0.002, true)] {
             let tcp = Isometry3::from_parts(Translation3::new(0.3, -0.3, gap - lowest), q);

@@ -85,6 +85,23 @@ pub struct HandBox {
     pub half: Vector3<f64>,
 }
 
+impl HandBox {
+    /// The base-frame height of the box's lowest point with the hand at `tcp`.
+    pub fn lowest_z(&self, tcp: &nalgebra::Isometry3<f64>) -> f64 {
+        let r = tcp.rotation.to_rotation_matrix();
+        let centre = tcp * nalgebra::Point3::from(self.centre);
+        centre.z - (0..3).map(|i| r[(2, i)].abs() * self.half[i]).sum::<f64>()
+    }
+
+    /// Distance (m) from `point` (hand frame) to the box; 0 inside it.
+    pub fn distance_to(&self, point: &Vector3<f64>) -> f64 {
+        (point - self.centre)
+            .abs()
+            .zip_map(&self.half, |x, h| (x - h).max(0.0))
+            .norm()
+    }
+}
+
 /// The hand's collision boxes (housing, both pads, both finger links) at an `opening`
 /// between the pad faces (m), in the hand frame: the same geometry [`mjcf`] writes.
 pub fn hand_boxes(opening: f64) -> [HandBox; 5] {

@@ -609,18 +609,12 @@ impl SimWorld {
         } else {
             self.config.table_height
         };
-        let object_local = tcp.inverse_transform_point(&self.object.position.into());
-        let r = tcp.rotation.to_rotation_matrix();
+        let object_local = tcp
+            .inverse_transform_point(&self.object.position.into())
+            .coords;
         scene::hand_boxes(self.physics.opening()).iter().all(|b| {
-            // Lowest point of the box in the base frame.
-            let centre = tcp * nalgebra::Point3::from(b.centre);
-            let reach_z: f64 = (0..3).map(|i| r[(2, i)].abs() * b.half[i]).sum();
-            // Distance from the object's centre to the box (both in the hand frame).
-            let d = (object_local.coords - b.centre)
-                .abs()
-                .zip_map(&b.half, |x, h| (x - h).max(0.0))
-                .norm();
-            centre.z - reach_z > support + COAST_MARGIN_M && d > object_r + COAST_MARGIN_M
+            b.lowest_z(tcp) > support + COAST_MARGIN_M
+                && b.distance_to(&object_local) > object_r + COAST_MARGIN_M
         })
     }
 
