@@ -605,10 +605,19 @@ impl SimRenderer {
         rot: &UnitQuaternion<f64>,
         surface_z: f64,
     ) -> (usize, usize, usize, usize) {
+        let full = (0, self.width, 0, self.height);
         let c = Vector3::from(obj.position);
         let half = Vector3::from(obj.size) / 2.0;
         let shadow_r = obj.size[0].max(obj.size[1]) * 0.75;
-        let mut pts = box_corners(&c, rot, &half);
+        let mut pts = Vec::with_capacity(12);
+        for k in 0..8 {
+            let s = Vector3::new(
+                if k & 1 == 0 { -1.0 } else { 1.0 },
+                if k & 2 == 0 { -1.0 } else { 1.0 },
+                if k & 4 == 0 { -1.0 } else { 1.0 },
+            );
+            pts.push(c + rot * half.component_mul(&s));
+        }
         for (dx, dy) in [(-1.0, -1.0), (1.0, -1.0), (-1.0, 1.0), (1.0, 1.0)] {
             pts.push(Vector3::new(
                 c.x + dx * shadow_r,
@@ -616,20 +625,13 @@ impl SimRenderer {
                 surface_z,
             ));
         }
-        self.rect_of(&pts)
-    }
-
-    /// Screen rectangle `[x0, x1) × [y0, y1)` that contains the points `pts` (the whole
-    /// image when one is behind the camera or far outside its field).
-    fn rect_of(&self, pts: &[Vector3<f64>]) -> (usize, usize, usize, usize) {
-        let full = (0, self.width, 0, self.height);
         let (mut x0, mut y0, mut x1, mut y1) = (
             f64::INFINITY,
             f64::INFINITY,
             f64::NEG_INFINITY,
             f64::NEG_INFINITY,
         );
-        for p in pts {
+        for p in &pts {
             let q = self.model.to_camera(p);
             if q.z <= 1e-3 {
                 return full;
@@ -1050,24 +1052,6 @@ impl SimRenderer {
 
 /// A shape's entry distance and outward normal along a pixel's unit ray (base frame).
 type RayHit = dyn Fn(&V3) -> Option<(f32, V3)>;
-
-/// The 8 corners of the box `centre + rot · (±half)`.
-fn box_corners(
-    centre: &Vector3<f64>,
-    rot: &UnitQuaternion<f64>,
-    half: &Vector3<f64>,
-) -> Vec<Vector3<f64>> {
-    (0..8)
-        .map(|k| {
-            let s = Vector3::new(
-                if k & 1 == 0 { -1.0 } else { 1.0 },
-                if k & 2 == 0 { -1.0 } else { 1.0 },
-                if k & 4 == 0 { -1.0 } else { 1.0 },
-            );
-            centre + rot * half.component_mul(&s)
-        })
-        .collect()
-}
 
 #[cfg(test)]
 mod tests {
