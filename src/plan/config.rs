@@ -2,8 +2,11 @@
 
 use std::path::PathBuf;
 
-use crate::problem::ConfigProblem;
+use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+
+use super::segment::Segment;
+use crate::problem::ConfigProblem;
 
 /// Per object class: which demonstrations turn the hand (difference-based DMPs).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
@@ -142,6 +145,25 @@ impl Default for TasksConfig {
 }
 
 impl TasksConfig {
+    /// A minimum-jerk segment from `from` to `to` (position, orientation) at peak speed
+    /// `speed` (m/s), with `segment_angular_speed` and `min_segment_s`.
+    pub fn segment(
+        &self,
+        from: (Vector3<f64>, UnitQuaternion<f64>),
+        to: (Vector3<f64>, UnitQuaternion<f64>),
+        speed: f64,
+    ) -> Segment {
+        Segment::new(
+            from.0,
+            from.1,
+            to.0,
+            to.1,
+            speed,
+            self.segment_angular_speed,
+            self.min_segment_s,
+        )
+    }
+
     /// Checks the values: `(key, message)` of the first bad one.
     pub fn check(&self) -> Result<(), ConfigProblem> {
         for (k, v, lo, hi) in [

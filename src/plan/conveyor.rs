@@ -322,16 +322,7 @@ impl ConveyorGrasp {
 
     fn segment_at(&self, to: Vector3<f64>, speed: f64) -> Segment {
         let (p0, q0) = self.pose.unwrap_or((to, UnitQuaternion::identity()));
-        let t = &self.tasks;
-        Segment::new(
-            p0,
-            q0,
-            to,
-            q0,
-            speed,
-            t.segment_angular_speed,
-            t.min_segment_s,
-        )
+        self.tasks.segment((p0, q0), (to, q0), speed)
     }
 
     fn inside_reach(&self, p: &Vector3<f64>) -> bool {

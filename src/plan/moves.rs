@@ -168,19 +168,7 @@ impl Move {
         tasks: &super::TasksConfig,
     ) -> Move {
         let t = tasks;
-        let seg = |a: (Vector3<f64>, UnitQuaternion<f64>),
-                   b: (Vector3<f64>, UnitQuaternion<f64>),
-                   v: f64| {
-            Segment::new(
-                a.0,
-                a.1,
-                b.0,
-                b.1,
-                v,
-                t.segment_angular_speed,
-                t.min_segment_s,
-            )
-        };
+        let seg = |a, b, v| t.segment(a, b, v);
         let above = (to.0 + Vector3::new(0.0, 0.0, t.touchdown_m), to.1);
         let slow = t.touchdown_speed.min(t.segment_speed);
         if t.touchdown_m <= 0.0 || from.0.z <= above.0.z {

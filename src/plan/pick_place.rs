@@ -28,7 +28,6 @@ use super::grasp_point::{
     blocked, grasp_offset, grasp_orientation, recentred, top_grasp_orientation,
 };
 use super::moves::{Move, NamedDmp, PlanError};
-use super::segment::Segment;
 use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
 use crate::control::ControlCommand;
 use crate::motion::Pose;
@@ -241,17 +240,8 @@ impl PickPlace {
 
     /// [`Self::segment`] at peak speed `speed` (m/s).
     fn segment_at(&self, to: Vector3<f64>, q: UnitQuaternion<f64>, speed: f64) -> Move {
-        let (p0, q0) = self.pose.unwrap_or((to, q));
-        let t = &self.tasks;
-        Move::Segment(Segment::new(
-            p0,
-            q0,
-            to,
-            q,
-            speed,
-            t.segment_angular_speed,
-            t.min_segment_s,
-        ))
+        let from = self.pose.unwrap_or((to, q));
+        Move::Segment(self.tasks.segment(from, (to, q), speed))
     }
 
     fn enter(&mut self, step: Step, now: f64) {
