@@ -5,6 +5,8 @@
 //! ORT_DYLIB_PATH); without it those tests print why they are skipped. The renderer's
 //! pixel tests need nothing.
 
+mod cli_support;
+
 use std::process::Command;
 
 use graspd::config::Config;
@@ -244,27 +246,20 @@ fn render_trials_detect_localize_and_track_the_object() {
 
 #[test]
 fn fidelity_is_a_contract_in_json_and_refused_when_unknown() {
-    let out = graspd()
-        .args([
-            "sim",
-            "--scenario",
-            "static",
-            "--objects",
-            "orange",
-            "--trials",
-            "1",
-            "--fidelity",
-            "model",
-            "--json",
-        ])
-        .output()
-        .expect("run");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let (ok, stdout, stderr) = cli_support::graspd(&[
+        "sim",
+        "--scenario",
+        "static",
+        "--objects",
+        "orange",
+        "--trials",
+        "1",
+        "--fidelity",
+        "model",
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).expect("json");
     assert_eq!(v["results"][0]["fidelity"], "model", "{v}");
 
     let out = graspd()
@@ -282,8 +277,7 @@ fn fidelity_is_a_contract_in_json_and_refused_when_unknown() {
 #[test]
 fn a_missing_detector_model_stops_render_trials_with_the_file_and_the_fix() {
     let dir = tempfile::tempdir().expect("tmp");
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/sim.toml"))
-        .expect("config");
+    let text = std::fs::read_to_string(cli_support::SIM).expect("config");
     let old = "model = \"models/sim_detector.onnx\"";
     assert!(
         text.contains(old),
