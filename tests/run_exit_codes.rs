@@ -23,6 +23,11 @@ fn config(extra: &[(&str, Value)]) -> String {
             "control.safety.max_consecutive_misses",
             Value::from(100_000),
         ),
+        // On a loaded CI machine a detection can arrive ~0.45 s after its capture (seen:
+        // capture→measurement p99 433 ms), so the default 0.5 s limit reported a stale
+        // estimate as a fault in a run that had none; these tests check exit codes, not
+        // how soon an estimate goes stale (as tests/support does for the pipeline tests).
+        ("pipeline.stale_after_s", Value::from(1.0)),
     ];
     settings.extend(extra.iter().cloned());
     sim_config_with(&settings)
