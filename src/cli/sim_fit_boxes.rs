@@ -1,6 +1,7 @@
-//! `graspd sim-fit-boxes [--config FILE] [--scenes N] [--seed S]`: measures how the
-//! configured detector's boxes err on renders of the simulated world and fits the batch
-//! camera model's per-class box error ([`graspd::sim::camera_error`]).
+//! `graspd sim-fit-boxes [--config FILE] [--scenes N] [--border-scenes N] [--seed S]`:
+//! measures how the configured detector's boxes err on renders of the simulated world and
+//! fits the batch camera model's per-class box error ([`graspd::sim::camera_error`]), and
+//! how it treats objects cut by the image border.
 //!
 //! For N random scenes (`sim::render::scene::random_world`, the detector's own training
 //! distribution) rendered through every configured camera, each required label (the
@@ -9,16 +10,27 @@
 //! are collected per class; a label without a match is a miss. Prints the fitted
 //! `[world.perception.box_error.<class>]` tables (TOML, to paste into config/sim.toml) with
 //! the measured RMS, 99th percentile and maximum, and the miss rates as comments.
+//!
+//! Objects cut by the image border: for `--border-scenes` scenes with one object of a random
+//! class on the belt anywhere along its length (entering and leaving the cameras' views), each
+//! label that touches the border gives a sample (the fraction of the object's outline points
+//! inside the image, whether a detection of its class matches it). Prints the fitted
+//! `border_min_visible` ([`fit_border_visibility`]) and how far the detected boxes' cut edges
+//! lie from the border (what `[localization] border_margin_px` must cover to refuse them).
 
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use graspd::object::ObjectClass;
-use graspd::sim::camera_error::fit_box_errors;
-use graspd::sim::render::scene::{random_world, render_labelled};
+use graspd::sim::camera_error::{fit_border_visibility, fit_box_errors};
+use graspd::sim::render::scene::{Label, random_world, render_labelled};
 use graspd::sim::render::{RenderOptions, SimRenderer};
-use graspd::vision::CameraModel;
-use graspd::vision::detect;
+use graspd::sim::world::{SimObject, World};
+use graspd::vision::detect::{self, Detection};
+use graspd::vision::{BoundingBox, CameraModel};
+use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use rand::rngs::SmallRng;
+use rand::{Rng, SeedableRng};
 
 use super::common::load_config;
 
@@ -31,6 +43,9 @@ pub struct SimFitBoxesArgs {
     /// Random scenes to render (each through every camera).
     #[arg(long, default_value_t = 200)]
     pub scenes: usize,
+    /// Scenes with an object on the belt anywhere along it, for objects cut by the border.
+    #[arg(long, default_value_t = 200)]
+    pub border_scenes: usize,
     /// Seed of the scenes.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -45,6 +60,12 @@ const MATCH_IOU: f64 = 0.3;
 pub fn run(args: &SimFitBoxesArgs) -> Result<()> {
     if args.scenes == 0 || args.scenes > 100_000 {
         bail!("--scenes {} is not allowed: give 1 to 100000", args.scenes);
+    }
+    if args.border_scenes > 100_000 {
+        bail!(
+            "--border-scenes {} is not allowed: give 0 to 100000",
+            args.border_scenes
+        );
     }
     let config = load_config(args.config.as_deref())?;
     let mut detector = detect::from_config(&config.detector)?;
@@ -70,11 +91,7 @@ pub fn run(args: &SimFitBoxesArgs) -> Result<()> {
             let (w, h) = (f64::from(m.width), f64::from(m.height));
             for l in labs.iter().filter(|l| !l.ignore) {
                 let b = l.bbox;
-                if b.xmin < BORDER_PX
-                    || b.ymin < BORDER_PX
-                    || b.xmax > w - BORDER_PX
-                    || b.ymax > h - BORDER_PX
-                {
+                if cut_sides(&b, w, h) != [false; 4] {
                     continue;
                 }
                 let c = l.class.index();
@@ -130,5 +147,169 @@ pub fn run(args: &SimFitBoxesArgs) -> Result<()> {
         println!("measured_p99_px = {:.3}", m.measured_p99_px);
         println!("measured_edges = {}", m.measured_edges);
     }
+    if args.border_scenes > 0 {
+        measure_border(
+            args,
+            &mut *detector,
+            &models,
+            &mut renderers,
+            config.capture.sim_noise,
+        )?;
+    }
     Ok(())
+}
+
+/// Which sides of the image (left, top, right, bottom) the label box `b` touches.
+fn cut_sides(b: &BoundingBox, w: f64, h: f64) -> [bool; 4] {
+    [
+        b.xmin < BORDER_PX,
+        b.ymin < BORDER_PX,
+        b.xmax > w - BORDER_PX,
+        b.ymax > h - BORDER_PX,
+    ]
+}
+
+/// One object of a random class and size standing on the belt anywhere along its length.
+fn belt_world(seed: u64) -> World {
+    let mut rng = SmallRng::seed_from_u64(seed);
+    let mut w = World::default();
+    let Some(belt) = w.belt.as_ref() else {
+        return w;
+    };
+    let class = ObjectClass::ALL[rng.random_range(0..3)];
+    let scale = rng.random_range(0.9..1.1);
+    let s = class.typical_size();
+    let size = [s[0] * scale, s[1] * scale, s[2] * scale];
+    let along = rng.random_range(-0.5..0.5) * belt.length;
+    let across = rng.random_range(-0.3..0.3) * belt.width;
+    let (c, sn) = (belt.yaw.cos(), belt.yaw.sin());
+    let x = belt.centre[0] + along * c - across * sn;
+    let y = belt.centre[1] + along * sn + across * c;
+    let z = belt.centre[2] + size[2] / 2.0;
+    let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-3.1..3.1));
+    let mut o = SimObject::standing(class, x, y, belt.centre[2]);
+    o.position = [x, y, z];
+    o.orientation = [q.i, q.j, q.k, q.w];
+    o.size = size;
+    w.objects.push(o);
+    w
+}
+
+/// The border part of the measurement (see the module doc).
+fn measure_border(
+    args: &SimFitBoxesArgs,
+    detector: &mut dyn detect::Detector,
+    models: &[CameraModel],
+    renderers: &mut [SimRenderer],
+    sim_noise: f64,
+) -> Result<()> {
+    let mut samples: Vec<(f64, bool)> = Vec::new();
+    let mut cut_edge_px: Vec<f64> = Vec::new();
+    let mut points = Vec::new();
+    for k in 0..args.border_scenes {
+        let scene_seed = args.seed.wrapping_mul(2_000_003).wrapping_add(k as u64);
+        let world = belt_world(scene_seed);
+        let options = RenderOptions {
+            noise_std: sim_noise as f32,
+            seed: scene_seed,
+        };
+        let Some(object) = world.objects.first() else {
+            continue;
+        };
+        let q = object.orientation;
+        let orientation =
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
+        graspd::object::surface_points(
+            object.class,
+            &Vector3::from(object.position),
+            &orientation,
+            object.size,
+            &mut points,
+        );
+        for (r, m) in renderers.iter_mut().zip(models) {
+            let (img, labs) = render_labelled(r, &world, k as u64, &options);
+            let Some(label) = labs.first() else {
+                continue;
+            };
+            let (w, h) = (f64::from(m.width), f64::from(m.height));
+            let sides = cut_sides(&label.bbox, w, h);
+            if sides == [false; 4] {
+                continue;
+            }
+            let inside = points
+                .iter()
+                .filter(|p| m.project(p).is_some_and(|px: Vector2<f64>| m.contains(&px)))
+                .count() as f64
+                / points.len().max(1) as f64;
+            let dets = detector.detect(&img)?;
+            let found = matching(&dets, label);
+            samples.push((inside, found.is_some()));
+            if let Some(d) = found {
+                let gaps = [d.xmin, d.ymin, w - d.xmax, h - d.ymax];
+                cut_edge_px.extend(sides.iter().zip(gaps).filter(|(s, _)| **s).map(|(_, g)| g));
+            }
+        }
+        if (k + 1) % 50 == 0 {
+            eprintln!("{}/{} border scenes", k + 1, args.border_scenes);
+        }
+    }
+    let detected = samples.iter().filter(|(_, d)| *d).count();
+    println!(
+        "# Cut by the image border (`--border-scenes {}`): {} labels, {} detected ({:.1} %).",
+        args.border_scenes,
+        samples.len(),
+        detected,
+        100.0 * detected as f64 / samples.len().max(1) as f64
+    );
+    for lo in [0.0, 0.25, 0.5, 0.75] {
+        let bin: Vec<_> = samples
+            .iter()
+            .filter(|(f, _)| *f >= lo && (*f < lo + 0.25 || lo == 0.75))
+            .collect();
+        let hit = bin.iter().filter(|(_, d)| *d).count();
+        println!(
+            "#   outline inside the image {:.2}-{:.2}: {hit} of {} detected",
+            lo,
+            lo + 0.25,
+            bin.len()
+        );
+    }
+    cut_edge_px.sort_by(f64::total_cmp);
+    if let (Some(max), false) = (cut_edge_px.last(), cut_edge_px.is_empty()) {
+        let q = |p: f64| cut_edge_px[((p * (cut_edge_px.len() - 1) as f64).round()) as usize];
+        println!(
+            "# detected boxes' cut edges from the border ({} edges): p50 {:.2} px, p90 {:.2} px, p99 {:.2} px, max {:.2} px",
+            cut_edge_px.len(),
+            q(0.5),
+            q(0.9),
+            q(0.99),
+            max
+        );
+        let within = |px: f64| {
+            100.0 * cut_edge_px.iter().filter(|g| **g <= px).count() as f64
+                / cut_edge_px.len() as f64
+        };
+        println!(
+            "#   within 1 px of the border: {:.1} %, 2 px: {:.1} %, 4 px: {:.1} %, 8 px: {:.1} %",
+            within(1.0),
+            within(2.0),
+            within(4.0),
+            within(8.0)
+        );
+    }
+    match fit_border_visibility(&samples) {
+        Some(t) => println!("border_min_visible = {t:.3}"),
+        None => println!("# no object was cut by the border"),
+    }
+    Ok(())
+}
+
+/// The detection of the label's class that overlaps it most (IoU ≥ [`MATCH_IOU`]).
+fn matching(dets: &[Detection], label: &Label) -> Option<BoundingBox> {
+    dets.iter()
+        .filter(|d| d.class == label.class.name())
+        .map(|d| (d.bbox, d.bbox.iou(&label.bbox)))
+        .filter(|(_, iou)| *iou >= MATCH_IOU)
+        .max_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(b, _)| b)
 }

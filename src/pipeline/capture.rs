@@ -148,7 +148,17 @@ mod tests {
         };
         let (s, st) = (Arc::clone(&shared), Arc::clone(&stop));
         let handle = std::thread::spawn(move || run_capture(0, source, tx, s, st));
-        std::thread::sleep(Duration::from_millis(150));
+        // Until five frames and five errors are counted (a loaded machine may take long;
+        // the deadline only ends a broken run).
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        while std::time::Instant::now() < deadline {
+            let snap = shared.snapshot();
+            let c = &snap.cameras[0];
+            if c.frames >= 5 && c.errors >= 5 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
         stop.store(true, Ordering::Relaxed);
         handle.join().expect("capture thread");
         let snap = shared.snapshot();

@@ -156,6 +156,34 @@ pub fn fit_box_errors(errors: &[f64]) -> Option<BoxErrorModel> {
     })
 }
 
+/// Fits the visible-fraction threshold of objects cut by the image border: from samples
+/// `(fraction of the object's outline inside the image, whether the detector found it)`,
+/// the threshold `t` for which "detected iff fraction ≥ t" misclassifies the fewest
+/// samples (ties: the smallest such `t`). `None` without samples or with a non-finite
+/// fraction.
+pub fn fit_border_visibility(samples: &[(f64, bool)]) -> Option<f64> {
+    if samples.is_empty() || samples.iter().any(|(f, _)| !f.is_finite()) {
+        return None;
+    }
+    let mut s = samples.to_vec();
+    s.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Threshold above every sample: every detected one is misclassified.
+    let mut best = (s.iter().filter(|(_, d)| *d).count(), f64::INFINITY);
+    // Candidate thresholds at each sample's fraction, from the top: lowering `t` to
+    // `s[i].0` classifies s[i..] as detected.
+    let mut errors = best.0;
+    for i in (0..s.len()).rev() {
+        errors = if s[i].1 { errors - 1 } else { errors + 1 };
+        if i > 0 && s[i - 1].0 == s[i].0 {
+            continue;
+        }
+        if errors <= best.0 {
+            best = (errors, s[i].0);
+        }
+    }
+    Some(best.1.min(1.0))
+}
+
 /// `[world.perception.box_error]`: one model per class.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -404,5 +432,23 @@ mod tests {
         assert!((rms(p2) / 0.01 - 1.0).abs() < 0.05, "{}", rms(p2));
         assert!((rms(a2) / 0.5 - 1.0).abs() < 0.05, "{}", rms(a2));
         assert!((rms(f2) / 0.01 - 1.0).abs() < 0.05, "{}", rms(f2));
+    }
+    #[test]
+    fn the_border_threshold_separates_detected_from_missed() {
+        let mut samples: Vec<(f64, bool)> =
+            (0..50).map(|i| (f64::from(i) / 100.0, false)).collect();
+        samples.extend((60..100).map(|i| (f64::from(i) / 100.0, true)));
+        assert_eq!(fit_border_visibility(&samples), Some(0.6));
+        // One detection below and one miss above the boundary do not move it.
+        samples.push((0.2, true));
+        samples.push((0.9, false));
+        assert_eq!(fit_border_visibility(&samples), Some(0.6));
+        assert_eq!(fit_border_visibility(&[]), None);
+        assert_eq!(fit_border_visibility(&[(f64::NAN, true)]), None);
+        // Nothing detected: no threshold below 1 explains it.
+        assert_eq!(
+            fit_border_visibility(&[(0.3, false), (0.8, false)]),
+            Some(1.0)
+        );
     }
 }

@@ -10,10 +10,13 @@
 //!    camera's true centre by an arm or hand capsule ([`crate::sim::occlusion`]) are left
 //!    out: with fewer than `occlusion_min_visible` of them visible the camera gives no box,
 //!    otherwise the box of the visible ones (truncated);
-//! 3. the box is the projected points' bounding box through the true camera (none when
-//!    it is not entirely in the image), each edge moved outward by the class's fitted
-//!    detector error;
-//! 4. with `outlier_rate` the box is displaced by `outlier_px` (a wrong detection).
+//! 3. the box is the projected points' bounding box through the true camera, each edge
+//!    moved outward by the class's fitted detector error; an object cut by the image
+//!    border gives a box only when at least `border_min_visible` of its outline lies in
+//!    the image, and then its cut edges stay on the border (as the shipped detector's do:
+//!    `graspd sim-fit-boxes --border-scenes`);
+//! 4. with `outlier_rate` the box is displaced by `outlier_px` (a wrong detection);
+//! 5. the box is clipped to the image, as a detector's boxes are.
 //!
 //! With boxes from both cameras the pair is localized; the result reaches the tracker
 //! after `latency_s` + jitter (`latency_jitter_s`, in order, as a pipeline delivers) and is
@@ -64,6 +67,10 @@ pub struct PerceptionStats {
     pub occluded: u64,
     /// Camera boxes cut by the arm or hand (part of the object hidden).
     pub truncated: u64,
+    /// Camera boxes cut by the image border (part of the object outside the image).
+    pub cut_by_border: u64,
+    /// Camera frames without a box because too little of the object was in the image.
+    pub out_of_view: u64,
     /// Wrong detections produced.
     pub outliers: u64,
     /// Pairs the localizer refused.
@@ -114,13 +121,34 @@ fn surface_points(o: &TrialObject, out: &mut Vec<Vector3<f64>>) {
     crate::object::surface_points(o.class, &o.position, &o.orientation, o.size, out);
 }
 
-/// The box a detector would return: the projected points' bounding box, when the
-/// whole object is inside the image.
-fn box_of(camera: &CameraModel, points: &[Vector3<f64>]) -> Option<BoundingBox> {
-    let b = projected_box(camera, points)?;
-    let inside = camera.contains(&Vector2::new(b.xmin, b.ymin))
-        && camera.contains(&Vector2::new(b.xmax, b.ymax));
-    (inside && b.is_valid()).then_some(b)
+/// The fraction of `points` that project into `camera`'s image.
+fn fraction_in_image(camera: &CameraModel, points: &[Vector3<f64>]) -> f64 {
+    let inside = points
+        .iter()
+        .filter(|p| {
+            camera
+                .project(p)
+                .is_some_and(|px: Vector2<f64>| camera.contains(&px))
+        })
+        .count();
+    inside as f64 / points.len().max(1) as f64
+}
+
+/// Which edges of `b` (left, top, right, bottom) lie outside `camera`'s image.
+fn cut_edges(camera: &CameraModel, b: &BoundingBox) -> [bool; 4] {
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    [b.xmin < 0.0, b.ymin < 0.0, b.xmax > w, b.ymax > h]
+}
+
+/// `b` clipped to `camera`'s image.
+fn clipped(camera: &CameraModel, b: &BoundingBox) -> BoundingBox {
+    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    BoundingBox::new(
+        b.xmin.clamp(0.0, w),
+        b.ymin.clamp(0.0, h),
+        b.xmax.clamp(0.0, w),
+        b.ymax.clamp(0.0, h),
+    )
 }
 
 impl PerceptionModel {
@@ -229,16 +257,28 @@ impl PerceptionModel {
         if self.visible.len() < points.len() {
             self.stats.truncated += 1;
         }
-        let b = box_of(camera, &self.visible)?;
+        let b = projected_box(camera, &self.visible)?;
+        let cut = cut_edges(camera, &b);
+        if cut != [false; 4] {
+            if fraction_in_image(camera, points) < self.config.border_min_visible {
+                self.stats.out_of_view += 1;
+                return None;
+            }
+            self.stats.cut_by_border += 1;
+        }
+        let b = clipped(camera, &b);
         let model = *self.config.box_error.of(class);
         let mut e = || model.sample(&mut self.rng);
-        let (l, t, r, btm) = (e(), e(), e(), e());
+        let errors = [e(), e(), e(), e()];
+        // A cut edge stays on the border: the detector's box ends where the image does.
+        let [l, t, r, btm] = std::array::from_fn(|k| if cut[k] { 0.0 } else { errors[k] });
         let mut b = BoundingBox::new(b.xmin - l, b.ymin - t, b.xmax + r, b.ymax + btm);
         if self.rng.random::<f64>() < self.config.outlier_rate {
             self.stats.outliers += 1;
             let (dx, dy) = outlier_shift(&mut self.rng, self.config.outlier_px);
             b = BoundingBox::new(b.xmin + dx, b.ymin + dy, b.xmax + dx, b.ymax + dy);
         }
+        let b = clipped(camera, &b);
         b.is_valid().then_some(b)
     }
 
@@ -327,5 +367,89 @@ impl PerceptionModel {
                 out.push((t, obs));
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::UnitQuaternion;
+
+    use super::*;
+    use crate::config::Config;
+
+    /// A model with exact cameras, no drops and no wrong boxes.
+    fn exact_model() -> (PerceptionModel, CameraModel) {
+        let config = Config::embedded_sim().expect("embedded sim config");
+        let mut perception = config.world.perception.clone();
+        perception.calibration_error_position_m = 0.0;
+        perception.calibration_error_rotation_deg = 0.0;
+        perception.calibration_error_focal_fraction = 0.0;
+        perception.outlier_rate = 0.0;
+        perception.dropout.drop_good = 0.0;
+        perception.dropout.drop_bad = 0.0;
+        let localizer = Localizer::new(&config.cameras, &config.localization).expect("cameras");
+        let top = localizer.top().clone();
+        let model =
+            PerceptionModel::new(&perception, localizer, &config.cameras, 1).expect("model");
+        (model, top)
+    }
+
+    fn orange_at(p: Vector3<f64>) -> Vec<Vector3<f64>> {
+        let mut points = Vec::new();
+        crate::object::surface_points(
+            ObjectClass::Orange,
+            &p,
+            &UnitQuaternion::identity(),
+            ObjectClass::Orange.typical_size(),
+            &mut points,
+        );
+        points
+    }
+
+    #[test]
+    fn an_object_cut_by_the_image_border_gives_a_box_clipped_to_it() {
+        let (mut model, top) = exact_model();
+        // The point at the left border's middle at the height of an orange on the table.
+        let ray = top
+            .ray_base(&Vector2::new(0.0, top.cy))
+            .expect("a pixel of the image");
+        let z = 0.0375;
+        let along = (z - top.position.z) / ray.z;
+        let on_border = top.position + ray * along;
+        let outward = {
+            let d = top.ray_base(&Vector2::new(-50.0, top.cy)).expect("ray") * along + top.position
+                - on_border;
+            Vector3::new(d.x, d.y, 0.0).normalize()
+        };
+        // Half out of the image: a box whose left edge is the border.
+        let points = orange_at(on_border);
+        let frac = fraction_in_image(&top, &points);
+        assert!((0.2..0.8).contains(&frac), "{frac}");
+        let b = model
+            .camera_box(0, ObjectClass::Orange, &points, &[])
+            .expect("a cut object with half its outline in the image is detected");
+        assert_eq!(b.xmin, 0.0, "{b}");
+        assert!(b.xmax > 5.0 && b.ymin > 0.0 && b.ymax < f64::from(top.height));
+        assert_eq!(model.stats.cut_by_border, 1);
+        // Almost entirely outside: no box.
+        let mut p = on_border;
+        while fraction_in_image(&top, &orange_at(p)) >= model.config.border_min_visible / 2.0 {
+            p += outward * 0.002;
+        }
+        let points = orange_at(p);
+        assert!(fraction_in_image(&top, &points) > 0.0 || model.config.border_min_visible > 0.0);
+        assert!(
+            model
+                .camera_box(0, ObjectClass::Orange, &points, &[])
+                .is_none()
+        );
+        assert_eq!(model.stats.out_of_view, 1);
+        // Inside the image: a box inside it, not counted as cut.
+        let points = orange_at(on_border - outward * 0.2);
+        let b = model
+            .camera_box(0, ObjectClass::Orange, &points, &[])
+            .expect("inside");
+        assert!(b.xmin > 0.0, "{b}");
+        assert_eq!(model.stats.cut_by_border, 1);
     }
 }

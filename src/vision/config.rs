@@ -167,15 +167,31 @@ pub enum PixelAngle {
 }
 
 /// `[localization]`
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LocalizationConfig {
     /// `paper` or `calibrated`.
     pub method: LocalizationMethod,
+    /// A box with an edge this close to its image's border (px) is refused: the object is
+    /// cut by the border, the box covers only its visible part and its centre is not the
+    /// object's. The shipped detector puts 93 % of such cut edges within 1 px of the
+    /// border and 95 % within 2 px (`graspd sim-fit-boxes --border-scenes 1500`).
+    pub border_margin_px: f64,
     /// Parameters of the paper's method.
     pub paper: PaperLocalizationConfig,
     /// Parameters of the calibrated triangulation.
     pub calibrated: CalibratedLocalizationConfig,
+}
+
+impl Default for LocalizationConfig {
+    fn default() -> Self {
+        LocalizationConfig {
+            method: LocalizationMethod::default(),
+            border_margin_px: 2.0,
+            paper: PaperLocalizationConfig::default(),
+            calibrated: CalibratedLocalizationConfig::default(),
+        }
+    }
 }
 
 /// `[localization.paper]`: paper A §3.1, eqs. (5)–(8).
@@ -518,6 +534,18 @@ pub fn validate(
         )?;
     }
 
+    // An eighth of the smallest image side: a larger margin would refuse most boxes.
+    let smallest_side = cameras
+        .iter()
+        .map(|c| c.width.min(c.height))
+        .min()
+        .map_or(f64::MAX, f64::from);
+    within(
+        "localization.border_margin_px".into(),
+        localization.border_margin_px,
+        0.0,
+        (smallest_side / 8.0).min(100.0),
+    )?;
     let p = &localization.paper;
     finite_positive("localization.paper.h_m".into(), p.h_m)?;
     finite_positive("localization.paper.d_m".into(), p.d_m)?;

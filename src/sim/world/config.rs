@@ -98,6 +98,10 @@ pub struct PerceptionConfig {
     /// A camera gives no box when less than this fraction of the object's outline is
     /// visible past the arm and hand.
     pub occlusion_min_visible: f64,
+    /// An object cut by the image border is still detected when at least this fraction of
+    /// its outline lies inside the image (fitted by `graspd sim-fit-boxes --border-scenes`);
+    /// its box is then the visible part's, clipped to the image.
+    pub border_min_visible: f64,
     /// Missed detections in bursts.
     pub dropout: DropoutConfig,
     /// Box edge errors per class, fitted to the shipped detector (`graspd sim-fit-boxes`).
@@ -117,6 +121,7 @@ impl Default for PerceptionConfig {
             calibration_error_rotation_deg: 0.25,
             calibration_error_focal_fraction: 0.005,
             occlusion_min_visible: 0.5,
+            border_min_visible: 0.094,
             dropout: DropoutConfig::default(),
             box_error: DEFAULT_BOX_ERRORS,
         }
@@ -319,6 +324,12 @@ impl WorldConfig {
             (
                 "world.perception.occlusion_min_visible",
                 c.occlusion_min_visible,
+                0.0,
+                1.0,
+            ),
+            (
+                "world.perception.border_min_visible",
+                c.border_min_visible,
                 0.0,
                 1.0,
             ),

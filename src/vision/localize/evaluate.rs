@@ -146,7 +146,9 @@ pub fn evaluate(
                 failures += 1;
                 continue;
             };
-            match localizer.localize_with(method, &tb, &sb) {
+            // The synthetic boxes are squares around a point, not objects cut by the
+            // border: the methods' geometry is measured without the border check.
+            match localizer.localize_pair(method, &tb, &sb) {
                 Ok(l) => {
                     let d = l.position - p;
                     let e = d.norm();

@@ -66,6 +66,19 @@ pub enum LocalizeError {
         /// The box.
         bbox: BoundingBox,
     },
+    /// A box touches its image's border: the object is cut by it, and the box's centre is
+    /// not the object's.
+    #[error(
+        "camera `{camera}`: box {bbox} lies within {margin_px} px of the image border (localization.border_margin_px): the object is cut by the border"
+    )]
+    AtImageBorder {
+        /// Camera name.
+        camera: String,
+        /// The box.
+        bbox: BoundingBox,
+        /// `border_margin_px`.
+        margin_px: f64,
+    },
     /// A measured pixel is not finite.
     #[error("camera `{camera}`: the measured pixel is not finite")]
     NonFinite {
@@ -221,7 +234,66 @@ impl Localizer {
     /// With a given method, from `(camera index, box)` pairs. Paper A's method takes
     /// exactly the top (0) and the side (1) camera's boxes; the calibrated method
     /// triangulates from every view given (at least two).
+    ///
+    /// Boxes within `border_margin_px` of their image's border are left out first
+    /// ([`Localizer::whole_views`]).
     pub fn localize_views_with(
+        &self,
+        method: LocalizationMethod,
+        views: &[(usize, BoundingBox)],
+    ) -> Result<Localization, LocalizeError> {
+        let whole = self.whole_views(method, views)?;
+        self.localize_whole_views(method, &whole)
+    }
+
+    /// The views whose boxes are clear of their image's border by `border_margin_px`; an
+    /// [`LocalizeError::AtImageBorder`] when leaving the others out leaves too few for the
+    /// method (paper: the top and the side camera; calibrated: two cameras).
+    pub fn whole_views(
+        &self,
+        method: LocalizationMethod,
+        views: &[(usize, BoundingBox)],
+    ) -> Result<Vec<(usize, BoundingBox)>, LocalizeError> {
+        let mut cut = None;
+        let mut whole = Vec::with_capacity(views.len());
+        for &(index, b) in views {
+            match self.camera(index) {
+                Some(camera) if self.at_border(camera, &b) => {
+                    cut.get_or_insert((camera, b, index));
+                }
+                _ => whole.push((index, b)),
+            }
+        }
+        let Some((camera, bbox, index)) = cut else {
+            return Ok(whole);
+        };
+        let enough = match method {
+            LocalizationMethod::Paper => index >= 2,
+            LocalizationMethod::Calibrated => whole.len() >= 2,
+        };
+        if enough {
+            Ok(whole)
+        } else {
+            Err(LocalizeError::AtImageBorder {
+                camera: camera.name.clone(),
+                bbox,
+                margin_px: self.config.border_margin_px,
+            })
+        }
+    }
+
+    /// Whether box `b` lies within `border_margin_px` of `camera`'s image border.
+    fn at_border(&self, camera: &CameraModel, b: &BoundingBox) -> bool {
+        let m = self.config.border_margin_px;
+        b.xmin <= m
+            || b.ymin <= m
+            || b.xmax >= f64::from(camera.width) - m
+            || b.ymax >= f64::from(camera.height) - m
+    }
+
+    /// [`Localizer::localize_views_with`] without the border check (the shape correction
+    /// re-localizes shifted copies of boxes already checked).
+    fn localize_whole_views(
         &self,
         method: LocalizationMethod,
         views: &[(usize, BoundingBox)],
@@ -235,7 +307,7 @@ impl Localizer {
             }
         }
         if let ([_, _], Some(t), Some(s)) = (views, top, side) {
-            return self.localize_with(method, &t, &s);
+            return self.localize_pair(method, &t, &s);
         }
         if method == LocalizationMethod::Paper {
             let others: Vec<String> = views
@@ -314,7 +386,29 @@ impl Localizer {
     }
 
     /// With a given method.
+    ///
+    /// A box within `border_margin_px` of its image's border is refused
+    /// ([`LocalizeError::AtImageBorder`]).
     pub fn localize_with(
+        &self,
+        method: LocalizationMethod,
+        top_box: &BoundingBox,
+        side_box: &BoundingBox,
+    ) -> Result<Localization, LocalizeError> {
+        for (cam, b) in [(&self.top, top_box), (&self.side, side_box)] {
+            if b.is_valid() && self.at_border(cam, b) {
+                return Err(LocalizeError::AtImageBorder {
+                    camera: cam.name.clone(),
+                    bbox: *b,
+                    margin_px: self.config.border_margin_px,
+                });
+            }
+        }
+        self.localize_pair(method, top_box, side_box)
+    }
+
+    /// [`Localizer::localize_with`] without the border check.
+    fn localize_pair(
         &self,
         method: LocalizationMethod,
         top_box: &BoundingBox,
@@ -422,14 +516,19 @@ mod tests {
         assert!((side.position.x - top.position.x).abs() < 1e-9);
     }
 
-    #[test]
-    fn views_of_the_first_two_cameras_give_the_two_camera_result_and_paper_refuses_others() {
-        let config = embedded_sim_vision();
+    /// The sim's two cameras and a copy of the top one named `again`.
+    fn with_a_third_camera(config: &crate::vision::config::EmbeddedSimVision) -> Localizer {
         let mut cameras = config.cameras.clone();
         let mut third = cameras[0].clone();
         third.name = "again".into();
         cameras.push(third);
-        let loc = Localizer::new(&cameras, &config.localization).expect("three cameras");
+        Localizer::new(&cameras, &config.localization).expect("three cameras")
+    }
+
+    #[test]
+    fn views_of_the_first_two_cameras_give_the_two_camera_result_and_paper_refuses_others() {
+        let config = embedded_sim_vision();
+        let loc = with_a_third_camera(&config);
         assert_eq!(loc.camera_count(), 3);
         let p = Vector3::new(0.6, 0.4, 0.1);
         let b = |k: usize| {
@@ -501,5 +600,70 @@ mod tests {
         assert!((q.position - p).norm() < 0.01, "{}", q.position);
         let s = q.std_m();
         assert!(s.iter().all(|&v| v > 0.0 && v < 0.01), "{s}");
+    }
+
+    #[test]
+    fn boxes_at_the_image_border_are_refused_or_left_out() {
+        let config = embedded_sim_vision();
+        let loc = with_a_third_camera(&config);
+        let p = Vector3::new(0.6, 0.4, 0.1);
+        let b = |k: usize| {
+            let uv = loc.camera(k).and_then(|c| c.project(&p)).expect("seen");
+            BoundingBox::from_centre(uv.x, uv.y, 30.0, 30.0)
+        };
+        let top = loc.top();
+        let (w, h) = (f64::from(top.width), f64::from(top.height));
+        let margin = config.localization.border_margin_px;
+        assert!(margin > 0.0);
+        // Cut on each side in turn: clipped exactly to the border, and just inside the margin.
+        let at = |b: BoundingBox, side: usize, gap: f64| match side {
+            0 => BoundingBox::new(gap, b.ymin, b.xmax, b.ymax),
+            1 => BoundingBox::new(b.xmin, gap, b.xmax, b.ymax),
+            2 => BoundingBox::new(b.xmin, b.ymin, w - gap, b.ymax),
+            _ => BoundingBox::new(b.xmin, b.ymin, b.xmax, h - gap),
+        };
+        for side in 0..4 {
+            for gap in [0.0, margin] {
+                let cut = at(b(0), side, gap);
+                for method in [LocalizationMethod::Paper, LocalizationMethod::Calibrated] {
+                    let e = loc.localize_with(method, &cut, &b(1)).unwrap_err();
+                    assert!(
+                        matches!(&e, LocalizeError::AtImageBorder { camera, .. } if camera == &top.name),
+                        "side {side}, gap {gap}: {e}"
+                    );
+                    let e = loc.localize_views_with(method, &[(0, cut), (1, b(1))]);
+                    assert!(
+                        matches!(e, Err(LocalizeError::AtImageBorder { .. })),
+                        "{e:?}"
+                    );
+                }
+                // With a third camera the calibrated method leaves the cut box out.
+                let three = loc
+                    .localize_views(&[(0, cut), (1, b(1)), (2, b(2))])
+                    .expect("two whole views left");
+                let two = loc.localize_views(&[(1, b(1)), (2, b(2))]).expect("two");
+                assert_eq!(three, two);
+            }
+            // Just outside the margin the box is kept.
+            let near = at(b(0), side, margin + 0.5);
+            let views = [(0, near), (1, b(1))];
+            for method in [LocalizationMethod::Paper, LocalizationMethod::Calibrated] {
+                assert_eq!(loc.whole_views(method, &views), Ok(views.to_vec()));
+            }
+        }
+        // A margin of 0 still refuses a box clipped exactly to the border.
+        let mut zero = config.localization.clone();
+        zero.border_margin_px = 0.0;
+        let loc = Localizer::new(&config.cameras, &zero).expect("two cameras");
+        let cut = at(b(0), 0, 0.0);
+        assert!(matches!(
+            loc.localize(&cut, &b(1)),
+            Err(LocalizeError::AtImageBorder { .. })
+        ));
+        let views = [(0, at(b(0), 0, 0.5)), (1, b(1))];
+        assert_eq!(
+            loc.whole_views(LocalizationMethod::Calibrated, &views),
+            Ok(views.to_vec())
+        );
     }
 }

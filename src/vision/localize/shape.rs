@@ -45,11 +45,18 @@ pub fn localize_shape_corrected_views(
     views: &[(usize, BoundingBox)],
     points: &mut Vec<Vector3<f64>>,
 ) -> Option<Vector3<f64>> {
-    let mut p = localizer.localize_views(views).ok()?.position;
+    // Boxes cut by the image border are left out once; the shifted copies below are not
+    // checked again (a shift towards the border does not make the object cut).
+    let method = localizer.method();
+    let views = localizer.whole_views(method, views).ok()?;
+    let mut p = localizer
+        .localize_whole_views(method, &views)
+        .ok()?
+        .position;
     let shift = |b: &BoundingBox, d: Vector2<f64>| {
         BoundingBox::new(b.xmin - d.x, b.ymin - d.y, b.xmax - d.x, b.ymax - d.y)
     };
-    let mut shifted = views.to_vec();
+    let mut shifted = views.clone();
     for _ in 0..2 {
         surface_points(
             class,
@@ -63,10 +70,13 @@ pub fn localize_shape_corrected_views(
             let (cx, cy) = b.centre();
             Some(Vector2::new(cx, cy) - camera.project(&p)?)
         };
-        for (s, (index, b)) in shifted.iter_mut().zip(views) {
+        for (s, (index, b)) in shifted.iter_mut().zip(&views) {
             s.1 = shift(b, bias(localizer.camera(*index)?)?);
         }
-        p = localizer.localize_views(&shifted).ok()?.position;
+        p = localizer
+            .localize_whole_views(method, &shifted)
+            .ok()?
+            .position;
     }
     p.iter().all(|v| v.is_finite()).then_some(p)
 }
