@@ -1,7 +1,9 @@
 //! One simulated pick-and-place trial on the virtual clock: the sim robot and its
 //! 1 kHz loop, the sim hand, the world (static object or belt), the batch camera
-//! model, the tracker, and a planner, stepped together every 1 ms in one thread, so a
-//! trial is deterministic for its seed.
+//! model, and the daemon's own stages — the estimation stage's trackers
+//! ([`ClassTrackers`]: update, target selection) and the planner stage's step
+//! ([`PlannerStep`]: the stale guard, the planner, the actions it lets through) — stepped
+//! together every 1 ms in one thread, so a trial is deterministic for its seed.
 //!
 //! The world is contact physics (`crate::sim::physics`): the hand follows the measured
 //! TCP, and the contact wrench on it reaches the arm as `τ_ext = Jᵀ w`.
@@ -19,8 +21,8 @@ use serde::Serialize;
 
 use crate::config::{Config, SimPacing};
 use crate::control::stats::unit_quaternion_xyzw;
-use crate::control::{ControlCommand, ControlLoop, LoopMode, LoopStats, RestReason};
-use crate::estimate::{FilterKind, Tracker};
+use crate::control::{ControlLoop, LoopMode, LoopStats, RestReason};
+use crate::estimate::FilterKind;
 use crate::experiment::failure::{FailureReason, TrialFacts, classify};
 use crate::experiment::trace::TraceRow;
 use crate::gripper::{Gripper, GripperState, SimGripper};
@@ -28,7 +30,10 @@ use crate::model::{JointVector, PandaModel};
 use crate::object::ObjectClass;
 use crate::plan::conveyor::ConveyorGrasp;
 use crate::plan::pick_place::PickPlace;
-use crate::plan::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
+use crate::pipeline::estimation::ClassTrackers;
+use crate::pipeline::inference::{DetectionBatch, Measurement};
+use crate::pipeline::planner::{PlannerStep, StepView};
+use crate::plan::task::{ObjectTrack, TaskPlanner, TaskStatus};
 use crate::robot::{SimRobot, SimRobotOptions};
 use crate::sim::camera_model::{FrameScene, PerceptionModel, PerceptionStats};
 use crate::sim::occlusion::{panda_capsules, panda_render_parts};
@@ -197,51 +202,31 @@ impl TrialObserver for () {
     fn tick(&mut self, _: &TrialTick<'_>) {}
 }
 
-/// Feeds the detections that arrived by `now` to the tracker; true when any did.
+/// Feeds the detections that arrived by `now` to the trackers (the estimation stage's
+/// [`ClassTrackers::apply`], one batch a frame: a frame the object was not localized in is
+/// a miss); true when any arrived.
 fn perceive(
     now: f64,
+    class: ObjectClass,
     perception: &mut PerceptionModel,
     scene: &FrameScene<'_>,
-    tracker: &mut dyn Tracker,
+    trackers: &mut ClassTrackers,
     points: &mut Vec<Vector3<f64>>,
     arrived: &mut Vec<(f64, Option<crate::estimate::Observation>)>,
 ) -> bool {
     perception.step(now, scene, points, arrived);
     let changed = !arrived.is_empty();
     for (t, obs) in arrived.drain(..) {
-        match obs {
-            Some(o) => {
-                let _ = tracker.update(t, &o);
-            }
-            None => tracker.miss(t),
-        }
+        let measurements = obs
+            .map(|o| Measurement {
+                class,
+                position: o.position,
+            })
+            .into_iter()
+            .collect();
+        trackers.apply(&DetectionBatch { t, measurements });
     }
     changed
-}
-
-/// The planner's view of the tracker's estimate: position, velocity and the
-/// constant-acceleration model's acceleration (from a prediction 50 ms ahead).
-fn object_track(tracker: &dyn Tracker, class: ObjectClass) -> Option<ObjectTrack> {
-    tracker.estimate().map(|e| {
-        let ahead = tracker.predict(e.t + 0.05);
-        let acceleration = ahead.map_or(Vector3::zeros(), |a| (a.velocity - e.velocity) / 0.05);
-        ObjectTrack {
-            class,
-            t: e.t,
-            position: e.position,
-            velocity: e.velocity,
-            acceleration,
-        }
-    })
-}
-
-/// The TCP position a command asks for.
-fn commanded_position(c: &ControlCommand) -> Option<Vector3<f64>> {
-    match c {
-        ControlCommand::Track(t) => Some(t.position),
-        ControlCommand::Follow(p) => Some(p.target.position),
-        _ => None,
-    }
 }
 
 /// The task step a planner status names.
@@ -341,7 +326,9 @@ pub fn run_trial_observed(
     }
     let mut tracking = config.tracking.clone();
     tracking.seed = spec.seed;
-    let mut tracker = crate::estimate::build_tracker(spec.filter, &tracking);
+    let mut trackers = ClassTrackers::new(spec.filter, &tracking, &[spec.class]);
+    let stale_after_s = config.pipeline.stale_after_s;
+    let mut step = PlannerStep::new(stale_after_s);
     let s = &config.control.safety;
     let place = world.place_location();
     let mut planner: Box<dyn TaskPlanner> = match spec.scenario {
@@ -371,7 +358,6 @@ pub fn run_trial_observed(
     let mut capsules = Vec::new();
     let mut picture: Option<World> = None;
     let mut arrived = Vec::new();
-    let mut actions = Vec::new();
     let mut result = TrialResult {
         success: false,
         grasped: false,
@@ -395,7 +381,6 @@ pub fn run_trial_observed(
     let frame_period = 1.0 / config.world.perception.fps;
     let mut next_frame = 0.0;
     let mut phase: &'static str = "waiting";
-    let mut desired: Option<Vector3<f64>> = None;
     let max_ticks = (MAX_TRIAL_S * 1000.0) as u64;
     let mut tracker_changed = false;
     let mut object: Option<ObjectTrack> = None;
@@ -421,9 +406,10 @@ pub fn run_trial_observed(
             };
             tracker_changed |= perceive(
                 now,
+                spec.class,
                 &mut perception,
                 &scene,
-                tracker.as_mut(),
+                &mut trackers,
                 &mut points,
                 &mut arrived,
             );
@@ -434,7 +420,7 @@ pub fn run_trial_observed(
         let tracker_updated = tracker_changed;
         if tracker_changed {
             tracker_changed = false;
-            object = object_track(tracker.as_ref(), spec.class);
+            object = trackers.select(now, stale_after_s);
         }
         let stats = *control.stats();
         let gstate = gripper.state().unwrap_or(crate::gripper::GripperState {
@@ -442,7 +428,6 @@ pub fn run_trial_observed(
             moving: false,
             holding: false,
         });
-        actions.clear();
         if recording.trace && now + 1e-9 >= next_frame {
             next_frame += frame_period;
             let tcp = control.stats().position;
@@ -461,33 +446,18 @@ pub fn run_trial_observed(
                 phase,
             });
         }
-        let status = planner.step(
-            &PlannerInput {
-                now_s: now,
-                loop_stats: stats,
-                gripper: gstate,
-                object,
-            },
-            &mut actions,
-        );
+        let view = StepView {
+            now_s: now,
+            stats,
+            gripper: gstate,
+            track: object,
+            shift_s: 0.0,
+        };
+        let status = step.step(planner.as_mut(), &mut link, &mut gripper, &view, &mut |_| {});
         let previous = phase;
         phase = phase_of(&status);
         if recording.profile && (phase != previous || result.steps.is_empty()) {
             result.steps.push((phase, now));
-        }
-        for a in actions.drain(..) {
-            match a {
-                PlannerAction::Control(c) => {
-                    desired = commanded_position(&c).or(desired);
-                    link.send(c);
-                }
-                PlannerAction::CloseGripper => {
-                    let _ = gripper.close();
-                }
-                PlannerAction::OpenGripper => {
-                    let _ = gripper.open();
-                }
-            }
         }
         control.run(&stop, Some(1));
         let st = *control.stats();
@@ -527,7 +497,7 @@ pub fn run_trial_observed(
             result.profile.push(ProfileSample {
                 t: now,
                 position: st.position,
-                desired: desired.map(Into::into),
+                desired: step.last_target().map(Into::into),
                 orientation: st.orientation,
             });
         }

@@ -299,22 +299,23 @@ impl OperatorState {
         }
     }
 
-    /// A planner action in robot time: streamed points carry task time.
-    pub fn to_robot_time(&self, action: &PlannerAction) -> PlannerAction {
-        match *action {
-            PlannerAction::Control(ControlCommand::Follow(mut p)) => {
-                p.time_s += self.shift_s;
-                PlannerAction::Control(ControlCommand::Follow(p))
-            }
-            other => other,
-        }
-    }
-
     fn publish(&self, shared: &Shared) {
         let (paused, pending) = (self.pause == Pause::Paused, self.pause == Pause::Pending);
         shared.update_planner(|p| {
             p.operator_paused = paused;
             p.pause_pending = pending;
         });
+    }
+}
+
+/// A planner action in robot time: streamed points carry task time, `shift_s` ahead of
+/// robot time (the time the planner was held, [`OperatorState::shift_s`]).
+pub fn in_robot_time(action: &PlannerAction, shift_s: f64) -> PlannerAction {
+    match *action {
+        PlannerAction::Control(ControlCommand::Follow(mut p)) => {
+            p.time_s += shift_s;
+            PlannerAction::Control(ControlCommand::Follow(p))
+        }
+        other => other,
     }
 }

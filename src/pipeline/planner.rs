@@ -4,7 +4,9 @@
 //!
 //! Each step: read the loop's newest state → update the host → robot clock map
 //! ([`super::clock`]) → read the newest track (host time) and express it in robot time →
-//! [`StaleGuard`] → [`TaskPlanner::step`] → filter the actions → send them.
+//! [`StaleGuard`] → [`TaskPlanner::step`] → filter the actions → send them. The part from
+//! the guard on is [`PlannerStep`], which the batch trials (`crate::experiment::trial`)
+//! run on their virtual clock too.
 //!
 //! **Stale estimates.** A track whose age `now − t` exceeds `pipeline.stale_after_s` is
 //! not handed to the planner (`object = None`). On the step the estimate goes stale, if the
@@ -30,13 +32,13 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use nalgebra::Vector3;
 
 use super::clock::RobotClock;
-use super::operator::OperatorState;
+use super::operator::{OperatorState, in_robot_time};
 use super::status::{EventKind, Shared, Throttle};
 use super::tap::{PlannerSample, PlannerTap};
 use crate::control::clock;
 use crate::control::handoff::HandoffReader;
 use crate::control::{CartesianTarget, ControlCommand, LoopLink, LoopMode, LoopStats, RestReason};
-use crate::gripper::{Gripper, GripperState};
+use crate::gripper::{Gripper, GripperError, GripperState};
 use crate::plan::task::{ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
 
 /// Margin (m) by which a command must not approach a stale target.
@@ -192,6 +194,161 @@ fn status_text(s: &TaskStatus) -> String {
     }
 }
 
+/// What a planner step sees, in task time (the planner thread's: robot time with the time
+/// the planner was held taken out; a batch trial's: its virtual time).
+#[derive(Debug, Clone, Copy)]
+pub struct StepView {
+    /// Task time (s).
+    pub now_s: f64,
+    /// The loop's newest statistics.
+    pub stats: LoopStats,
+    /// The hand's newest state.
+    pub gripper: GripperState,
+    /// The newest track (its time in task time), fresh or not.
+    pub track: Option<ObjectTrack>,
+    /// Task time minus robot time (s): streamed points are shifted by it before they are sent.
+    pub shift_s: f64,
+}
+
+/// What a planner step noticed, for its caller to report (the thread: events and counters).
+#[derive(Debug)]
+pub enum StepEvent<'a> {
+    /// The estimate went stale at this step.
+    BecameStale {
+        /// The last fresh track.
+        last: ObjectTrack,
+        /// Its age now (s).
+        age_s: f64,
+        /// The last set-point pulled the arm toward the stale object, so the arm was held.
+        pulled: bool,
+        /// The hand holds the object (every command passes).
+        holding: bool,
+        /// The planner planned this occlusion (its commands pass).
+        planned_occlusion: bool,
+    },
+    /// A fresh estimate arrived after a stale one.
+    BecameFresh,
+    /// A command toward the stale target was dropped.
+    Blocked,
+    /// A hand command failed.
+    GripperFailed {
+        /// The command.
+        action: &'a PlannerAction,
+        /// Why.
+        error: GripperError,
+    },
+}
+
+/// The planner stage's work at one step, on either clock (the planner thread's, a batch
+/// trial's virtual one): the [`StaleGuard`], one [`TaskPlanner::step`], and the actions the
+/// guard lets through sent to the loop and the hand (see the module doc).
+#[derive(Debug)]
+pub struct PlannerStep {
+    guard: StaleGuard,
+    last_target: Option<Vector3<f64>>,
+    actions: Vec<PlannerAction>,
+}
+
+impl PlannerStep {
+    /// Tracks older than `stale_after_s` are stale.
+    pub fn new(stale_after_s: f64) -> Self {
+        PlannerStep {
+            guard: StaleGuard::new(stale_after_s),
+            last_target: None,
+            actions: Vec::with_capacity(16),
+        }
+    }
+
+    /// The last position sent to the loop (a `Track` or `Follow` target, or the pose the
+    /// guard held the arm at), if any.
+    pub fn last_target(&self) -> Option<Vector3<f64>> {
+        self.last_target
+    }
+
+    /// One step: guards `view.track`, steps `planner`, sends the actions it may to `link`
+    /// and `gripper`; `on_event` hears what happened, in order.
+    pub fn step(
+        &mut self,
+        planner: &mut dyn TaskPlanner,
+        link: &mut LoopLink,
+        gripper: &mut dyn Gripper,
+        view: &StepView,
+        on_event: &mut dyn FnMut(StepEvent<'_>),
+    ) -> TaskStatus {
+        let now = view.now_s;
+        let stats = &view.stats;
+        let holding = view.gripper.holding;
+        let (object, change) = self.guard.observe(view.track, now);
+        self.guard.set_planned_occlusion(
+            planner
+                .planned_occlusion_until()
+                .is_some_and(|until| now <= until),
+        );
+        let arm = Vector3::from(stats.position);
+        match change {
+            GuardChange::BecameStale { last, age_s } => {
+                // Stop a set-point that still pulls the arm toward the stale object.
+                let pulled = !holding
+                    && self
+                        .last_target
+                        .is_some_and(|t| self.guard.approaches(&t, &arm));
+                if pulled && stats.mode == LoopMode::Tracking {
+                    link.send(ControlCommand::Track(hold_here(stats)));
+                    self.last_target = Some(arm);
+                }
+                on_event(StepEvent::BecameStale {
+                    last,
+                    age_s,
+                    pulled,
+                    holding,
+                    planned_occlusion: self.guard.in_planned_occlusion(),
+                });
+            }
+            GuardChange::BecameFresh => on_event(StepEvent::BecameFresh),
+            GuardChange::None => {}
+        }
+        let input = PlannerInput {
+            now_s: now,
+            loop_stats: *stats,
+            gripper: view.gripper,
+            object,
+        };
+        self.actions.clear();
+        let status = planner.step(&input, &mut self.actions);
+        for action in &self.actions {
+            if !self.guard.allows(action, &arm, holding) {
+                on_event(StepEvent::Blocked);
+                continue;
+            }
+            let result = match in_robot_time(action, view.shift_s) {
+                PlannerAction::Control(c) => {
+                    link.send(c);
+                    if let Some(t) = target_of(action) {
+                        self.last_target = Some(t);
+                    }
+                    Ok(())
+                }
+                PlannerAction::OpenGripper => gripper.open(),
+                PlannerAction::CloseGripper => {
+                    // The hand is told what it grasps: the class's typical size across
+                    // the fingers (the smaller horizontal extent).
+                    let width = view.track.as_ref().map(|t| {
+                        let s = t.class.typical_size();
+                        s[0].min(s[1])
+                    });
+                    width
+                        .map_or(Ok(()), |w| gripper.set_object_width(w))
+                        .and_then(|()| gripper.close())
+                }
+            };
+            if let Err(error) = result {
+                on_event(StepEvent::GripperFailed { action, error });
+            }
+        }
+        status
+    }
+}
+
 /// What the planner thread owns.
 pub struct PlannerStage {
     /// The task planner.
@@ -228,8 +385,7 @@ impl PlannerStage {
         let period_ns = (1e9 / self.rate_hz.clamp(1.0, 1000.0)) as u64;
         let mut next = clock::now_ns();
         let mut robot_clock = RobotClock::new();
-        let mut guard = StaleGuard::new(self.stale_after_s);
-        let mut actions: Vec<PlannerAction> = Vec::with_capacity(16);
+        let mut step = PlannerStep::new(self.stale_after_s);
         let mut gripper_state = GripperState {
             opening: 1.0,
             moving: false,
@@ -241,7 +397,6 @@ impl PlannerStage {
         let mut paused = false;
         let mut operator = OperatorState::new(self.operator.take());
         let mut blocked_reported = false;
-        let mut last_target: Option<Vector3<f64>> = None;
         while !stop.load(Ordering::Relaxed) {
             next += period_ns;
             let now_ns = clock::now_ns();
@@ -316,118 +471,88 @@ impl PlannerStage {
                 t.t -= offset;
                 t
             });
-            let (object, change) = guard.observe(track, now);
-            guard.set_planned_occlusion(
-                self.planner
-                    .planned_occlusion_until()
-                    .is_some_and(|until| now <= until),
-            );
-            let arm = Vector3::from(stats.position);
-            match change {
-                GuardChange::BecameStale { last, age_s } => {
-                    // Stop a set-point that still pulls the arm toward the stale object.
-                    let pulled = !gripper_state.holding
-                        && last_target.is_some_and(|t| guard.approaches(&t, &arm));
-                    if pulled && stats.mode == LoopMode::Tracking {
-                        self.link.send(ControlCommand::Track(hold_here(&stats)));
-                        last_target = Some(arm);
-                    }
-                    blocked_reported = false;
-                    // While the hand holds the object the guard lets every command through
-                    // (the object moves with the hand; the cameras may not see it in the
-                    // hand), so the message must not claim commands are dropped.
-                    let consequence = if gripper_state.holding {
-                        "; the hand holds it, so the carry goes on".to_string()
-                    } else if guard.in_planned_occlusion() {
-                        "; the hand hides it as planned, so the planner follows its prediction"
-                            .to_string()
-                    } else {
-                        format!(
-                            "{} and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
-                            if pulled {
-                                ", the arm is held where it is,"
-                            } else {
-                                ""
-                            },
-                            last.position.x,
-                            last.position.y,
-                            last.position.z
-                        )
-                    };
-                    shared.event(
-                        "planner",
-                        EventKind::EstimateStale,
-                        format!(
-                            "estimate of the {} is stale (age {age_s:.2} s > {:.2} s): the planner gets no object{consequence}",
-                            last.class.name(),
-                            self.stale_after_s,
-                        ),
-                    );
-                    shared.update_planner(|p| p.object_stale = true);
-                }
-                GuardChange::BecameFresh => {
-                    shared.event(
-                        "planner",
-                        EventKind::EstimateFresh,
-                        "fresh estimate again".into(),
-                    );
-                    shared.update_planner(|p| p.object_stale = false);
-                }
-                GuardChange::None => {}
-            }
-
-            let input = PlannerInput {
+            let view = StepView {
                 now_s: now,
-                loop_stats: stats,
+                stats,
                 gripper: gripper_state,
-                object,
+                track,
+                shift_s: operator.shift_s(),
             };
-            actions.clear();
-            let status = self.planner.step(&input, &mut actions);
-            shared.planner_steps.fetch_add(1, Ordering::Relaxed);
-            for action in &actions {
-                if !guard.allows(action, &arm, gripper_state.holding) {
-                    shared.blocked_commands.fetch_add(1, Ordering::Relaxed);
-                    if !blocked_reported {
-                        blocked_reported = true;
+            let stale_after_s = self.stale_after_s;
+            let status = step.step(
+                self.planner.as_mut(),
+                &mut self.link,
+                self.gripper.as_mut(),
+                &view,
+                &mut |event| match event {
+                    StepEvent::BecameStale {
+                        last,
+                        age_s,
+                        pulled,
+                        holding,
+                        planned_occlusion,
+                    } => {
+                        blocked_reported = false;
+                        // While the hand holds the object the guard lets every command
+                        // through (the object moves with the hand; the cameras may not see
+                        // it in the hand), so the message must not claim commands are
+                        // dropped.
+                        let consequence = if holding {
+                            "; the hand holds it, so the carry goes on".to_string()
+                        } else if planned_occlusion {
+                            "; the hand hides it as planned, so the planner follows its prediction"
+                                .to_string()
+                        } else {
+                            format!(
+                                "{} and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
+                                if pulled {
+                                    ", the arm is held where it is,"
+                                } else {
+                                    ""
+                                },
+                                last.position.x,
+                                last.position.y,
+                                last.position.z
+                            )
+                        };
                         shared.event(
                             "planner",
-                            EventKind::CommandBlocked,
-                            "dropped a planner command that moves the arm toward the stale target"
-                                .into(),
+                            EventKind::EstimateStale,
+                            format!(
+                                "estimate of the {} is stale (age {age_s:.2} s > {stale_after_s:.2} s): the planner gets no object{consequence}",
+                                last.class.name(),
+                            ),
                         );
+                        shared.update_planner(|p| p.object_stale = true);
                     }
-                    continue;
-                }
-                let result = match operator.to_robot_time(action) {
-                    PlannerAction::Control(c) => {
-                        self.link.send(c);
-                        if let Some(t) = target_of(action) {
-                            last_target = Some(t);
+                    StepEvent::BecameFresh => {
+                        shared.event(
+                            "planner",
+                            EventKind::EstimateFresh,
+                            "fresh estimate again".into(),
+                        );
+                        shared.update_planner(|p| p.object_stale = false);
+                    }
+                    StepEvent::Blocked => {
+                        shared.blocked_commands.fetch_add(1, Ordering::Relaxed);
+                        if !blocked_reported {
+                            blocked_reported = true;
+                            shared.event(
+                                "planner",
+                                EventKind::CommandBlocked,
+                                "dropped a planner command that moves the arm toward the stale target"
+                                    .into(),
+                            );
                         }
-                        Ok(())
                     }
-                    PlannerAction::OpenGripper => self.gripper.open(),
-                    PlannerAction::CloseGripper => {
-                        // The hand is told what it grasps: the class's typical size across
-                        // the fingers (the smaller horizontal extent).
-                        let width = track.as_ref().map(|t| {
-                            let s = t.class.typical_size();
-                            s[0].min(s[1])
-                        });
-                        width
-                            .map_or(Ok(()), |w| self.gripper.set_object_width(w))
-                            .and_then(|()| self.gripper.close())
-                    }
-                };
-                if let Err(e) = result {
-                    shared.event(
+                    StepEvent::GripperFailed { action, error } => shared.event(
                         "planner",
                         EventKind::GripperError,
-                        format!("gripper command {action:?} failed: {e}"),
-                    );
-                }
-            }
+                        format!("gripper command {action:?} failed: {error}"),
+                    ),
+                },
+            );
+            shared.planner_steps.fetch_add(1, Ordering::Relaxed);
             let changed = status != last_status;
             operator.after_step(changed, &status, &shared);
             if changed {
