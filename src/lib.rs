@@ -9,8 +9,10 @@
 //! [`service`] the systemd integration, [`calibrate`] the camera calibration.
 //! [`pipeline`] runs the stages as threads; [`object`] holds the domain types every
 //! stage shares; [`sim`] is the simulator's wing (world, sim cameras, batch camera
-//! model); [`experiment`] the batch trials and arm scenarios on the virtual clock.
+//! model); [`experiment`] the batch trials and arm scenarios on the virtual clock;
+//! [`assembly`] builds the configured driver, hand, cameras and detector for all of them.
 
+pub mod assembly;
 pub mod bounds;
 pub mod calibrate;
 pub mod config;

@@ -29,15 +29,14 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use anyhow::{Context, Result, bail};
+use graspd::assembly::{self, cameras::open_named_camera};
 use graspd::calibrate::record::{
     RecordingFolder, SampledArm, ShotCommand, fresh_frame, parse_shot_command,
 };
 use graspd::calibrate::{Checkerboard, CornerOptions, GrayImage, find_board_corners};
-use graspd::config::{Config, RobotBackend};
+use graspd::config::Config;
 use graspd::control::LoopEnd;
-use graspd::model::JointVector;
-use graspd::pipeline::open_cameras::open_named_camera;
-use graspd::robot::{GuidingPerson, Pacing, RobotDriver, SimRobot, SimRobotOptions};
+use graspd::robot::{RobotBackend, RobotUse};
 use graspd::sim::world::World;
 use graspd::vision::config::CaptureBackend;
 use graspd::vision::frame::{ImageFrame, monotonic_now};
@@ -77,42 +76,6 @@ pub struct RecordArgs {
 pub const SHOTS: graspd::bounds::Bounds = graspd::bounds::Bounds::new(1.0, 100_000.0, "shots");
 /// `calibrate record --frame-timeout`.
 pub const FRAME_TIMEOUT_S: graspd::bounds::Bounds = graspd::bounds::Bounds::new(0.001, 3600.0, "s");
-
-/// The configured robot driver: the sim in real time (with the `[teach.sim_hand]` path
-/// when there is one) or the Panda.
-fn robot_driver(
-    config: &Config,
-    model: &graspd::model::PandaModel,
-) -> Result<Box<dyn RobotDriver>> {
-    Ok(match config.robot.backend {
-        RobotBackend::Sim => {
-            let home = JointVector::from(config.robot.home_q);
-            let mut options = SimRobotOptions::from_config(&config.sim, home);
-            // A person guides the arm in real time.
-            options.pacing = Pacing::Host;
-            let mut robot = SimRobot::new(model.clone(), options);
-            if !config.teach.sim_hand.waypoints.is_empty() {
-                let hand = GuidingPerson::new(config.teach.sim_hand.clone())
-                    .context("[teach.sim_hand]: the scripted hand that guides the sim arm")?;
-                robot.set_external_torque(Box::new(hand));
-            }
-            Box::new(robot)
-        }
-        RobotBackend::Franka => {
-            let mut notes = Vec::new();
-            let driver = super::run::franka_driver(
-                config,
-                model,
-                graspd::robot::RobotUse::CalibrateRecord,
-                &mut notes,
-            )?;
-            for note in notes {
-                eprintln!("warning: {note}");
-            }
-            driver
-        }
-    })
-}
 
 /// Why the recording ended without an error.
 #[derive(Clone, Copy)]
@@ -291,12 +254,16 @@ pub fn run_record(args: &RecordArgs) -> Result<()> {
     let _hangup =
         graspd::service::hangup::Hangup::install().context("installing the SIGHUP handler")?;
     let _robot_lock = match (args.with_joints, config.robot.backend) {
-        (true, graspd::config::RobotBackend::Franka) => Some(super::run::lock_robot(&config)?),
+        (true, RobotBackend::Franka) => Some(super::run::lock_robot(&config)?),
         _ => None,
     };
     let arm = if args.with_joints {
         let model = load_model(&config)?;
-        let driver = robot_driver(&config, &model)?;
+        let robot = assembly::robot_driver(&config, &model, RobotUse::CalibrateRecord)?;
+        for note in &robot.notes {
+            eprintln!("warning: {note}");
+        }
+        let driver = robot.driver;
         Some(SampledArm::start_compliant(
             config.teach_setup(),
             model,

@@ -334,7 +334,7 @@ fn camera_checks(config: &Config) -> Vec<Check> {
             continue;
         }
         let world = Arc::new(Mutex::new(graspd::sim::world::World::demo()));
-        let opened = graspd::pipeline::open_cameras::open_named_camera(
+        let opened = graspd::assembly::cameras::open_named_camera(
             &config.cameras,
             &config.capture,
             &cam.name,

@@ -16,15 +16,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-#[cfg(not(feature = "hardware"))]
-use anyhow::bail;
 use anyhow::{Context, Result};
+use graspd::assembly::{self, AssembledRobot};
 use graspd::bounds::{self, Bounds};
-use graspd::config::RobotBackend;
 use graspd::control::{LoopMode, LoopStats};
-use graspd::model::JointVector;
-use graspd::pipeline::{Pipeline, PipelineSnapshot, backends, tap, tasks};
-use graspd::robot::{Pacing, RobotDriver, ScriptedFaults, SimRobot, SimRobotOptions};
+use graspd::pipeline::{Pipeline, PipelineSnapshot, tap, tasks};
 use graspd::service;
 use graspd::service::stop_signal::StopSignals;
 
@@ -72,74 +68,6 @@ fn log_stats(s: &LoopStats) {
     );
 }
 
-/// Connects to the real robot for `robot_use` (sets that use's collision thresholds, reads
-/// its state and compares its model with ours; moves nothing until the control loop's
-/// first command).
-#[cfg(feature = "hardware")]
-pub(super) fn franka_driver(
-    config: &graspd::config::Config,
-    model: &graspd::model::PandaModel,
-    robot_use: graspd::robot::RobotUse,
-    notes: &mut Vec<String>,
-) -> Result<Box<dyn RobotDriver>> {
-    let f = &config.robot.franka;
-    let driver =
-        graspd::robot::franka::FrankaDriver::connect_for(f, model, config.robot.frame, robot_use)
-            .with_context(|| {
-            format!(
-                "connecting to the robot (robot.franka.address = {})",
-                f.address
-            )
-        })?;
-    notes.extend(driver.model_disagreements().iter().map(ToString::to_string));
-    Ok(Box::new(driver))
-}
-
-/// Without the `hardware` feature there is no Franka driver.
-#[cfg(not(feature = "hardware"))]
-pub(super) fn franka_driver(
-    _config: &graspd::config::Config,
-    _model: &graspd::model::PandaModel,
-    _robot_use: graspd::robot::RobotUse,
-    _notes: &mut Vec<String>,
-) -> Result<Box<dyn RobotDriver>> {
-    bail!(
-        "robot.backend = \"franka\" needs a build with the `hardware` feature \
-         (cargo build --release --features hardware); this binary has only the sim backend"
-    )
-}
-
-/// Connects the configured hardware hand (`gripper.backend = "franka"` or `"qb_softhand"`);
-/// `None` for the sim hand.
-#[cfg(feature = "hardware")]
-fn hardware_gripper(
-    config: &graspd::config::Config,
-) -> Result<Option<Box<dyn graspd::gripper::Gripper>>> {
-    use graspd::gripper::GripperBackend;
-    Ok(match config.gripper.backend {
-        GripperBackend::Sim => None,
-        GripperBackend::Franka => Some(Box::new(
-            graspd::gripper::franka_hand::FrankaHand::connect(
-                &config.gripper,
-                &config.robot.franka.address,
-            )
-            .context("connecting to the Franka Hand (gripper.backend = \"franka\")")?,
-        )),
-        GripperBackend::QbSoftHand => Some(Box::new(
-            graspd::gripper::qb_softhand::QbSoftHand::open_port(&config.gripper)
-                .context("opening the qb SoftHand (gripper.backend = \"qb_softhand\")")?,
-        )),
-    })
-}
-
-/// Without the `hardware` feature there is only the sim hand (the pipeline says what to do).
-#[cfg(not(feature = "hardware"))]
-fn hardware_gripper(
-    _config: &graspd::config::Config,
-) -> Result<Option<Box<dyn graspd::gripper::Gripper>>> {
-    Ok(None)
-}
-
 /// The robot's lock ([`service::instance_lock`]): keyed `sim` or by the robot's address.
 /// Held by another process → exit 7 ([`service::exit_code::ROBOT_LOCKED`]).
 pub(super) fn lock_robot(
@@ -147,10 +75,7 @@ pub(super) fn lock_robot(
 ) -> Result<service::instance_lock::InstanceLock> {
     use service::exit_code::{ExitWith, ROBOT_LOCKED};
     use service::instance_lock::{InstanceLock, InstanceLockError};
-    let robot = match config.robot.backend {
-        RobotBackend::Sim => "sim",
-        RobotBackend::Franka => config.robot.franka.address.as_str(),
-    };
+    let robot = assembly::lock_key(config);
     match InstanceLock::acquire(robot) {
         Ok(lock) => Ok(lock),
         Err(e @ InstanceLockError::Held { .. }) => {
@@ -169,28 +94,11 @@ pub fn run(args: &RunArgs) -> Result<()> {
     // One instance per robot, before connecting to it or moving it.
     let _robot_lock = lock_robot(&config)?;
     let model = load_model(&config)?;
-    let home = JointVector::from(config.robot.home_q);
-    let mut model_notes: Vec<String> = Vec::new();
-    let mut driver: Box<dyn RobotDriver> = match config.robot.backend {
-        RobotBackend::Sim => {
-            let mut options = SimRobotOptions::from_config(&config.sim, home);
-            // The daemon always runs in real time.
-            options.pacing = Pacing::Host;
-            let sim = SimRobot::new(model.clone(), options);
-            if config.sim.faults.any() {
-                tracing::warn!(faults = ?config.sim.faults, "[sim.faults]: scripted robot faults");
-                Box::new(ScriptedFaults::new(sim, config.sim.faults.clone()))
-            } else {
-                Box::new(sim)
-            }
-        }
-        RobotBackend::Franka => franka_driver(
-            &config,
-            &model,
-            graspd::robot::RobotUse::Task,
-            &mut model_notes,
-        )?,
-    };
+    let AssembledRobot {
+        mut driver,
+        notes: model_notes,
+        ..
+    } = assembly::robot_driver(&config, &model, graspd::robot::RobotUse::Task)?;
     if args.dry_run {
         let state = driver.read_state().context("reading the robot state")?;
         println!(
@@ -208,8 +116,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     let signals = StopSignals::install().context("installing the SIGTERM and SIGINT handlers")?;
     let planner = tasks::planner_from_config(&config);
-    let hand = hardware_gripper(&config)?;
-    let (parts, notes) = backends::parts_with_gripper(&config, model, driver, planner, hand)?;
+    let hand = assembly::hardware_gripper(&config)?;
+    let (parts, notes) = assembly::parts_with_gripper(&config, model, driver, planner, hand)?;
     for note in &notes {
         tracing::warn!("{note}");
     }

@@ -5,10 +5,9 @@
 use std::path::PathBuf;
 
 use anyhow::{Context, Result};
-use graspd::config::RobotBackend;
-use graspd::model::JointVector;
+use graspd::assembly::{self, AssemblyError};
 use graspd::motion::teach::{record_demonstration, utc_date};
-use graspd::robot::{GuidingPerson, SimRobot, SimRobotOptions};
+use graspd::robot::{RobotBackend, RobotUse};
 
 use super::common::{load_config, load_model};
 
@@ -39,10 +38,9 @@ pub fn run(args: &TeachArgs) -> Result<()> {
     let config = load_config(Some(&args.config))?;
     graspd::service::init_logging(&config.service.log_level);
     // The real robot is driven by one process at a time (the sim arm is this process's own).
-    let _robot_lock = match config.robot.backend {
-        graspd::config::RobotBackend::Franka => Some(super::run::lock_robot(&config)?),
-        graspd::config::RobotBackend::Sim => None,
-    };
+    let _robot_lock = (config.robot.backend == RobotBackend::Franka)
+        .then(|| super::run::lock_robot(&config))
+        .transpose()?;
     let model = load_model(&config)?;
     let stop = graspd::service::stop_flag().context("installing the SIGINT handler")?;
     let now = std::time::SystemTime::now()
@@ -50,13 +48,7 @@ pub fn run(args: &TeachArgs) -> Result<()> {
         .map(|d| d.as_secs())
         .unwrap_or(0);
     let mut metadata = vec![
-        format!(
-            "robot: panda ({})",
-            match config.robot.backend {
-                RobotBackend::Sim => "sim",
-                RobotBackend::Franka => "franka",
-            }
-        ),
+        format!("robot: panda ({})", config.robot.backend.name()),
         format!("frame: {} in panda_link0", config.robot.frame.as_str()),
         "rate: 1000 Hz".to_string(),
         format!("date: {}", utc_date(now)),
@@ -66,46 +58,33 @@ pub fn run(args: &TeachArgs) -> Result<()> {
         args.config.display(),
         args.out.display()
     ));
-    let demo = match config.robot.backend {
-        RobotBackend::Sim => {
-            let hand = GuidingPerson::new(config.teach.sim_hand.clone()).with_context(|| {
-                format!(
-                    "[teach.sim_hand] in {}: the sim needs a scripted path to teach",
-                    args.config.display()
-                )
-            })?;
-            let duration = args.duration.unwrap_or(hand.end_time() + 0.5);
-            let home = JointVector::from(config.robot.home_q);
-            let mut robot = SimRobot::new(
-                model.clone(),
-                SimRobotOptions::from_config(&config.sim, home),
-            );
-            robot.set_external_torque(Box::new(hand));
-            record_demonstration(config.teach_setup(), model, robot, duration, stop, metadata)?
+    let robot = assembly::robot_driver(&config, &model, RobotUse::Teach).map_err(|e| {
+        let person = matches!(e, AssemblyError::Person { .. });
+        let e = anyhow::Error::new(e);
+        if person {
+            e.context(format!("in {}", args.config.display()))
+        } else {
+            e
         }
-        RobotBackend::Franka => {
-            // Hand-guiding: the teach thresholds ([robot.franka.collision.teach]) are set.
-            let mut notes = Vec::new();
-            let driver = super::run::franka_driver(
-                &config,
-                &model,
-                graspd::robot::RobotUse::Teach,
-                &mut notes,
-            )?;
-            for note in notes {
-                eprintln!("warning: {note}");
-            }
-            let duration = args.duration.unwrap_or(config.teach.max_duration_s);
-            record_demonstration(
-                config.teach_setup(),
-                model,
-                driver,
-                duration,
-                stop,
-                metadata,
-            )?
-        }
-    };
+    })?;
+    for note in &robot.notes {
+        eprintln!("warning: {note}");
+    }
+    // The sim: the guiding person's path and half a second; a person at the Panda: until
+    // SIGINT or `teach.max_duration_s`.
+    let duration = args.duration.unwrap_or(
+        robot
+            .guided_until_s
+            .map_or(config.teach.max_duration_s, |end| end + 0.5),
+    );
+    let demo = record_demonstration(
+        config.teach_setup(),
+        model,
+        robot.driver,
+        duration,
+        stop,
+        metadata,
+    )?;
     demo.save(&args.out)?;
     let start = demo.start();
     let end = demo.end();

@@ -14,12 +14,13 @@ use std::time::Duration;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
+use crate::assembly::{SimArm, sim_robot};
 use crate::config::{Config, SimPacing};
 use crate::control::realtime::{RealtimeError, spawn_control_thread};
 use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{CartesianTarget, ControlCommand, ControlLoop, LoopError, LoopStats};
 use crate::model::{JointVector, PandaModel};
-use crate::robot::{SimRobot, SimRobotOptions};
+use crate::robot::Pacing;
 
 /// Settling tolerance on position (m).
 pub const SETTLE_POSITION_M: f64 = 0.001;
@@ -126,10 +127,7 @@ pub fn run_arm_scenario(
 ) -> Result<ArmScenarioReport, ScenarioError> {
     let home = JointVector::from(config.robot.home_q);
     let start_pose = model.pose(&home, config.robot.frame);
-    let robot = SimRobot::new(
-        model.clone(),
-        SimRobotOptions::from_config(&config.sim, home),
-    );
+    let robot = sim_robot(config, &model, SimArm::default());
     let (mut control, mut link) = ControlLoop::new(&config.control, &config.robot, model, robot)?;
     let total_ticks = (duration_s * 1000.0).round() as u64;
     let step_tick = (STEP_AT_S * 1000.0) as u64;
@@ -280,14 +278,12 @@ pub fn run_follow_scenario(
              see control.safety.workspace_min/max"
         )));
     }
-    let mut sim_config = config.clone();
-    sim_config.sim.pacing = SimPacing::Virtual;
-    let robot = SimRobot::new(
-        model.clone(),
-        SimRobotOptions::from_config(&sim_config.sim, home),
-    );
-    let (mut control, mut link) =
-        ControlLoop::new(&sim_config.control, &sim_config.robot, model, robot)?;
+    let virtual_clock = SimArm {
+        pacing: Some(Pacing::Virtual),
+        seed: None,
+    };
+    let robot = sim_robot(config, &model, virtual_clock);
+    let (mut control, mut link) = ControlLoop::new(&config.control, &config.robot, model, robot)?;
     let stop = AtomicBool::new(false);
     let duration = trajectory.duration();
     let total = ((FOLLOW_START_S + duration + SETTLE_AFTER_S) * 1000.0).round() as u64;

@@ -19,7 +19,8 @@ use rand::SeedableRng;
 use rand::rngs::SmallRng;
 use serde::Serialize;
 
-use crate::config::{Config, SimPacing};
+use crate::assembly::{self, SimArm};
+use crate::config::Config;
 use crate::control::stats::unit_quaternion_xyzw;
 use crate::control::{ControlLoop, LoopMode, LoopStats, RestReason};
 use crate::estimate::FilterKind;
@@ -28,13 +29,13 @@ use crate::experiment::trace::TraceRow;
 use crate::gripper::{Gripper, GripperState, SimGripper};
 use crate::model::{JointVector, PandaModel};
 use crate::object::ObjectClass;
-use crate::plan::conveyor::ConveyorGrasp;
-use crate::plan::pick_place::PickPlace;
 use crate::pipeline::estimation::ClassTrackers;
 use crate::pipeline::inference::{DetectionBatch, Measurement};
 use crate::pipeline::planner::{PlannerStep, StepView};
+use crate::plan::conveyor::ConveyorGrasp;
+use crate::plan::pick_place::PickPlace;
 use crate::plan::task::{ObjectTrack, TaskPlanner, TaskStatus};
-use crate::robot::{SimRobot, SimRobotOptions};
+use crate::robot::Pacing;
 use crate::sim::camera_model::{FrameScene, PerceptionModel, PerceptionStats};
 use crate::sim::occlusion::{panda_capsules, panda_render_parts};
 use crate::sim::render::RenderOptions;
@@ -317,7 +318,7 @@ pub fn run_trial_observed(
         spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 1,
     )?;
     if spec.fidelity == Fidelity::Render {
-        let detector = crate::vision::detect::from_config(&config.detector)?;
+        let detector = assembly::detector::configured_detector(config)?;
         let options = RenderOptions {
             noise_std: config.capture.sim_noise as f32,
             seed: spec.seed,
@@ -341,17 +342,14 @@ pub fn run_trial_observed(
         )?),
         Scenario::Conveyor => Box::new(ConveyorGrasp::new(&config.tasks, spec.class, place)),
     };
-    let mut sim_config = config.clone();
-    sim_config.sim.pacing = SimPacing::Virtual;
-    sim_config.sim.seed = spec.seed;
-    let home = JointVector::from(config.robot.home_q);
-    let mut robot = SimRobot::new(
-        model.clone(),
-        SimRobotOptions::from_config(&sim_config.sim, home),
-    );
+    let virtual_clock = SimArm {
+        pacing: Some(Pacing::Virtual),
+        seed: Some(spec.seed),
+    };
+    let mut robot = assembly::sim_robot(config, model, virtual_clock);
     robot.set_external_torque(Box::new(world.hand_wrench().torque_source()));
     let (mut control, mut link) =
-        ControlLoop::new(&sim_config.control, &sim_config.robot, model.clone(), robot)?;
+        ControlLoop::new(&config.control, &config.robot, model.clone(), robot)?;
     let stop = AtomicBool::new(false);
 
     let mut points = Vec::new();
@@ -453,7 +451,13 @@ pub fn run_trial_observed(
             track: object,
             shift_s: 0.0,
         };
-        let status = step.step(planner.as_mut(), &mut link, &mut gripper, &view, &mut |_| {});
+        let status = step.step(
+            planner.as_mut(),
+            &mut link,
+            &mut gripper,
+            &view,
+            &mut |_| {},
+        );
         let previous = phase;
         phase = phase_of(&status);
         if recording.profile && (phase != previous || result.steps.is_empty()) {

@@ -22,20 +22,19 @@
 //!   [`operator`]: a person's requests (pause, resume, recover, live settings) to the
 //!   planner thread; [`status_json`]: the state `graspd ctl status` returns.
 //! - The shared simulated world (snapshots for the sim cameras, the sim hand) is
-//!   `crate::sim::world_thread`; [`open_cameras`]: the configured cameras of `[capture]`.
+//!   `crate::sim::world_thread`; the parts (cameras, detector, trackers, hand, world) are
+//!   built from the configuration by `crate::assembly`.
 //! - [`status`]: counters, events and the status line ([`status_words`]: the short one a
 //!   person reads); [`outcomes`]: objects placed and faults, for the end-of-run summary;
 //!   [`runner`]: [`Pipeline`], which
-//!   starts and stops it all; [`backends`]: the parts from the configuration.
+//!   starts and stops it all.
 
-pub mod backends;
 pub mod capture;
 pub mod channel;
 pub mod clock;
 pub mod config;
 pub mod estimation;
 pub mod inference;
-pub mod open_cameras;
 pub mod operator;
 pub mod outcomes;
 pub mod planner;

@@ -110,7 +110,7 @@ pub struct VisionParts {
     pub trackers: ClassTrackers,
 }
 
-/// Everything a pipeline runs; [`super::backends`] builds it from the configuration and
+/// Everything a pipeline runs; `crate::assembly::parts` builds it from the configuration and
 /// tests replace single parts (a failing camera, a failing detector, a faulty driver).
 pub struct PipelineParts {
     /// Capture, detection, localization and tracking; `None` = no cameras configured

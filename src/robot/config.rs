@@ -18,6 +18,16 @@ pub enum RobotBackend {
     Franka,
 }
 
+impl RobotBackend {
+    /// The name in the config file.
+    pub fn name(self) -> &'static str {
+        match self {
+            RobotBackend::Sim => "sim",
+            RobotBackend::Franka => "franka",
+        }
+    }
+}
+
 /// `[robot]`
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

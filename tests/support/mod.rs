@@ -8,11 +8,12 @@ use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use graspd::assembly;
 use graspd::config::Config;
 use graspd::control::{CartesianTarget, ControlCommand};
 use graspd::gripper::SimGripper;
 use graspd::model::{JointVector, PandaModel};
-use graspd::pipeline::{Pipeline, PipelineParts, PipelineSnapshot, backends};
+use graspd::pipeline::{Pipeline, PipelineParts, PipelineSnapshot};
 use graspd::plan::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus};
 use graspd::robot::{DriverError, Pacing, RobotDriver, RobotState, SimRobot, SimRobotOptions};
 use graspd::sim::world::World;
@@ -329,7 +330,7 @@ pub fn sim_parts(
         stall: Duration::from_millis(150),
         tick: 0,
     };
-    let (parts, _notes) = backends::parts_from_config(config, model, Box::new(driver), planner)
+    let (parts, _notes) = assembly::parts_from_config(config, model, Box::new(driver), planner)
         .expect("parts from the sim config");
     (parts, faults)
 }

@@ -1,17 +1,110 @@
 //! Building the configured cameras: one [`Camera`] per `[[cameras]]` entry from the
 //! `[capture]` backend, so the daemon's wiring does not know which backend it has.
 //! V4L2 cameras ([`crate::vision::v4l2::open_v4l2_cameras`]) are opened at once: a device that is
-//! not there is an error here, not a retry loop. [`open_named_camera`] opens one of them
-//! only (the calibration tools use one camera at a time).
+//! not there is an error here, not a retry loop. [`camera_sources`] gives the daemon's
+//! capture threads theirs (the sim cameras render the world thread's snapshots);
+//! [`open_cameras`] and [`open_named_camera`] open them for the tools (the calibration
+//! tools use one camera at a time).
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
+use crate::config::Config;
+use crate::control::clock;
+use crate::pipeline::capture::CameraSource;
+use crate::pipeline::runner::PipelineError;
 use crate::sim::render::{RenderOptions, SimCamera};
 use crate::sim::world::World;
+use crate::sim::world_thread::{SnapshotCamera, WorldView};
 use crate::vision::camera::CameraModel;
 use crate::vision::capture::{Camera, CameraError, FilesOpener, Reconnecting};
 use crate::vision::config::{CameraConfig, CaptureBackend, CaptureConfig};
+
+/// Delay between building the sim cameras and their first common frame deadline.
+const CAMERA_START_DELAY_NS: u64 = 200_000_000;
+
+/// The daemon's cameras for `capture.backend` (the sim ones render `view`).
+pub fn camera_sources(
+    config: &Config,
+    view: &WorldView,
+) -> Result<Vec<CameraSource>, PipelineError> {
+    match config.capture.backend {
+        CaptureBackend::Sim => sim_cameras(config, view),
+        CaptureBackend::Files => Ok(file_cameras(config)),
+        CaptureBackend::V4l2 => v4l2_cameras(config),
+    }
+}
+
+/// Sim cameras rendering `view`, frames exposed together from a common epoch.
+pub fn sim_cameras(config: &Config, view: &WorldView) -> Result<Vec<CameraSource>, PipelineError> {
+    let epoch = clock::now_ns() + CAMERA_START_DELAY_NS;
+    config
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let model = CameraModel::from_config(c).map_err(crate::vision::LocalizeError::from)?;
+            let options = RenderOptions {
+                noise_std: config.capture.sim_noise as f32,
+                seed: config.sim.seed.wrapping_add(i as u64),
+            };
+            Ok(CameraSource {
+                camera: Box::new(SnapshotCamera::new(
+                    &model,
+                    view.clone(),
+                    config.capture.fps,
+                    options,
+                    epoch,
+                )),
+                pace_fps: None,
+                restamp: false,
+            })
+        })
+        .collect()
+}
+
+/// Folder replays (`capture.backend = "files"`), re-opened with back-off when they fail.
+pub fn file_cameras(config: &Config) -> Vec<CameraSource> {
+    let max_backoff = config.capture.max_backoff();
+    config
+        .cameras
+        .iter()
+        .zip(&config.capture.folders)
+        .map(|(c, folder)| {
+            let opener = FilesOpener {
+                name: c.name.clone(),
+                folder: folder.clone(),
+                fps: config.capture.fps,
+                looping: config.capture.loop_files,
+                expect_size: Some((c.width, c.height)),
+            };
+            CameraSource {
+                camera: Box::new(Reconnecting::new(
+                    opener,
+                    Duration::from_millis(50),
+                    max_backoff,
+                )),
+                pace_fps: Some(config.capture.fps),
+                restamp: true,
+            }
+        })
+        .collect()
+}
+
+/// V4L2 webcams (`capture.backend = "v4l2"`, feature `hardware`), opened now: a device
+/// that is not there fails the start. They block until the driver hands out a frame and
+/// stamp it with the driver's `CLOCK_MONOTONIC` time, so no pacing and no re-stamping.
+pub fn v4l2_cameras(config: &Config) -> Result<Vec<CameraSource>, PipelineError> {
+    let cameras = crate::vision::v4l2::open_v4l2_cameras(&config.cameras, &config.capture)?;
+    Ok(cameras
+        .into_iter()
+        .map(|camera| CameraSource {
+            camera,
+            pace_fps: None,
+            restamp: false,
+        })
+        .collect())
+}
 
 /// Opens every configured camera. `world` is what the sim backend renders; `seed` seeds
 /// its noise (camera `i` gets `seed + i`).
@@ -133,7 +226,6 @@ pub fn open_named_camera(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::Config;
 
     #[test]
     fn the_sim_config_opens_two_sim_cameras_that_deliver_frames() {
