@@ -43,8 +43,33 @@ fn bounded(key: &str, v: f64, bounds: &Bounds) -> Result<(), ConfigProblem> {
 /// Checks every value; returns the first problem.
 pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
     let limits = JointLimits::panda();
+    validate_home(&c.robot.home_q, &limits)?;
+    validate_impedance(&c.control.impedance)?;
+    validate_safety(&c.control.safety, &limits)?;
+    validate_realtime(&c.control.realtime)?;
+    validate_sim(&c.sim)?;
+    bounded(
+        "service.stats_interval_s",
+        c.service.stats_interval_s,
+        &crate::config::ServiceConfig::STATS_INTERVAL_S,
+    )?;
 
-    for (i, &q) in c.robot.home_q.iter().enumerate() {
+    c.teach.check()?;
+    c.motion.check()?;
+    crate::vision::config::validate(&c.cameras, &c.capture, &c.localization, &c.detector)?;
+    c.world.check()?;
+    c.tasks.check()?;
+    validate_franka(&c.robot.franka)?;
+    validate_gripper(&c.gripper)?;
+    c.tracking.validate()?;
+    crate::pipeline::config::validate_threads(&c.threads)
+        .and_then(|()| crate::pipeline::config::validate_pipeline(&c.pipeline))?;
+    Ok(())
+}
+
+/// `robot.home_q`: inside the Panda's joint limits.
+fn validate_home(home_q: &[f64; 7], limits: &JointLimits) -> Result<(), ConfigProblem> {
+    for (i, &q) in home_q.iter().enumerate() {
         in_range(
             &format!("robot.home_q[{i}]"),
             q,
@@ -52,8 +77,11 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
             limits.q_max[i],
         )?;
     }
+    Ok(())
+}
 
-    let imp = &c.control.impedance;
+/// `[control.impedance]`: gains in the ranges of the Panda's Cartesian impedance.
+fn validate_impedance(imp: &crate::control::ImpedanceConfig) -> Result<(), ConfigProblem> {
     positive(
         "control.impedance.translational_stiffness",
         imp.translational_stiffness,
@@ -113,8 +141,14 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
             ),
         )?;
     }
+    Ok(())
+}
 
-    let s = &c.control.safety;
+/// `[control.safety]`: limits within the Panda's, a workspace box, the rest controller.
+fn validate_safety(
+    s: &crate::control::SafetyConfig,
+    limits: &JointLimits,
+) -> Result<(), ConfigProblem> {
     for (i, &t) in s.torque_limits.iter().enumerate() {
         let key = format!("control.safety.torque_limits[{i}]");
         positive(&key, t)?;
@@ -189,8 +223,11 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
         0.0,
         500.0,
     )?;
+    Ok(())
+}
 
-    let rt = &c.control.realtime;
+/// `[control.realtime]`: priority, spin, miss threshold and compute budget.
+fn validate_realtime(rt: &crate::control::RealtimeConfig) -> Result<(), ConfigProblem> {
     if !(1..=99).contains(&rt.priority) {
         problem(
             "control.realtime.priority",
@@ -215,8 +252,11 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
             format!("is {}; allowed 1 to 1000 µs", rt.compute_budget_us),
         )?;
     }
+    Ok(())
+}
 
-    let sim = &c.sim;
+/// `[sim]`: friction, noise and the scripted faults.
+fn validate_sim(sim: &crate::robot::SimConfig) -> Result<(), ConfigProblem> {
     for (i, &f) in sim.viscous_friction.iter().enumerate() {
         non_negative(&format!("sim.viscous_friction[{i}]"), f)?;
     }
@@ -233,23 +273,6 @@ pub(super) fn validate(c: &Config) -> Result<(), ConfigProblem> {
     if let Some(t) = faults.non_finite_state_at_s {
         non_negative("sim.faults.non_finite_state_at_s", t)?;
     }
-
-    bounded(
-        "service.stats_interval_s",
-        c.service.stats_interval_s,
-        &crate::config::ServiceConfig::STATS_INTERVAL_S,
-    )?;
-
-    c.teach.check()?;
-    c.motion.check()?;
-    crate::vision::config::validate(&c.cameras, &c.capture, &c.localization, &c.detector)?;
-    c.world.check()?;
-    c.tasks.check()?;
-    validate_franka(&c.robot.franka)?;
-    validate_gripper(&c.gripper)?;
-    c.tracking.validate()?;
-    crate::pipeline::config::validate_threads(&c.threads)
-        .and_then(|()| crate::pipeline::config::validate_pipeline(&c.pipeline))?;
     Ok(())
 }
 
@@ -279,10 +302,7 @@ fn validate_franka(f: &crate::robot::FrankaConfig) -> Result<(), ConfigProblem> 
         "robot.franka.model_jacobian_tolerance",
         f.model_jacobian_tolerance,
     )?;
-    if let Err((key, message)) = f.collision.check() {
-        problem(&key, message)?;
-    }
-    Ok(())
+    f.collision.check()
 }
 
 /// `[gripper]`: times, Franka Hand limits, qb SoftHand serial settings.

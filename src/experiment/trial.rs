@@ -22,7 +22,7 @@ use serde::Serialize;
 use crate::assembly::{self, SimArm};
 use crate::config::Config;
 use crate::control::stats::unit_quaternion_xyzw;
-use crate::control::{ControlLoop, LoopMode, LoopStats, RestReason};
+use crate::control::{ControlLoop, LoopLink, LoopMode, LoopStats, RestReason};
 use crate::estimate::FilterKind;
 use crate::experiment::failure::{FailureReason, TrialFacts, classify};
 use crate::experiment::trace::TraceRow;
@@ -35,9 +35,9 @@ use crate::pipeline::planner::{PlannerStep, StepView};
 use crate::plan::conveyor::ConveyorGrasp;
 use crate::plan::pick_place::PickPlace;
 use crate::plan::task::{ObjectTrack, TaskPlanner, TaskStatus};
-use crate::robot::Pacing;
+use crate::robot::{Pacing, SimRobot};
 use crate::sim::camera_model::{FrameScene, PerceptionModel, PerceptionStats};
-use crate::sim::occlusion::{panda_capsules, panda_render_parts};
+use crate::sim::occlusion::{Capsule, panda_capsules, panda_render_parts};
 use crate::sim::render::RenderOptions;
 use crate::sim::world::{GraspOutcome, SimWorld, World, WorldFailure};
 use crate::vision::Localizer;
@@ -115,7 +115,7 @@ pub struct ProfileSample {
 }
 
 /// What a trial did.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 pub struct TrialResult {
     /// Grasped and placed, no safety stop.
     pub success: bool,
@@ -293,46 +293,37 @@ pub fn run_trial_recorded(
     run_trial_observed(config, model, spec, recording, realtime, &mut ())
 }
 
-/// [`run_trial_recorded`] with `observer` shown every tick.
-pub fn run_trial_observed(
+/// A trial's parts, built for its spec: the world and the hand, the camera model, the
+/// daemon's estimation and planner steps, the planner, and the sim arm's loop.
+struct TrialStack {
+    gripper: SimGripper,
+    world: SimWorld,
+    perception: PerceptionModel,
+    trackers: ClassTrackers,
+    step: PlannerStep,
+    planner: Box<dyn TaskPlanner>,
+    control: ControlLoop<SimRobot>,
+    link: LoopLink,
+    stale_after_s: f64,
+}
+
+/// The camera model's reused buffers.
+#[derive(Default)]
+struct Scratch {
+    points: Vec<Vector3<f64>>,
+    capsules: Vec<Capsule>,
+    picture: Option<World>,
+    arrived: Vec<(f64, Option<crate::estimate::Observation>)>,
+}
+
+/// The plan of `spec`'s scenario, placing at `place`.
+fn planner_for(
     config: &Config,
-    model: &PandaModel,
     spec: &TrialSpec,
-    recording: Recording,
-    realtime: bool,
-    observer: &mut dyn TrialObserver,
-) -> Result<TrialResult, TrialError> {
-    let mut rng = SmallRng::seed_from_u64(spec.seed);
-    let mut gripper = SimGripper::new(&config.gripper);
-    let mut world = match spec.scenario {
-        Scenario::Static => SimWorld::new_static(&config.world, &gripper, spec.class, &mut rng)?,
-        Scenario::Conveyor => {
-            SimWorld::new_conveyor(&config.world, &gripper, spec.class, spec.speed, &mut rng)?
-        }
-    };
-    let localizer = Localizer::new(&config.cameras, &config.localization)?;
-    let mut perception = PerceptionModel::new(
-        &config.world.perception,
-        localizer,
-        &config.cameras,
-        spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 1,
-    )?;
-    if spec.fidelity == Fidelity::Render {
-        let detector = assembly::detector::configured_detector(config)?;
-        let options = RenderOptions {
-            noise_std: config.capture.sim_noise as f32,
-            seed: spec.seed,
-        };
-        perception = perception.rendering(detector, options);
-    }
-    let mut tracking = config.tracking.clone();
-    tracking.seed = spec.seed;
-    let mut trackers = ClassTrackers::new(spec.filter, &tracking, &[spec.class]);
-    let stale_after_s = config.pipeline.stale_after_s;
-    let mut step = PlannerStep::new(stale_after_s);
+    place: Vector3<f64>,
+) -> Result<Box<dyn TaskPlanner>, TrialError> {
     let s = &config.control.safety;
-    let place = world.place_location();
-    let mut planner: Box<dyn TaskPlanner> = match spec.scenario {
+    Ok(match spec.scenario {
         Scenario::Static => Box::new(PickPlace::new(
             &config.tasks,
             &config.motion,
@@ -341,204 +332,159 @@ pub fn run_trial_observed(
             (s.workspace_min, s.workspace_max),
         )?),
         Scenario::Conveyor => Box::new(ConveyorGrasp::new(&config.tasks, spec.class, place)),
-    };
-    let virtual_clock = SimArm {
-        pacing: Some(Pacing::Virtual),
-        seed: Some(spec.seed),
-    };
-    let mut robot = assembly::sim_robot(config, model, virtual_clock);
-    robot.set_external_torque(Box::new(world.hand_wrench().torque_source()));
-    let (mut control, mut link) =
-        ControlLoop::new(&config.control, &config.robot, model.clone(), robot)?;
-    let stop = AtomicBool::new(false);
+    })
+}
 
-    let mut points = Vec::new();
-    let mut capsules = Vec::new();
-    let mut picture: Option<World> = None;
-    let mut arrived = Vec::new();
-    let mut result = TrialResult {
-        success: false,
-        grasped: false,
-        placed: false,
-        grasp_error_m: None,
-        grasp_offset_m: None,
-        estimate_error_m: None,
-        tracking_error_at_grasp_m: None,
-        cycle_time_s: None,
-        abort: None,
-        safety_stop: None,
-        sim_time_s: 0.0,
-        deadline_misses: 0,
-        follow_filtered: 0,
-        failure: None,
-        perception: PerceptionStats::default(),
-        steps: Vec::new(),
-        profile: Vec::new(),
-        trace: Vec::new(),
-    };
-    let frame_period = 1.0 / config.world.perception.fps;
-    let mut next_frame = 0.0;
-    let mut phase: &'static str = "waiting";
-    let max_ticks = (MAX_TRIAL_S * 1000.0) as u64;
-    let mut tracker_changed = false;
-    let mut object: Option<ObjectTrack> = None;
-    let start_ns = crate::control::clock::now_ns();
-    for tick in 0..max_ticks {
-        let now = tick as f64 * 0.001;
-        let seeing_now = !world.is_held() && world.released_at().is_none();
-        if seeing_now {
-            if perception.capture_due(now) {
-                let q = JointVector::from(control.stats().q);
-                if perception.renders() {
-                    let w = picture.insert(world.render_world());
-                    let opening = world.finger_opening();
-                    panda_render_parts(model, &q, opening, &mut capsules, &mut w.robot);
-                } else {
-                    panda_capsules(model, &q, &mut capsules);
-                }
+impl TrialStack {
+    /// Everything `spec` needs, seeded from its seed.
+    fn build(config: &Config, model: &PandaModel, spec: &TrialSpec) -> Result<Self, TrialError> {
+        let mut rng = SmallRng::seed_from_u64(spec.seed);
+        let gripper = SimGripper::new(&config.gripper);
+        let world = match spec.scenario {
+            Scenario::Static => {
+                SimWorld::new_static(&config.world, &gripper, spec.class, &mut rng)?
             }
-            let scene = FrameScene {
-                object: world.object(),
-                capsules: &capsules,
-                world: picture.as_ref(),
-            };
-            tracker_changed |= perceive(
-                now,
-                spec.class,
-                &mut perception,
-                &scene,
-                &mut trackers,
-                &mut points,
-                &mut arrived,
-            );
-        }
-        // The tracker is queried only when it changed (a particle filter's estimate and
-        // prediction cost a pass over all particles); between frames the planner
-        // extrapolates with the track's constant-acceleration model.
-        let tracker_updated = tracker_changed;
-        if tracker_changed {
-            tracker_changed = false;
-            object = trackers.select(now, stale_after_s);
-        }
-        let stats = *control.stats();
-        let gstate = gripper.state().unwrap_or(crate::gripper::GripperState {
-            opening: 1.0,
-            moving: false,
-            holding: false,
-        });
-        if recording.trace && now + 1e-9 >= next_frame {
-            next_frame += frame_period;
-            let tcp = control.stats().position;
-            let cameras_seeing = if seeing_now {
-                perception.last_capture_cameras()
-            } else {
-                0
-            };
-            result.trace.push(TraceRow {
-                t: now,
-                object: world.object().position.into(),
-                estimate: object.map(|o| o.predict(now).into()),
-                tcp,
-                finger_width: gstate.opening * HAND_STROKE_M,
-                cameras_seeing,
-                phase,
-            });
-        }
-        let view = StepView {
-            now_s: now,
-            stats,
-            gripper: gstate,
-            track: object,
-            shift_s: 0.0,
+            Scenario::Conveyor => {
+                SimWorld::new_conveyor(&config.world, &gripper, spec.class, spec.speed, &mut rng)?
+            }
         };
-        let status = step.step(
-            planner.as_mut(),
-            &mut link,
-            &mut gripper,
-            &view,
-            &mut |_| {},
-        );
-        let previous = phase;
-        phase = phase_of(&status);
-        if recording.profile && (phase != previous || result.steps.is_empty()) {
-            result.steps.push((phase, now));
+        let localizer = Localizer::new(&config.cameras, &config.localization)?;
+        let mut perception = PerceptionModel::new(
+            &config.world.perception,
+            localizer,
+            &config.cameras,
+            spec.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ 1,
+        )?;
+        if spec.fidelity == Fidelity::Render {
+            let detector = assembly::detector::configured_detector(config)?;
+            let options = RenderOptions {
+                noise_std: config.capture.sim_noise as f32,
+                seed: spec.seed,
+            };
+            perception = perception.rendering(detector, options);
         }
-        control.run(&stop, Some(1));
-        let st = *control.stats();
-        observer.tick(&TrialTick {
-            now,
-            stats: &st,
-            gripper: gstate,
-            object: (spec.class, world.object().position),
-            track: object,
-            tracker_updated,
-            phase,
-            meeting_point: planner.meeting_point(),
-        });
-        let tcp = Isometry3::from_parts(
-            Translation3::from(Vector3::from(st.position)),
-            unit_quaternion_xyzw(st.orientation),
-        );
-        if let Some(outcome) = world.step(0.001, &tcp, &mut gripper)? {
-            let err = (tcp.translation.vector - world.object().position).norm();
-            result.grasp_error_m.get_or_insert(err);
-            let local = tcp.inverse_transform_point(&world.object().position.into());
-            result
-                .grasp_offset_m
-                .get_or_insert([local.x, local.y, local.z]);
-            result
-                .tracking_error_at_grasp_m
-                .get_or_insert(st.position_error_m);
-            if let Some(track) = &object {
-                let e = track.predict(now) - world.object().position;
-                result.estimate_error_m.get_or_insert([e.x, e.y, e.z]);
-            }
-            if outcome == GraspOutcome::Captured {
-                result.grasped = true;
-            }
-        }
-        if recording.profile && tick % 10 == 0 {
-            result.profile.push(ProfileSample {
-                t: now,
-                position: st.position,
-                desired: step.last_target().map(Into::into),
-                orientation: st.orientation,
-            });
-        }
-        if st.mode != LoopMode::Tracking {
-            result.safety_stop = Some(match st.rest_reason {
-                Some(RestReason::Safety(v)) => format!("safety stop: {v}"),
-                Some(RestReason::Driver(kind)) => format!("driver error `{kind}`"),
-                Some(other) => format!("the loop left tracking: {other:?}"),
-                None => format!("the loop left tracking (mode {:?})", st.mode),
-            });
-            break;
-        }
-        if let TaskStatus::Aborted(why) = &status {
-            result.abort = Some(why.clone());
-            break;
-        }
-        if world.released_at().is_some() {
-            result.cycle_time_s.get_or_insert(now);
-        }
-        // Done once the released object has come to rest (the planner may still be
-        // returning the arm), or on the first collision or slip.
-        if world.settled()
-            || world.fell_off()
-            || matches!(
-                world.failure(),
-                Some(WorldFailure::Collision | WorldFailure::Slipped)
-            )
-        {
-            break;
-        }
-        if matches!(status, TaskStatus::Done) && world.released_at().is_none() {
-            break;
-        }
-        if realtime {
-            crate::control::clock::sleep_until_ns(start_ns + (tick + 1) * 1_000_000, 200_000);
-        }
+        let mut tracking = config.tracking.clone();
+        tracking.seed = spec.seed;
+        let trackers = ClassTrackers::new(spec.filter, &tracking, &[spec.class]);
+        let stale_after_s = config.pipeline.stale_after_s;
+        let planner = planner_for(config, spec, world.place_location())?;
+        let virtual_clock = SimArm {
+            pacing: Some(Pacing::Virtual),
+            seed: Some(spec.seed),
+        };
+        let mut robot = assembly::sim_robot(config, model, virtual_clock);
+        robot.set_external_torque(Box::new(world.hand_wrench().torque_source()));
+        let (control, link) =
+            ControlLoop::new(&config.control, &config.robot, model.clone(), robot)?;
+        Ok(TrialStack {
+            gripper,
+            world,
+            perception,
+            trackers,
+            step: PlannerStep::new(stale_after_s),
+            planner,
+            control,
+            link,
+            stale_after_s,
+        })
     }
+
+    /// The cameras while the object is in view: a frame of the arm where it is now when
+    /// one is due, and the detections that arrived fed to the trackers; true when any did.
+    fn see(&mut self, now: f64, model: &PandaModel, class: ObjectClass, s: &mut Scratch) -> bool {
+        if self.perception.capture_due(now) {
+            let q = JointVector::from(self.control.stats().q);
+            if self.perception.renders() {
+                let w = s.picture.insert(self.world.render_world());
+                let opening = self.world.finger_opening();
+                panda_render_parts(model, &q, opening, &mut s.capsules, &mut w.robot);
+            } else {
+                panda_capsules(model, &q, &mut s.capsules);
+            }
+        }
+        let scene = FrameScene {
+            object: self.world.object(),
+            capsules: &s.capsules,
+            world: s.picture.as_ref(),
+        };
+        perceive(
+            now,
+            class,
+            &mut self.perception,
+            &scene,
+            &mut self.trackers,
+            &mut s.points,
+            &mut s.arrived,
+        )
+    }
+}
+
+/// The hand's state (open and empty when it cannot be read).
+fn hand_state(gripper: &mut SimGripper) -> GripperState {
+    gripper.state().unwrap_or(GripperState {
+        opening: 1.0,
+        moving: false,
+        holding: false,
+    })
+}
+
+/// What the hand closing at `now` (TCP pose `tcp`, loop state `st`) tells about the grasp.
+fn note_grasp(
+    result: &mut TrialResult,
+    outcome: GraspOutcome,
+    tcp: &Isometry3<f64>,
+    st: &LoopStats,
+    object_position: Vector3<f64>,
+    track: Option<&ObjectTrack>,
+    now: f64,
+) {
+    let err = (tcp.translation.vector - object_position).norm();
+    result.grasp_error_m.get_or_insert(err);
+    let local = tcp.inverse_transform_point(&object_position.into());
+    result
+        .grasp_offset_m
+        .get_or_insert([local.x, local.y, local.z]);
+    result
+        .tracking_error_at_grasp_m
+        .get_or_insert(st.position_error_m);
+    if let Some(track) = track {
+        let e = track.predict(now) - object_position;
+        result.estimate_error_m.get_or_insert([e.x, e.y, e.z]);
+    }
+    if outcome == GraspOutcome::Captured {
+        result.grasped = true;
+    }
+}
+
+/// Why the loop is no longer tracking, if it is not.
+fn left_tracking(st: &LoopStats) -> Option<String> {
+    (st.mode != LoopMode::Tracking).then(|| match st.rest_reason {
+        Some(RestReason::Safety(v)) => format!("safety stop: {v}"),
+        Some(RestReason::Driver(kind)) => format!("driver error `{kind}`"),
+        Some(other) => format!("the loop left tracking: {other:?}"),
+        None => format!("the loop left tracking (mode {:?})", st.mode),
+    })
+}
+
+/// Done once the released object has come to rest (the planner may still be returning the
+/// arm), or on the first collision or slip, or when the object ran off the belt.
+fn world_over(world: &SimWorld) -> bool {
+    world.settled()
+        || world.fell_off()
+        || matches!(
+            world.failure(),
+            Some(WorldFailure::Collision | WorldFailure::Slipped)
+        )
+}
+
+/// The verdict once the ticks ended: placed, success and the failure reason, and the
+/// counters of the camera model and the loop.
+fn finish(
+    mut result: TrialResult,
+    world: &SimWorld,
+    perception: &PerceptionModel,
+    stats: &LoopStats,
+) -> TrialResult {
     if world.fell_off() && result.abort.is_none() && !result.grasped {
         result.abort = Some("the object ran off the end of the belt".into());
     }
@@ -564,8 +510,139 @@ pub fn run_trial_observed(
         result.failure = None;
     }
     result.perception = perception.stats();
-    result.sim_time_s = control.stats().time_s;
-    result.deadline_misses = control.stats().deadline_misses;
-    result.follow_filtered = control.stats().follow_filtered;
-    Ok(result)
+    result.sim_time_s = stats.time_s;
+    result.deadline_misses = stats.deadline_misses;
+    result.follow_filtered = stats.follow_filtered;
+    result
+}
+
+/// [`run_trial_recorded`] with `observer` shown every tick.
+pub fn run_trial_observed(
+    config: &Config,
+    model: &PandaModel,
+    spec: &TrialSpec,
+    recording: Recording,
+    realtime: bool,
+    observer: &mut dyn TrialObserver,
+) -> Result<TrialResult, TrialError> {
+    let mut t = TrialStack::build(config, model, spec)?;
+    let stop = AtomicBool::new(false);
+    let mut scratch = Scratch::default();
+    let mut result = TrialResult::default();
+    let frame_period = 1.0 / config.world.perception.fps;
+    let mut next_frame = 0.0;
+    let mut phase: &'static str = "waiting";
+    let max_ticks = (MAX_TRIAL_S * 1000.0) as u64;
+    let mut tracker_changed = false;
+    let mut object: Option<ObjectTrack> = None;
+    let start_ns = crate::control::clock::now_ns();
+    for tick in 0..max_ticks {
+        let now = tick as f64 * 0.001;
+        let seeing_now = !t.world.is_held() && t.world.released_at().is_none();
+        if seeing_now {
+            tracker_changed |= t.see(now, model, spec.class, &mut scratch);
+        }
+        // The tracker is queried only when it changed (a particle filter's estimate and
+        // prediction cost a pass over all particles); between frames the planner
+        // extrapolates with the track's constant-acceleration model.
+        let tracker_updated = tracker_changed;
+        if tracker_changed {
+            tracker_changed = false;
+            object = t.trackers.select(now, t.stale_after_s);
+        }
+        let stats = *t.control.stats();
+        let gstate = hand_state(&mut t.gripper);
+        if recording.trace && now + 1e-9 >= next_frame {
+            next_frame += frame_period;
+            result.trace.push(TraceRow {
+                t: now,
+                object: t.world.object().position.into(),
+                estimate: object.map(|o| o.predict(now).into()),
+                tcp: stats.position,
+                finger_width: gstate.opening * HAND_STROKE_M,
+                cameras_seeing: if seeing_now {
+                    t.perception.last_capture_cameras()
+                } else {
+                    0
+                },
+                phase,
+            });
+        }
+        let view = StepView {
+            now_s: now,
+            stats,
+            gripper: gstate,
+            track: object,
+            shift_s: 0.0,
+        };
+        let status = t.step.step(
+            t.planner.as_mut(),
+            &mut t.link,
+            &mut t.gripper,
+            &view,
+            &mut |_| {},
+        );
+        let previous = phase;
+        phase = phase_of(&status);
+        if recording.profile && (phase != previous || result.steps.is_empty()) {
+            result.steps.push((phase, now));
+        }
+        t.control.run(&stop, Some(1));
+        let st = *t.control.stats();
+        observer.tick(&TrialTick {
+            now,
+            stats: &st,
+            gripper: gstate,
+            object: (spec.class, t.world.object().position),
+            track: object,
+            tracker_updated,
+            phase,
+            meeting_point: t.planner.meeting_point(),
+        });
+        let tcp = Isometry3::from_parts(
+            Translation3::from(Vector3::from(st.position)),
+            unit_quaternion_xyzw(st.orientation),
+        );
+        if let Some(outcome) = t.world.step(0.001, &tcp, &mut t.gripper)? {
+            let position = t.world.object().position;
+            note_grasp(
+                &mut result,
+                outcome,
+                &tcp,
+                &st,
+                position,
+                object.as_ref(),
+                now,
+            );
+        }
+        if recording.profile && tick % 10 == 0 {
+            result.profile.push(ProfileSample {
+                t: now,
+                position: st.position,
+                desired: t.step.last_target().map(Into::into),
+                orientation: st.orientation,
+            });
+        }
+        if let Some(why) = left_tracking(&st) {
+            result.safety_stop = Some(why);
+            break;
+        }
+        if let TaskStatus::Aborted(why) = &status {
+            result.abort = Some(why.clone());
+            break;
+        }
+        if t.world.released_at().is_some() {
+            result.cycle_time_s.get_or_insert(now);
+        }
+        if world_over(&t.world) {
+            break;
+        }
+        if matches!(status, TaskStatus::Done) && t.world.released_at().is_none() {
+            break;
+        }
+        if realtime {
+            crate::control::clock::sleep_until_ns(start_ns + (tick + 1) * 1_000_000, 200_000);
+        }
+    }
+    Ok(finish(result, &t.world, &t.perception, t.control.stats()))
 }

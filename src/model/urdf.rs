@@ -303,13 +303,20 @@ fn locate_parse_error(text: &str, message: &str) -> String {
     message.to_string()
 }
 
-pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, ModelError> {
-    let src = || source_name.to_owned();
-    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Urdf {
-        source_name: src(),
-        message: locate_parse_error(text, &e.to_string()),
-    })?;
+/// The URDF's links and joints by name, and each link's child joints.
+struct UrdfGraph<'a> {
+    links: HashMap<&'a str, &'a urdf_rs::Link>,
+    joints: HashMap<&'a str, &'a urdf_rs::Joint>,
+    children: HashMap<&'a str, Vec<&'a urdf_rs::Joint>>,
+}
 
+/// Indexes `robot`: every name once, every joint's links defined, no link the child of two
+/// joints.
+fn index_urdf<'a>(
+    robot: &'a urdf_rs::Robot,
+    source_name: &str,
+) -> Result<UrdfGraph<'a>, ModelError> {
+    let src = || source_name.to_owned();
     let mut links: HashMap<&str, &urdf_rs::Link> = HashMap::new();
     for link in &robot.links {
         if links.insert(link.name.as_str(), link).is_some() {
@@ -353,22 +360,32 @@ pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, M
             .push(joint);
     }
 
-    let Some(base) = links.get(BASE_LINK) else {
-        return Err(ModelError::MissingLink {
-            source_name: src(),
-            link: BASE_LINK.to_owned(),
-            context: "it is the base of the arm".to_owned(),
-        });
-    };
-    body_of(base, source_name)?;
+    Ok(UrdfGraph {
+        links,
+        joints,
+        children,
+    })
+}
 
+/// The serial chain panda_link0 → panda_joint1 … panda_joint7: its links, the joints'
+/// origins, the axis alignments of the link frames and the joint limits.
+struct SerialChain<'a> {
+    links: Vec<&'a str>,
+    origins: [Isometry3<f64>; DOF],
+    alignments: [UnitQuaternion<f64>; DOF + 1],
+    limits: JointLimits,
+}
+
+/// Follows the chain from [`BASE_LINK`] through [`JOINT_NAMES`], checking each joint.
+fn follow_chain<'a>(g: &UrdfGraph<'a>, source_name: &str) -> Result<SerialChain<'a>, ModelError> {
+    let src = || source_name.to_owned();
     // The chain panda_link0 → panda_joint1 … panda_joint7.
     let mut chain_links: Vec<&str> = vec![BASE_LINK];
     let mut origins = [Isometry3::identity(); DOF];
     let mut alignments = [UnitQuaternion::identity(); DOF + 1];
     let mut limits = JointLimits::panda();
     for (i, name) in JOINT_NAMES.iter().enumerate() {
-        let Some(joint) = joints.get(name) else {
+        let Some(joint) = g.joints.get(name) else {
             return Err(ModelError::MissingJoint {
                 source_name: src(),
                 joint: (*name).to_owned(),
@@ -439,13 +456,32 @@ pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, M
         chain_links.push(joint.child.link.as_str());
     }
 
+    Ok(SerialChain {
+        links: chain_links,
+        origins,
+        alignments,
+        limits,
+    })
+}
+
+/// Where each link hangs (chain index, pose in that chain link's URDF frame).
+type Attachments<'a> = HashMap<&'a str, (usize, Isometry3<f64>)>;
+
+/// Lumps every link below a chain link (fixed joints, prismatic fingers) into that link's
+/// body; `bodies[k - 1]` is chain link `k`'s.
+fn lump_bodies<'a>(
+    g: &UrdfGraph<'a>,
+    chain_links: &[&'a str],
+    source_name: &str,
+) -> Result<([Body; DOF], Attachments<'a>), ModelError> {
+    let src = || source_name.to_owned();
     // Everything else below the chain links: lumped into the chain link it hangs from.
     let mut visited: HashSet<&str> = chain_links.iter().copied().collect();
     let mut bodies = [Body::ZERO; DOF];
     // (chain index, pose in the chain link's URDF frame) of each attached link.
-    let mut attached: HashMap<&str, (usize, Isometry3<f64>)> = HashMap::new();
+    let mut attached: Attachments<'a> = HashMap::new();
     for (k, &chain_link) in chain_links.iter().enumerate() {
-        let Some(link) = links.get(chain_link) else {
+        let Some(link) = g.links.get(chain_link) else {
             return Err(ModelError::MissingLink {
                 source_name: src(),
                 link: chain_link.to_owned(),
@@ -456,7 +492,7 @@ pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, M
         attached.insert(chain_link, (k, Isometry3::identity()));
         let mut stack: Vec<(&str, Isometry3<f64>)> = vec![(chain_link, Isometry3::identity())];
         while let Some((parent, pose)) = stack.pop() {
-            for joint in children.get(parent).map(Vec::as_slice).unwrap_or(&[]) {
+            for joint in g.children.get(parent).map(Vec::as_slice).unwrap_or(&[]) {
                 if k < DOF && parent == chain_link && joint.name == JOINT_NAMES[k] {
                     continue; // the chain continues here
                 }
@@ -489,7 +525,7 @@ pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, M
                     });
                 }
                 let child_pose = pose * pose_of(&joint.origin);
-                let Some(child_link) = links.get(child) else {
+                let Some(child_link) = g.links.get(child) else {
                     return Err(ModelError::MissingLink {
                         source_name: src(),
                         link: child.to_owned(),
@@ -507,13 +543,28 @@ pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, M
         }
     }
 
+    Ok((bodies, attached))
+}
+
+/// The frames' anchor links, rotations and positions in the internal (axis-aligned) link
+/// frames.
+type FramePlacement = ([usize; 3], [Matrix3<f64>; 3], [Vector3<f64>; 3]);
+
+/// Places the frames of [`FRAME_LINKS`] on the chain.
+fn place_frames(
+    g: &UrdfGraph<'_>,
+    attached: &Attachments<'_>,
+    alignments: &[UnitQuaternion<f64>; DOF + 1],
+    source_name: &str,
+) -> Result<FramePlacement, ModelError> {
+    let src = || source_name.to_owned();
     // Frames, re-expressed in the internal (axis-aligned) link frames.
     let mut frame_anchor = [0usize; 3];
     let mut frame_rot = [Matrix3::identity(); 3];
     let mut frame_pos = [Vector3::zeros(); 3];
     for (frame, link) in FRAME_LINKS {
         let Some(&(k, pose)) = attached.get(link) else {
-            let context = if links.contains_key(link) {
+            let context = if g.links.contains_key(link) {
                 format!(
                     "it carries the {} frame but is not fixed to the arm below {BASE_LINK}",
                     frame.as_str()
@@ -534,6 +585,34 @@ pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, M
         frame_rot[f] = internal.rotation.to_rotation_matrix().into_inner();
         frame_pos[f] = internal.translation.vector;
     }
+
+    Ok((frame_anchor, frame_rot, frame_pos))
+}
+
+pub(super) fn read_chain(text: &str, source_name: &str) -> Result<ChainParams, ModelError> {
+    let robot = urdf_rs::read_from_string(text).map_err(|e| ModelError::Urdf {
+        source_name: source_name.to_owned(),
+        message: locate_parse_error(text, &e.to_string()),
+    })?;
+    let g = index_urdf(&robot, source_name)?;
+    let Some(base) = g.links.get(BASE_LINK) else {
+        return Err(ModelError::MissingLink {
+            source_name: source_name.to_owned(),
+            link: BASE_LINK.to_owned(),
+            context: "it is the base of the arm".to_owned(),
+        });
+    };
+    body_of(base, source_name)?;
+
+    let SerialChain {
+        links: chain_links,
+        origins,
+        alignments,
+        limits,
+    } = follow_chain(&g, source_name)?;
+    let (mut bodies, attached) = lump_bodies(&g, &chain_links, source_name)?;
+    let (frame_anchor, frame_rot, frame_pos) =
+        place_frames(&g, &attached, &alignments, source_name)?;
 
     let mut tree_rot = [Matrix3::identity(); DOF];
     let mut tree_pos = [Vector3::zeros(); DOF];

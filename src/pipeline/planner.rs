@@ -349,6 +349,132 @@ impl PlannerStep {
     }
 }
 
+/// Reports what a [`PlannerStep`] noticed: events, the stale flag and the dropped
+/// commands' counter (`blocked_reported`: the first drop since the estimate went stale
+/// was reported).
+fn report(event: StepEvent<'_>, shared: &Shared, stale_after_s: f64, blocked_reported: &mut bool) {
+    match event {
+        StepEvent::BecameStale {
+            last,
+            age_s,
+            pulled,
+            holding,
+            planned_occlusion,
+        } => {
+            *blocked_reported = false;
+            // While the hand holds the object the guard lets every command
+            // through (the object moves with the hand; the cameras may not see
+            // it in the hand), so the message must not claim commands are
+            // dropped.
+            let consequence = if holding {
+                "; the hand holds it, so the carry goes on".to_string()
+            } else if planned_occlusion {
+                "; the hand hides it as planned, so the planner follows its prediction".to_string()
+            } else {
+                format!(
+                    "{} and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
+                    if pulled {
+                        ", the arm is held where it is,"
+                    } else {
+                        ""
+                    },
+                    last.position.x,
+                    last.position.y,
+                    last.position.z
+                )
+            };
+            shared.event(
+                    "planner",
+                    EventKind::EstimateStale,
+                    format!(
+                        "estimate of the {} is stale (age {age_s:.2} s > {stale_after_s:.2} s): the planner gets no object{consequence}",
+                        last.class.name(),
+                    ),
+                );
+            shared.update_planner(|p| p.object_stale = true);
+        }
+        StepEvent::BecameFresh => {
+            shared.event(
+                "planner",
+                EventKind::EstimateFresh,
+                "fresh estimate again".into(),
+            );
+            shared.update_planner(|p| p.object_stale = false);
+        }
+        StepEvent::Blocked => {
+            shared.blocked_commands.fetch_add(1, Ordering::Relaxed);
+            if !*blocked_reported {
+                *blocked_reported = true;
+                shared.event(
+                    "planner",
+                    EventKind::CommandBlocked,
+                    "dropped a planner command that moves the arm toward the stale target".into(),
+                );
+            }
+        }
+        StepEvent::GripperFailed { action, error } => shared.event(
+            "planner",
+            EventKind::GripperError,
+            format!("gripper command {action:?} failed: {error}"),
+        ),
+    }
+}
+
+/// The hand's state, published; `None` (reported at most once a second) when it cannot
+/// be read.
+fn read_gripper(
+    gripper: &mut dyn Gripper,
+    shared: &Shared,
+    throttle: &mut Throttle,
+    host_s: f64,
+) -> Option<GripperState> {
+    match gripper.state() {
+        Ok(s) => {
+            shared.update_planner(|p| p.gripper = Some(s));
+            Some(s)
+        }
+        Err(e) => {
+            if throttle.allow(host_s).is_some() {
+                shared.event(
+                    "planner",
+                    EventKind::GripperError,
+                    format!("reading the gripper: {e}"),
+                );
+            }
+            None
+        }
+    }
+}
+
+/// Reports that the loop rested for a fault and the planner stops stepping.
+fn report_fault(shared: &Shared, why: String) {
+    shared.event(
+        "control",
+        EventKind::LoopFault,
+        format!(
+            "the control loop brought the arm to rest: {why}; it holds the arm there \
+             and the planner is no longer stepped (after checking the cause, \
+             `graspd ctl recover` goes on)"
+        ),
+    );
+    shared.update_planner(|p| p.paused = Some(why));
+}
+
+/// Reports a new task status `to` (after `after_s` in `from`).
+fn report_task_step(shared: &Shared, from: &TaskStatus, to: &TaskStatus, after_s: f64) {
+    shared.task_ended(to);
+    shared.event(
+        "planner",
+        EventKind::TaskStep,
+        format!(
+            "task: {} → {} (after {:.2} s)",
+            status_text(from),
+            status_text(to),
+            after_s
+        ),
+    );
+}
+
 /// What the planner thread owns.
 pub struct PlannerStage {
     /// The task planner.
@@ -431,16 +557,7 @@ impl PlannerStage {
 
             if !paused && let Some(why) = fault_reason(&stats) {
                 paused = true;
-                shared.event(
-                    "control",
-                    EventKind::LoopFault,
-                    format!(
-                        "the control loop brought the arm to rest: {why}; it holds the arm there \
-                         and the planner is no longer stepped (after checking the cause, \
-                         `graspd ctl recover` goes on)"
-                    ),
-                );
-                shared.update_planner(|p| p.paused = Some(why));
+                report_fault(&shared, why);
             }
             let held = paused || operator.is_paused();
             operator.clock(held, host);
@@ -451,20 +568,10 @@ impl PlannerStage {
             let offset = offset + operator.shift_s();
             let now = host - offset;
 
-            match self.gripper.state() {
-                Ok(s) => {
-                    shared.update_planner(|p| p.gripper = Some(s));
-                    gripper_state = s;
-                }
-                Err(e) => {
-                    if gripper_throttle.allow(host).is_some() {
-                        shared.event(
-                            "planner",
-                            EventKind::GripperError,
-                            format!("reading the gripper: {e}"),
-                        );
-                    }
-                }
+            if let Some(s) =
+                read_gripper(self.gripper.as_mut(), &shared, &mut gripper_throttle, host)
+            {
+                gripper_state = s;
             }
 
             let track = self.tracks.read().map(|mut t| {
@@ -484,89 +591,13 @@ impl PlannerStage {
                 &mut self.link,
                 self.gripper.as_mut(),
                 &view,
-                &mut |event| match event {
-                    StepEvent::BecameStale {
-                        last,
-                        age_s,
-                        pulled,
-                        holding,
-                        planned_occlusion,
-                    } => {
-                        blocked_reported = false;
-                        // While the hand holds the object the guard lets every command
-                        // through (the object moves with the hand; the cameras may not see
-                        // it in the hand), so the message must not claim commands are
-                        // dropped.
-                        let consequence = if holding {
-                            "; the hand holds it, so the carry goes on".to_string()
-                        } else if planned_occlusion {
-                            "; the hand hides it as planned, so the planner follows its prediction"
-                                .to_string()
-                        } else {
-                            format!(
-                                "{} and commands toward ({:.3}, {:.3}, {:.3}) m are dropped",
-                                if pulled {
-                                    ", the arm is held where it is,"
-                                } else {
-                                    ""
-                                },
-                                last.position.x,
-                                last.position.y,
-                                last.position.z
-                            )
-                        };
-                        shared.event(
-                            "planner",
-                            EventKind::EstimateStale,
-                            format!(
-                                "estimate of the {} is stale (age {age_s:.2} s > {stale_after_s:.2} s): the planner gets no object{consequence}",
-                                last.class.name(),
-                            ),
-                        );
-                        shared.update_planner(|p| p.object_stale = true);
-                    }
-                    StepEvent::BecameFresh => {
-                        shared.event(
-                            "planner",
-                            EventKind::EstimateFresh,
-                            "fresh estimate again".into(),
-                        );
-                        shared.update_planner(|p| p.object_stale = false);
-                    }
-                    StepEvent::Blocked => {
-                        shared.blocked_commands.fetch_add(1, Ordering::Relaxed);
-                        if !blocked_reported {
-                            blocked_reported = true;
-                            shared.event(
-                                "planner",
-                                EventKind::CommandBlocked,
-                                "dropped a planner command that moves the arm toward the stale target"
-                                    .into(),
-                            );
-                        }
-                    }
-                    StepEvent::GripperFailed { action, error } => shared.event(
-                        "planner",
-                        EventKind::GripperError,
-                        format!("gripper command {action:?} failed: {error}"),
-                    ),
-                },
+                &mut |event| report(event, &shared, stale_after_s, &mut blocked_reported),
             );
             shared.planner_steps.fetch_add(1, Ordering::Relaxed);
             let changed = status != last_status;
             operator.after_step(changed, &status, &shared);
             if changed {
-                shared.task_ended(&status);
-                shared.event(
-                    "planner",
-                    EventKind::TaskStep,
-                    format!(
-                        "task: {} → {} (after {:.2} s)",
-                        status_text(&last_status),
-                        status_text(&status),
-                        host - status_since
-                    ),
-                );
+                report_task_step(&shared, &last_status, &status, host - status_since);
                 status_since = host;
                 last_status = status.clone();
                 shared.update_planner(|p| p.status = status);

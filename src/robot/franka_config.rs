@@ -15,6 +15,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::problem::ConfigProblem;
+
 /// Which FCI protocol version to speak.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -155,18 +157,18 @@ fn check_band(
     lower: &[f64],
     upper: &[f64],
     max: f64,
-) -> Result<(), (String, String)> {
+) -> Result<(), ConfigProblem> {
     for (i, (&lo, &hi)) in lower.iter().zip(upper).enumerate() {
         for (name, v) in [(lower_name, lo), (upper_name, hi)] {
             if !(v.is_finite() && (MIN_THRESHOLD..=max).contains(&v)) {
-                return Err((
+                return Err(ConfigProblem::new(
                     format!("{key}.{name}[{i}]"),
                     format!("is {v}; allowed: {MIN_THRESHOLD} to {max}"),
                 ));
             }
         }
         if lo >= hi {
-            return Err((
+            return Err(ConfigProblem::new(
                 format!("{key}.{upper_name}[{i}]"),
                 format!(
                     "is {hi}; must be above {lower_name}[{i}] = {lo}: between the two the robot \
@@ -180,8 +182,8 @@ fn check_band(
 
 impl CollisionThresholds {
     /// Every value in range and lower < upper element by element; `key` is the section's
-    /// key (`robot.franka.collision.task`). The error is `(key, message)`.
-    pub fn check(&self, key: &str) -> Result<(), (String, String)> {
+    /// key (`robot.franka.collision.task`).
+    pub fn check(&self, key: &str) -> Result<(), ConfigProblem> {
         check_band(
             key,
             "lower_torque_nm",
@@ -211,8 +213,8 @@ impl CollisionBehavior {
         }
     }
 
-    /// [`CollisionThresholds::check`] for every use; the error is `(key, message)`.
-    pub fn check(&self) -> Result<(), (String, String)> {
+    /// [`CollisionThresholds::check`] for every use.
+    pub fn check(&self) -> Result<(), ConfigProblem> {
         for u in [RobotUse::Task, RobotUse::Teach, RobotUse::CalibrateRecord] {
             self.for_use(u)
                 .check(&format!("robot.franka.collision.{}", u.key()))?;

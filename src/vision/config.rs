@@ -504,8 +504,7 @@ pub fn validate(
         &capture.devices,
         cameras.len(),
         capture.backend == CaptureBackend::V4l2,
-    )
-    .map_err(|(key, message)| ConfigProblem::new(key, message))?;
+    )?;
     if let Some((k, n)) = per_camera
         && n != cameras.len()
     {

@@ -35,6 +35,8 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
+use crate::problem::ConfigProblem;
+
 /// The pixel format asked of the camera first; the other one is the fallback.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -235,18 +237,15 @@ pub const CONTROL_KEYS: [&str; 8] = [
     "gain",
 ];
 
-/// A problem in `[capture]`'s V4L2 part: dotted key and message.
-pub type SettingsProblem = (String, String);
-
 /// Checks the entries (and, for `backend = "v4l2"`, that there is one per camera):
-/// returns the first problem as `(dotted key, message)`.
+/// returns the first problem (dotted key and message).
 pub fn validate(
     entries: &[V4l2CameraConfig],
     devices: &[PathBuf],
     cameras: usize,
     is_backend: bool,
-) -> Result<(), SettingsProblem> {
-    let bad = |k: String, m: String| Err((k, m));
+) -> Result<(), ConfigProblem> {
+    let bad = |k: String, m: String| Err(ConfigProblem::new(k, m));
     if !entries.is_empty() && !devices.is_empty() {
         return bad(
             "capture.devices".into(),
@@ -431,7 +430,9 @@ mod tests {
     #[test]
     fn names_the_key_of_each_problem() {
         let key = |entries: &[V4l2CameraConfig], devices: &[PathBuf], n| {
-            validate(entries, devices, n, true).expect_err("refused").0
+            validate(entries, devices, n, true)
+                .expect_err("refused")
+                .key
         };
         assert_eq!(
             key(&[entry()], &["/dev/video0".into()], 1),
@@ -450,7 +451,8 @@ mod tests {
         assert_eq!(key(&[e], &[], 1), "capture.v4l2[0].focus_absolute");
         let mut e = entry();
         e.exposure_auto = Some(ExposureMode::AperturePriority);
-        let (k, m) = validate(&[e], &[], 1, true).expect_err("refused");
+        let ConfigProblem { key: k, message: m } =
+            validate(&[e], &[], 1, true).expect_err("refused");
         assert_eq!(k, "capture.v4l2[0].exposure_absolute");
         assert!(m.contains("aperture_priority"), "{m}");
         let mut e = entry();
@@ -458,7 +460,8 @@ mod tests {
         assert_eq!(key(&[e], &[], 1), "capture.v4l2[0].required_controls[1]");
         let mut e = entry();
         e.required_controls = vec!["gain".into()];
-        let (k, m) = validate(&[e], &[], 1, true).expect_err("refused");
+        let ConfigProblem { key: k, message: m } =
+            validate(&[e], &[], 1, true).expect_err("refused");
         assert_eq!(k, "capture.v4l2[0].required_controls[0]");
         assert!(m.contains("no value"), "{m}");
         let e = V4l2CameraConfig::for_device(PathBuf::new());
