@@ -242,6 +242,128 @@ fn a_sim_trial_is_recorded_on_its_virtual_clock() {
         "{events:?}"
     );
     assert!(events.iter().any(|e| e["event"]["kind"] == "TaskStep"));
+    planned_paths_start_at_the_tcp_and_end_at_the_goal(&file);
+    a_cut_off_copy_is_read_up_to_the_cut(&file, dir.path());
+}
+
+/// The messages of `topic` as JSON, with their log times (our reader).
+fn messages(file: &Path, topic: &str) -> Vec<(u64, serde_json::Value)> {
+    let f = std::fs::File::open(file).expect("open");
+    let s = graspd::record::summarize(f, topic).expect("read");
+    assert_eq!(
+        s.stopped, None,
+        "a finished recording is read to its footer"
+    );
+    s.events
+        .iter()
+        .map(|(t, text)| (*t, serde_json::from_str(text).expect("JSON")))
+        .collect()
+}
+
+fn point(v: &serde_json::Value) -> [f64; 3] {
+    ["x", "y", "z"].map(|k| v[k].as_f64().expect("coordinate"))
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
+}
+
+/// `/scene/plan`'s `planned_path` of each motion of the trial: its first point is where
+/// the TCP is when the motion starts (`/arm/tcp` measured, at the motion's `start_s`) and
+/// its last the motion's goal, where the set-point stands when the motion ends (`/arm/tcp`
+/// desired at `start_s + duration_s`).
+fn planned_paths_start_at_the_tcp_and_end_at_the_goal(file: &Path) {
+    let tcp: Vec<(f64, [f64; 3], [f64; 3])> = messages(file, "/arm/tcp")
+        .iter()
+        .map(|(_, m)| {
+            let t = m["robot_time_s"].as_f64().expect("robot time");
+            (t, point(&m["measured"]), point(&m["desired"]))
+        })
+        .collect();
+    let at = |t: f64| {
+        tcp.iter()
+            .min_by(|a, b| (a.0 - t).abs().total_cmp(&(b.0 - t).abs()))
+            .expect("arm samples")
+    };
+    // Per motion (its start time): duration, first and last point.
+    let mut paths: Vec<(f64, f64, [f64; 3], [f64; 3])> = Vec::new();
+    for (_, m) in messages(file, "/scene/plan") {
+        let entities = m["entities"].as_array().expect("entities");
+        assert!(entities.iter().any(|e| e["id"] == "plan"), "{m}");
+        for e in entities.iter().filter(|e| e["id"] == "planned_path") {
+            let meta = |key: &str| {
+                e["metadata"]
+                    .as_array()
+                    .and_then(|a| a.iter().find(|kv| kv["key"] == key))
+                    .and_then(|kv| kv["value"].as_str()?.parse::<f64>().ok())
+                    .unwrap_or_else(|| panic!("no {key} in {e}"))
+            };
+            let points = e["lines"][0]["points"].as_array().expect("line points");
+            assert!(points.len() >= 2, "{e}");
+            let start = meta("start_s");
+            if paths.last().is_none_or(|p| p.0 != start) {
+                let last = point(&points[points.len() - 1]);
+                paths.push((start, meta("duration_s"), point(&points[0]), last));
+            }
+        }
+    }
+    // The conveyor plan: to the wait pose, approach, lift, carry, set down, return.
+    assert!(paths.len() >= 4, "{} planned paths", paths.len());
+    for (start, duration, first, last) in &paths {
+        let (t, measured, _) = at(*start);
+        assert!((t - start).abs() < 0.02, "no arm sample near {start} s");
+        // The plan starts from the commanded pose; the measured TCP trails it by the
+        // tracking error (≈2 cm while the hand lifts a grasped bowl off the moving belt).
+        let d = distance(*first, *measured);
+        assert!(d < 0.04, "motion at {start} s starts {d} m from the TCP");
+        let (_, _, desired) = at(start + duration);
+        let d = distance(*last, *desired);
+        assert!(
+            d < 0.005,
+            "motion at {start} s ends {d} m from its set-point"
+        );
+    }
+}
+
+/// `graspd replay` of the recording cut off at several byte offsets (a kill): the intact
+/// chunks are summarized with a warning naming the offset; only a cut before the first
+/// chunk's end is an error; never a panic.
+fn a_cut_off_copy_is_read_up_to_the_cut(file: &Path, dir: &Path) {
+    let bytes = std::fs::read(file).expect("read");
+    let cut_file = dir.join("cut.mcap");
+    let path = cli_support::path_arg(&cut_file);
+    let mut readable = 0;
+    for fraction in [0.0, 0.001, 0.05, 0.3, 0.5, 0.77, 0.999] {
+        let cut = 8 + ((bytes.len() - 8) as f64 * fraction) as usize;
+        std::fs::write(&cut_file, &bytes[..cut]).expect("write");
+        let out = Command::new(env!("CARGO_BIN_EXE_graspd"))
+            .args(["replay", "--json", path])
+            .output()
+            .expect("graspd replay");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!stderr.contains("panicked"), "cut at {cut}: {stderr}");
+        assert!(
+            stderr.contains("reading stopped at byte") && stderr.contains("without its footer"),
+            "cut at {cut}: {stderr}"
+        );
+        if !out.status.success() {
+            assert_eq!(out.status.code(), Some(1), "cut at {cut}: {stderr}");
+            assert!(
+                stderr.contains("nothing readable"),
+                "cut at {cut}: {stderr}"
+            );
+            continue;
+        }
+        readable += 1;
+        assert!(stderr.contains("warning:"), "{stderr}");
+        let s: serde_json::Value = serde_json::from_slice(&out.stdout).expect("replay JSON");
+        assert_eq!(s["complete"], false);
+        let offset = s["stopped"]["offset"].as_u64().expect("stop offset");
+        assert!(offset <= cut as u64, "stopped at {offset}, cut at {cut}");
+        assert!(s["messages"].as_u64().is_some_and(|n| n > 0), "{s}");
+    }
+    // A 1 MiB chunk holds about a second of the trial: all but the earliest cuts keep some.
+    assert!(readable >= 4, "{readable} of 7 cuts readable");
 }
 
 #[test]

@@ -1,6 +1,11 @@
 //! `graspd replay FILE`: the summary of a recording (`graspd run --record`, `graspd sim
 //! --record`): its duration, per topic the schema, message count and rate, then the task
 //! events in order. `--json` prints the same as one JSON object.
+//!
+//! A recording cut off by a kill (no footer) or damaged is summarized up to the first
+//! record that cannot be read, with a warning on stderr naming the byte offset and why;
+//! `--json` says `"complete": false` and `"stopped": {"offset", "reason"}`. The exit status
+//! is non-zero only when nothing before that record is readable.
 
 use std::path::PathBuf;
 
@@ -21,8 +26,26 @@ pub struct ReplayArgs {
 pub fn run(args: &ReplayArgs) -> Result<()> {
     let file = std::fs::File::open(&args.file)
         .with_context(|| format!("opening the recording {}", args.file.display()))?;
+    let size = file.metadata().map(|m| m.len()).ok();
     let summary = record::summarize(file, TASK_EVENTS)
         .with_context(|| format!("reading the recording {}", args.file.display()))?;
+    if let Some(stop) = &summary.stopped {
+        let of = size.map_or_else(String::new, |n| format!(" of {n}"));
+        let what = format!(
+            "{}: reading stopped at byte {}{of}: {}",
+            args.file.display(),
+            stop.offset,
+            stop.reason
+        );
+        if summary.messages() == 0 {
+            anyhow::bail!("{what}; nothing readable before it");
+        }
+        eprintln!(
+            "warning: {what}; the summary below covers the {} intact chunks ({} messages) before it",
+            summary.chunks,
+            summary.messages()
+        );
+    }
     let start = summary.span_ns.map_or(0, |(a, _)| a);
     let events: Vec<(f64, serde_json::Value)> = summary
         .events
@@ -54,7 +77,11 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
                 "file": args.file.display().to_string(),
                 "duration_s": summary.duration_s(),
                 "chunks": summary.chunks,
-                "messages": summary.topics.values().map(|t| t.count).sum::<u64>(),
+                "messages": summary.messages(),
+                "complete": summary.stopped.is_none(),
+                "stopped": summary.stopped.as_ref().map(|s| serde_json::json!({
+                    "offset": s.offset, "reason": s.reason,
+                })),
                 "topics": topics,
                 "events": events,
             })
@@ -65,7 +92,7 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         "{}: {:.2} s, {} messages on {} topics, {} chunks",
         args.file.display(),
         summary.duration_s(),
-        summary.topics.values().map(|t| t.count).sum::<u64>(),
+        summary.messages(),
         summary.topics.len(),
         summary.chunks
     );

@@ -183,6 +183,8 @@ pub struct TrialTick<'a> {
     pub phase: &'static str,
     /// The planner's meeting point, while it has one.
     pub meeting_point: Option<Vector3<f64>>,
+    /// The motion the planner streams.
+    pub motion: Option<crate::plan::task::CurrentMotion<'a>>,
 }
 
 /// Watches a trial tick by tick (`graspd sim --record` writes a recording from it); the
@@ -500,6 +502,7 @@ pub fn run_trial_observed(
             tracker_updated,
             phase,
             meeting_point: planner.meeting_point(),
+            motion: planner.current_motion(),
         });
         let tcp = Isometry3::from_parts(
             Translation3::from(Vector3::from(st.position)),

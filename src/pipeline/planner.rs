@@ -384,6 +384,8 @@ impl PlannerStage {
             };
             actions.clear();
             let status = self.planner.step(&input, &mut actions);
+            self.tap
+                .offer_motion(host, now, self.planner.current_motion());
             shared.planner_steps.fetch_add(1, Ordering::Relaxed);
             for action in &actions {
                 if !guard.allows(action, &arm, gripper_state.holding) {

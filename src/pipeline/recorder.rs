@@ -23,7 +23,7 @@ use nalgebra::Vector3;
 
 use super::config::ThreadPlacement;
 use super::status::Shared;
-use super::tap::{Decimator, PlannerSample, TapReceivers, TrackSample, VisionSample};
+use super::tap::{Decimator, PlannedPath, PlannerSample, TapReceivers, TrackSample, VisionSample};
 use super::threads::spawn_stage;
 use crate::control::clock;
 use crate::model::PandaModel;
@@ -192,6 +192,7 @@ struct Sampler<W: std::io::Write> {
     events: Decimator,
     events_seen: u64,
     trail: SetpointTrail,
+    path: PlannedPath,
     meeting: Option<Vector3<f64>>,
     variance: [Option<[f64; 3]>; 3],
 }
@@ -216,6 +217,7 @@ impl<W: std::io::Write> Sampler<W> {
             events: Decimator::new(EVENTS_HZ),
             events_seen: 0,
             trail: SetpointTrail::default(),
+            path: PlannedPath::none(),
             meeting: None,
             variance: [None; 3],
         }
@@ -238,7 +240,10 @@ impl<W: std::io::Write> Sampler<W> {
                     taps.vision.try_iter().count(),
                     taps.tracks.try_iter().count(),
                 );
-                let _ = taps.planner.try_iter().count();
+                let _ = (
+                    taps.planner.try_iter().count(),
+                    taps.paths.try_iter().count(),
+                );
                 if stopping {
                     return Ok(());
                 }
@@ -250,6 +255,9 @@ impl<W: std::io::Write> Sampler<W> {
             }
             for t in taps.tracks.try_iter() {
                 self.tracks(&t)?;
+            }
+            for p in taps.paths.try_iter() {
+                self.path = p.path;
             }
             for p in taps.planner.try_iter() {
                 self.planner(&p)?;
@@ -327,7 +335,8 @@ impl<W: std::io::Write> Sampler<W> {
             self.out.loop_stats(ns, stats)?;
         }
         if self.plan.due(p.t) {
-            self.out.plan(ns, self.meeting, &self.trail.points())?;
+            self.out
+                .plan(ns, self.meeting, &self.trail.points(), &self.path)?;
         }
         Ok(())
     }

@@ -5,7 +5,8 @@
 //!
 //! The 1 kHz loop has no tap: the planner thread, which reads the loop's statistics
 //! (`LoopStats`: joint state, torques, TCP and its target, latency) through the loop's
-//! handoff at every step, offers them at [`PlannerTap::RATE_HZ`].
+//! handoff at every step, offers them at [`PlannerTap::RATE_HZ`], and the planned path of
+//! each new motion once, when it starts ([`PlannerTap::offer_motion`]).
 //! Rates are kept with [`Decimator`] (a time grid).
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
@@ -14,7 +15,8 @@ use nalgebra::Vector3;
 use crate::control::LoopStats;
 use crate::gripper::GripperState;
 use crate::object::ObjectClass;
-pub use crate::record::{Decimator, PREDICTION_S};
+use crate::plan::task::CurrentMotion;
+pub use crate::record::{Decimator, MotionWatch, PREDICTION_S, PlannedPath};
 use crate::vision::{Detection, ImageFrame};
 
 /// Samples a channel holds before dropping (a few seconds of the fastest tap).
@@ -144,10 +146,21 @@ impl TrackTap {
     }
 }
 
+/// A new planned path (or none), at host time `t` (s).
+#[derive(Debug, Clone)]
+pub struct PathSample {
+    /// Host monotonic time (s).
+    pub t: f64,
+    /// The path ([`PlannedPath::none`] when the motion ended).
+    pub path: PlannedPath,
+}
+
 /// The planner thread's tap.
 pub struct PlannerTap {
     tx: Option<Sender<PlannerSample>>,
     rate: Decimator,
+    paths: Option<Sender<PathSample>>,
+    watch: MotionWatch,
 }
 
 impl PlannerTap {
@@ -165,6 +178,16 @@ impl PlannerTap {
     /// Offers the planner's state (call when [`due`](Self::due)).
     pub fn offer(&mut self, sample: PlannerSample) {
         offer(&self.tx, sample);
+    }
+    /// After a planner step at host time `host` and planner time `now` (s): offers the
+    /// planned path of `motion` when it is a new motion (sampled then, once), an empty
+    /// one when it ended.
+    pub fn offer_motion(&mut self, host: f64, now: f64, motion: Option<CurrentMotion<'_>>) {
+        if self.paths.is_some()
+            && let Some(path) = self.watch.changed(now, motion)
+        {
+            offer(&self.paths, PathSample { t: host, path });
+        }
     }
 }
 
@@ -191,6 +214,8 @@ impl TapSenders {
             planner: PlannerTap {
                 tx: None,
                 rate: Decimator::new(0.0),
+                paths: None,
+                watch: MotionWatch::default(),
             },
         }
     }
@@ -204,6 +229,8 @@ pub struct TapReceivers {
     pub tracks: Receiver<TrackSample>,
     /// Planner state.
     pub planner: Receiver<PlannerSample>,
+    /// Planned paths.
+    pub paths: Receiver<PathSample>,
 }
 
 /// Taps that are on; images pass at most `image_hz` per camera.
@@ -211,6 +238,7 @@ pub fn taps(image_hz: f64) -> (TapSenders, TapReceivers) {
     let (vtx, vrx) = crossbeam_channel::bounded(CAPACITY);
     let (ttx, trx) = crossbeam_channel::bounded(CAPACITY);
     let (ptx, prx) = crossbeam_channel::bounded(CAPACITY);
+    let (pathtx, pathrx) = crossbeam_channel::bounded(CAPACITY);
     (
         TapSenders {
             vision: VisionTap {
@@ -222,12 +250,15 @@ pub fn taps(image_hz: f64) -> (TapSenders, TapReceivers) {
             planner: PlannerTap {
                 tx: Some(ptx),
                 rate: Decimator::new(PlannerTap::RATE_HZ),
+                paths: Some(pathtx),
+                watch: MotionWatch::default(),
             },
         },
         TapReceivers {
             vision: vrx,
             tracks: trx,
             planner: prx,
+            paths: pathrx,
         },
     )
 }

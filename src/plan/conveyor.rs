@@ -55,7 +55,8 @@ use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
 use super::task::{
-    ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward,
+    CurrentMotion, ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus,
+    retreat_upward,
 };
 use crate::control::{CartesianTarget, ControlCommand, TrajectoryPoint};
 use crate::object::ObjectClass;
@@ -425,6 +426,10 @@ impl ConveyorGrasp {
 }
 
 impl TaskPlanner for ConveyorGrasp {
+    fn current_motion(&self) -> Option<CurrentMotion<'_>> {
+        self.runner.current()
+    }
+
     fn meeting_point(&self) -> Option<Vector3<f64>> {
         if !matches!(self.step, Step::Approach | Step::Descend) {
             return None;

@@ -28,7 +28,9 @@ use super::grasp_point::{
     blocked, grasp_offset, grasp_orientation, recentred, top_grasp_orientation,
 };
 use super::moves::{Move, NamedDmp, PlanError};
-use super::task::{PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward};
+use super::task::{
+    CurrentMotion, PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward,
+};
 use crate::control::ControlCommand;
 use crate::motion::Pose;
 use crate::object::ObjectClass;
@@ -113,11 +115,22 @@ impl Step {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct MoveRunner {
     current: Option<(Move, f64)>,
+    started: u64,
 }
 
 impl MoveRunner {
     pub(crate) fn start(&mut self, m: Move, now: f64) {
         self.current = Some((m, now));
+        self.started += 1;
+    }
+    /// The move streamed last ([`TaskPlanner::current_motion`]).
+    pub(crate) fn current(&self) -> Option<CurrentMotion<'_>> {
+        let (motion, start_s) = self.current.as_ref()?;
+        Some(CurrentMotion {
+            serial: self.started,
+            start_s: *start_s,
+            motion,
+        })
     }
     /// Streams the current move; true once it (and `settle` s after it) is over.
     pub(crate) fn stream(
@@ -442,6 +455,10 @@ impl PickPlace {
 }
 
 impl TaskPlanner for PickPlace {
+    fn current_motion(&self) -> Option<CurrentMotion<'_>> {
+        self.runner.current()
+    }
+
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         let now = input.now_s;
         if input.loop_stats.ticks > 0 {

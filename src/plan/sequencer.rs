@@ -119,6 +119,10 @@ impl TaskPlanner for TaskSequencer {
         self.current.as_ref()?.meeting_point()
     }
 
+    fn current_motion(&self) -> Option<super::task::CurrentMotion<'_>> {
+        self.current.as_ref()?.current_motion()
+    }
+
     fn step(&mut self, input: &PlannerInput, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         if self.home.is_none() && input.loop_stats.ticks > 0 {
             self.home = Some(input.loop_stats.pose());

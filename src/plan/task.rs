@@ -100,6 +100,23 @@ pub trait TaskPlanner: Send {
     fn planned_occlusion_until(&self) -> Option<f64> {
         None
     }
+
+    /// The motion the planner streams now, for recordings and views (the planned path
+    /// ahead of the arm); `None` (the default) while it streams none.
+    fn current_motion(&self) -> Option<CurrentMotion<'_>> {
+        None
+    }
+}
+
+/// A motion a planner started ([`TaskPlanner::current_motion`]).
+#[derive(Debug, Clone, Copy)]
+pub struct CurrentMotion<'a> {
+    /// Counts the motions the planner started: with `start_s`, which motion this is.
+    pub serial: u64,
+    /// Planner time it started at (s, [`PlannerInput::now_s`]'s clock).
+    pub start_s: f64,
+    /// The motion (its point at motion time `t` is the set-point streamed at `start_s + t`).
+    pub motion: &'a super::moves::Move,
 }
 
 /// The command a planner sends when it gives up: rise `rise_m` straight up from where

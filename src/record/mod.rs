@@ -25,7 +25,7 @@
 //! | `/camera/<name>/annotations` | foxglove.ImageAnnotations (boxes, class, score) | every detected frame pair (camera rate) |
 //! | `/scene/objects` | foxglove.SceneUpdate (estimate, 3σ ellipsoid, 1 s prediction) | every tracker update (camera rate) |
 //! | `/tracker/innovation` | graspd.TrackerInnovation | every measurement |
-//! | `/scene/plan` | foxglove.SceneUpdate (meeting point, set-point trail) | 10 Hz |
+//! | `/scene/plan` | foxglove.SceneUpdate (meeting point, set-point trail, planned path) | 10 Hz |
 //! | `/gripper/state` | graspd.Gripper (opening 0–1, moving, holding) | 50 Hz |
 //! | `/task/events` | graspd.TaskEvent (task steps, pipeline events) | as they happen |
 
@@ -36,8 +36,10 @@ pub mod topics;
 pub mod trial;
 
 pub use mcap::{McapError, McapWriter};
-pub use replay::{ReadError, RecordingSummary, TopicSummary, summarize};
+pub use replay::{ReadError, RecordingSummary, Stopped, TopicSummary, summarize};
 pub use topics::{ObjectView, TopicWriter};
+
+use crate::plan::task::CurrentMotion;
 
 /// `/tf` arm frames per second.
 pub const ARM_FRAMES_HZ: f64 = 50.0;
@@ -124,6 +126,76 @@ impl SetpointTrail {
     }
 }
 
+/// Spacing of the points of a planned path in motion time (s) …
+pub const PATH_STEP_S: f64 = 0.02;
+/// … and at most this many points (a longer motion is sampled more sparsely).
+pub const PATH_POINTS: usize = 250;
+
+/// The planned path of the motion the planner streams: the TCP positions its set-points
+/// will take, from its start to its goal (m, base frame), drawn in `/scene/plan` beside the
+/// set-points already sent ([`SetpointTrail`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedPath {
+    /// Planner time the motion started at (s).
+    pub start_s: f64,
+    /// Its duration (s).
+    pub duration_s: f64,
+    /// Its set-point positions every [`PATH_STEP_S`] (at most [`PATH_POINTS`]), the
+    /// start and the goal included; empty: no motion is streamed now.
+    pub points: Vec<nalgebra::Vector3<f64>>,
+}
+
+impl PlannedPath {
+    /// The path of `m` (sampled once, when the motion starts).
+    pub fn of(m: &CurrentMotion<'_>) -> Self {
+        let duration = m.motion.duration().max(0.0);
+        let steps = ((duration / PATH_STEP_S).ceil() as usize).clamp(1, PATH_POINTS - 1);
+        let points = (0..=steps)
+            .map(|k| {
+                let t = duration * k as f64 / steps as f64;
+                m.motion.point(t, m.start_s + t).target.position
+            })
+            .collect();
+        PlannedPath {
+            start_s: m.start_s,
+            duration_s: duration,
+            points,
+        }
+    }
+
+    /// No motion.
+    pub fn none() -> Self {
+        PlannedPath {
+            start_s: 0.0,
+            duration_s: 0.0,
+            points: Vec::new(),
+        }
+    }
+}
+
+/// Watches a planner's [`CurrentMotion`] and gives its [`PlannedPath`] when a new motion
+/// starts, and an empty one when it ends (or the planner streams none): the path is sampled
+/// once per motion, not every step.
+#[derive(Debug, Clone, Default)]
+pub struct MotionWatch {
+    /// `(serial, start bits)` of the motion shown; `None`: none shown.
+    shown: Option<(u64, u64)>,
+}
+
+impl MotionWatch {
+    /// At planner time `now` (s) with the planner's `motion`: the path to show now, if it
+    /// changed.
+    pub fn changed(&mut self, now: f64, motion: Option<CurrentMotion<'_>>) -> Option<PlannedPath> {
+        let running = motion.filter(|m| now <= m.start_s + m.motion.duration());
+        let id = running.map(|m| (m.serial, m.start_s.to_bits()));
+        if id == self.shown {
+            return None;
+        }
+        self.shown = id;
+        Some(running.map_or_else(PlannedPath::none, |m| PlannedPath::of(&m)))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -143,6 +215,53 @@ mod tests {
         let burst = (0..10).filter(|k| d.due(15.0 + *k as f64 * 0.0005)).count();
         assert_eq!(burst, 1);
         assert!(!Decimator::new(0.0).due(1.0));
+    }
+
+    #[test]
+    fn a_planned_path_runs_from_the_motions_start_to_its_goal_and_is_sampled_once() {
+        use crate::plan::moves::Move;
+        use crate::plan::segment::Segment;
+        use nalgebra::{UnitQuaternion, Vector3};
+        let q = UnitQuaternion::identity();
+        let (a, b) = (Vector3::new(0.3, 0.0, 0.4), Vector3::new(0.5, 0.2, 0.2));
+        let m = Move::Segment(Segment::new(a, q, b, q, 0.2, 1.0, 0.5));
+        let motion = |serial, start_s| CurrentMotion {
+            serial,
+            start_s,
+            motion: &m,
+        };
+        let mut watch = MotionWatch::default();
+        let path = watch.changed(10.0, Some(motion(1, 10.0))).expect("new");
+        assert_eq!((path.start_s, path.duration_s), (10.0, m.duration()));
+        assert!((path.points[0] - a).norm() < 1e-12);
+        assert!((path.points[path.points.len() - 1] - b).norm() < 1e-12);
+        let steps = (m.duration() / PATH_STEP_S).ceil() as usize;
+        assert_eq!(path.points.len(), steps + 1);
+        // Along the segment, in order.
+        assert!(
+            path.points
+                .windows(2)
+                .all(|w| (w[1] - a).norm() >= (w[0] - a).norm())
+        );
+        // The same motion: nothing new; after its end: an empty path, once.
+        assert_eq!(watch.changed(10.5, Some(motion(1, 10.0))), None);
+        let end = 10.0 + m.duration() + 0.01;
+        assert_eq!(
+            watch.changed(end, Some(motion(1, 10.0))),
+            Some(PlannedPath::none())
+        );
+        assert_eq!(watch.changed(end + 1.0, Some(motion(1, 10.0))), None);
+        assert!(watch.changed(20.0, Some(motion(2, 20.0))).is_some());
+        assert_eq!(watch.changed(20.1, None), Some(PlannedPath::none()));
+        // A long motion keeps at most PATH_POINTS points.
+        let far = Move::Segment(Segment::new(a, q, b, q, 0.001, 1.0, 0.5));
+        let long = PlannedPath::of(&CurrentMotion {
+            serial: 1,
+            start_s: 0.0,
+            motion: &far,
+        });
+        assert_eq!(long.points.len(), PATH_POINTS);
+        assert!((long.points[PATH_POINTS - 1] - b).norm() < 1e-12);
     }
 
     #[test]

@@ -7,6 +7,10 @@
 //! file, each chunk's CRC (when not 0), and that every Message Index entry points at a
 //! message of its channel with its log time. Compressed chunks (zstd, lz4) are reported,
 //! not read: graspd never writes them.
+//!
+//! A file cut off by a kill (no footer: the recorder never finished it) or damaged is
+//! read up to the first record that is cut or fails a check: every intact chunk before it
+//! is summarized and [`RecordingSummary::stopped`] names the byte offset and the reason.
 
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -54,7 +58,9 @@ pub enum ReadError {
         compression: String,
     },
     /// The file ends without a footer and the trailing magic.
-    #[error("the recording ends at byte {0} without its footer (cut off: was graspd killed?)")]
+    #[error(
+        "the recording ends in or before the record at byte {0}, without its footer (cut off: was graspd killed?)"
+    )]
     Truncated(u64),
 }
 
@@ -98,6 +104,18 @@ pub struct RecordingSummary {
     pub chunks: u64,
     /// Message Index entries checked.
     pub indexed: u64,
+    /// Where reading stopped before the footer (a cut-off or damaged file; `None`: read
+    /// to the footer and its trailing magic). The rest of the summary is what came before.
+    pub stopped: Option<Stopped>,
+}
+
+/// Where and why reading a recording stopped early ([`summarize`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Stopped {
+    /// Byte offset of the first record that could not be read.
+    pub offset: u64,
+    /// Why ([`ReadError`]'s message).
+    pub reason: String,
 }
 
 impl RecordingSummary {
@@ -105,6 +123,11 @@ impl RecordingSummary {
     pub fn duration_s(&self) -> f64 {
         self.span_ns
             .map_or(0.0, |(a, b)| b.saturating_sub(a) as f64 * 1e-9)
+    }
+
+    /// Messages read.
+    pub fn messages(&self) -> u64 {
+        self.topics.values().map(|t| t.count).sum()
     }
 
     /// The summary of `topic`, if recorded.
@@ -210,6 +233,36 @@ fn slice_records(bytes: &[u8]) -> impl Iterator<Item = Result<(u64, u8, &[u8]), 
     })
 }
 
+/// A schema record's fields.
+fn parse_schema(content: &[u8], offset: u64) -> Result<(u16, String), ReadError> {
+    let mut f = Fields::new(content, "schema", offset);
+    Ok((f.u16()?, f.string()?))
+}
+
+/// A channel record's fields: `(id, schema id, topic, message encoding)`.
+fn parse_channel(content: &[u8], offset: u64) -> Result<(u16, u16, String, String), ReadError> {
+    let mut f = Fields::new(content, "channel", offset);
+    Ok((f.u16()?, f.u16()?, f.string()?, f.string()?))
+}
+
+/// A message record's fields: `(channel, log time, data)`.
+fn parse_message(content: &[u8], offset: u64) -> Result<(u16, u64, &[u8]), ReadError> {
+    let mut f = Fields::new(content, "message", offset);
+    let channel = f.u16()?;
+    let _sequence = f.u32()?;
+    let log_time = f.u64()?;
+    let _publish_time = f.u64()?;
+    Ok((channel, log_time, f.rest()))
+}
+
+/// One record of a chunk, parsed.
+enum Inner<'a> {
+    Schema(u16, String),
+    Channel(u16, u16, String, String),
+    /// `(offset in the chunk's records, channel, log time, data)`.
+    Message(u64, u16, u64, &'a [u8]),
+}
+
 /// The summary is built while reading.
 struct Summarizer {
     summary: RecordingSummary,
@@ -218,36 +271,19 @@ struct Summarizer {
 }
 
 impl Summarizer {
-    fn schema(&mut self, content: &[u8], offset: u64) -> Result<(), ReadError> {
-        let mut f = Fields::new(content, "schema", offset);
-        let id = f.u16()?;
-        let name = f.string()?;
+    fn schema(&mut self, id: u16, name: String) {
         self.schemas.insert(id, name);
-        Ok(())
     }
 
-    fn channel(&mut self, content: &[u8], offset: u64) -> Result<(), ReadError> {
-        let mut f = Fields::new(content, "channel", offset);
-        let id = f.u16()?;
-        let schema_id = f.u16()?;
-        let topic = f.string()?;
-        let encoding = f.string()?;
+    fn channel(&mut self, id: u16, schema_id: u16, topic: String, encoding: String) {
         let schema = self.schemas.get(&schema_id).cloned().unwrap_or_default();
         let entry = self.summary.topics.entry(id).or_default();
         entry.topic = topic;
         entry.schema = schema;
         entry.encoding = encoding;
-        Ok(())
     }
 
-    /// A message: returns its channel and log time.
-    fn message(&mut self, content: &[u8], offset: u64) -> Result<(u16, u64), ReadError> {
-        let mut f = Fields::new(content, "message", offset);
-        let channel = f.u16()?;
-        let _sequence = f.u32()?;
-        let log_time = f.u64()?;
-        let _publish_time = f.u64()?;
-        let data = f.rest();
+    fn message(&mut self, channel: u16, log_time: u64, data: &[u8]) {
         let t = self.summary.topics.entry(channel).or_default();
         if t.count == 0 {
             t.first_ns = log_time;
@@ -265,10 +301,10 @@ impl Summarizer {
             None => (log_time, log_time),
             Some((a, b)) => (a.min(log_time), b.max(log_time)),
         });
-        Ok((channel, log_time))
     }
 
-    /// A chunk's records; returns `offset in the records → (channel, log time)`.
+    /// A chunk: checked and parsed whole first, then counted (a damaged chunk counts
+    /// nothing). Returns `offset in the records → (channel, log time)`.
     fn chunk(
         &mut self,
         content: &[u8],
@@ -308,17 +344,37 @@ impl Summarizer {
                 });
             }
         }
-        self.summary.chunks += 1;
-        let mut messages = BTreeMap::new();
+        let mut parsed = Vec::new();
         for r in slice_records(records) {
             let (at, op, body) = r?;
-            match op {
-                opcode::SCHEMA => self.schema(body, offset)?,
-                opcode::CHANNEL => self.channel(body, offset)?,
-                opcode::MESSAGE => {
-                    messages.insert(at, self.message(body, offset)?);
+            parsed.push(match op {
+                opcode::SCHEMA => {
+                    let (id, name) = parse_schema(body, offset)?;
+                    Inner::Schema(id, name)
                 }
-                _ => {}
+                opcode::CHANNEL => {
+                    let (id, schema, topic, encoding) = parse_channel(body, offset)?;
+                    Inner::Channel(id, schema, topic, encoding)
+                }
+                opcode::MESSAGE => {
+                    let (channel, t, data) = parse_message(body, offset)?;
+                    Inner::Message(at, channel, t, data)
+                }
+                _ => continue,
+            });
+        }
+        self.summary.chunks += 1;
+        let mut messages = BTreeMap::new();
+        for record in parsed {
+            match record {
+                Inner::Schema(id, name) => self.schema(id, name),
+                Inner::Channel(id, schema, topic, encoding) => {
+                    self.channel(id, schema, topic, encoding)
+                }
+                Inner::Message(at, channel, t, data) => {
+                    self.message(channel, t, data);
+                    messages.insert(at, (channel, t));
+                }
             }
         }
         Ok(messages)
@@ -352,10 +408,54 @@ impl Summarizer {
         }
         Ok(())
     }
+
+    /// One record of the file at `offset`; `Ok(true)` at the footer.
+    fn record(
+        &mut self,
+        op: u8,
+        content: &[u8],
+        offset: u64,
+        state: &mut ReadState,
+    ) -> Result<bool, ReadError> {
+        match op {
+            // The summary repeats schemas and channels; the data section's are enough.
+            opcode::SCHEMA if !state.in_summary => {
+                let (id, name) = parse_schema(content, offset)?;
+                self.schema(id, name);
+            }
+            opcode::CHANNEL if !state.in_summary => {
+                let (id, schema, topic, encoding) = parse_channel(content, offset)?;
+                self.channel(id, schema, topic, encoding);
+            }
+            opcode::MESSAGE => {
+                let (channel, t, data) = parse_message(content, offset)?;
+                self.message(channel, t, data);
+            }
+            opcode::CHUNK => state.last_chunk = self.chunk(content, offset)?,
+            opcode::MESSAGE_INDEX => self.message_index(content, offset, &state.last_chunk)?,
+            opcode::DATA_END => state.in_summary = true,
+            opcode::FOOTER => return Ok(true),
+            _ => {}
+        }
+        Ok(false)
+    }
+}
+
+/// Where the reader is between records.
+#[derive(Default)]
+struct ReadState {
+    last_chunk: BTreeMap<u64, (u16, u64)>,
+    in_summary: bool,
 }
 
 /// Reads a whole recording from `input` (streaming: one chunk in memory at a time) and
 /// summarizes it; messages on `events_topic` are kept as text.
+///
+/// A file that is cut off (graspd killed: no footer) or damaged is summarized up to the
+/// first record that cannot be read: every intact chunk and record before it counts, a
+/// damaged chunk counts nothing, and [`RecordingSummary::stopped`] says where and why
+/// reading stopped. Only a file that is not MCAP at all (or cannot be read from its
+/// start) is an error.
 pub fn summarize(input: impl Read, events_topic: &str) -> Result<RecordingSummary, ReadError> {
     let mut input = std::io::BufReader::new(input);
     let mut magic = [0u8; 8];
@@ -370,49 +470,51 @@ pub fn summarize(input: impl Read, events_topic: &str) -> Result<RecordingSummar
         schemas: BTreeMap::new(),
         events_topic: events_topic.to_string(),
     };
+    let mut state = ReadState::default();
     let mut position = 8u64;
-    let mut last_chunk: BTreeMap<u64, (u16, u64)> = BTreeMap::new();
-    let mut in_summary = false;
     let mut content = Vec::new();
+    let stop = |s: Summarizer, offset: u64, e: ReadError| {
+        let mut summary = s.summary;
+        summary.stopped = Some(Stopped {
+            offset,
+            reason: e.to_string(),
+        });
+        Ok(summary)
+    };
     loop {
+        let offset = position;
         let mut head = [0u8; 9];
         if input.read_exact(&mut head).is_err() {
-            return Err(ReadError::Truncated(position));
+            return stop(s, offset, ReadError::Truncated(offset));
         }
         let op = head[0];
         let len = u64::from_le_bytes(head[1..9].try_into().unwrap_or_default());
-        let offset = position;
         content.clear();
-        let got = (&mut input).take(len).read_to_end(&mut content)?;
-        if (got as u64) < len {
-            return Err(ReadError::Truncated(offset));
+        match (&mut input).take(len).read_to_end(&mut content) {
+            Ok(got) if got as u64 == len => {}
+            Ok(_) => return stop(s, offset, ReadError::Truncated(offset)),
+            Err(e) => return stop(s, offset, ReadError::Io(e)),
         }
         position += 9 + len;
-        match op {
-            // The summary repeats schemas and channels; the data section's are enough.
-            opcode::SCHEMA if !in_summary => s.schema(&content, offset)?,
-            opcode::CHANNEL if !in_summary => s.channel(&content, offset)?,
-            opcode::MESSAGE => {
-                s.message(&content, offset)?;
-            }
-            opcode::CHUNK => last_chunk = s.chunk(&content, offset)?,
-            opcode::MESSAGE_INDEX => s.message_index(&content, offset, &last_chunk)?,
-            opcode::DATA_END => in_summary = true,
-            opcode::FOOTER => {
+        match s.record(op, &content, offset, &mut state) {
+            Ok(false) => {}
+            Ok(true) => {
                 let mut tail = [0u8; 8];
-                input
-                    .read_exact(&mut tail)
-                    .map_err(|_| ReadError::Truncated(position))?;
+                if input.read_exact(&mut tail).is_err() {
+                    return stop(s, position, ReadError::Truncated(position));
+                }
                 if tail != MAGIC {
-                    return Err(ReadError::Malformed {
+                    let why = "no MCAP magic after the footer".into();
+                    let e = ReadError::Malformed {
                         what: "footer",
                         offset,
-                        why: "no MCAP magic after the footer".into(),
-                    });
+                        why,
+                    };
+                    return stop(s, position, e);
                 }
                 return Ok(s.summary);
             }
-            _ => {}
+            Err(e) => return stop(s, offset, e),
         }
     }
 }
@@ -458,18 +560,67 @@ mod tests {
     }
 
     #[test]
-    fn a_cut_off_or_corrupted_file_is_an_error_never_a_panic() {
+    fn a_cut_off_file_is_read_up_to_the_cut_at_any_offset_never_a_panic() {
+        // 40 kB messages: 30 of them in several 1 MiB chunks.
         let bytes = two_topics(30);
-        for cut in [0, 5, 8, 20, bytes.len() / 2, bytes.len() - 3] {
-            assert!(summarize(&bytes[..cut], "/events").is_err(), "cut at {cut}");
+        let full = summarize(bytes.as_slice(), "/events").expect("read");
+        assert_eq!(full.stopped, None);
+        assert!(full.chunks >= 2, "{} chunks", full.chunks);
+        // Where each chunk record ends and where Data End starts, from the file's records.
+        let (mut ends, mut data_end) = (Vec::new(), 0);
+        let mut at = 8usize;
+        while at + 9 <= bytes.len() {
+            let op = bytes[at];
+            let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().expect("8")) as usize;
+            match op {
+                opcode::CHUNK => ends.push(at + 9 + len),
+                opcode::DATA_END => data_end = at,
+                _ => {}
+            }
+            at += 9 + len;
         }
+        let mut cuts: Vec<usize> = (8..bytes.len()).step_by(9973).collect();
+        cuts.extend(ends.iter().flat_map(|&e| [e - 1, e, e + 1, e + 9, e + 100]));
+        cuts.extend([data_end, data_end + 1]);
+        cuts.extend([8, 9, 17, bytes.len() - 1, bytes.len() - 8, bytes.len() - 9]);
+        let mut last = (0, 0);
+        cuts.sort_unstable();
+        for cut in cuts {
+            let s = summarize(&bytes[..cut], "/events").expect("MCAP magic is there");
+            let stopped = s.stopped.as_ref().unwrap_or_else(|| panic!("cut at {cut}"));
+            assert!(stopped.offset <= cut as u64, "cut at {cut}: {stopped:?}");
+            assert!(stopped.reason.contains("without its footer"), "{stopped:?}");
+            // Exactly the chunks that end before the cut, whole, with their events.
+            let whole = ends.iter().filter(|&&e| e <= cut).count() as u64;
+            assert_eq!(s.chunks, whole, "cut at {cut}");
+            let a = s.topic("/a").map_or(0, |t| t.count);
+            assert!(
+                a <= 30 && (a, s.chunks) >= last,
+                "cut at {cut}: {a} messages"
+            );
+            if cut >= data_end {
+                assert_eq!((a, s.events.len()), (30, 1), "cut at {cut}");
+            }
+            last = (a, s.chunks);
+        }
+        assert_eq!(last.0, 30);
+    }
+
+    #[test]
+    fn a_damaged_chunk_counts_nothing_and_not_mcap_is_an_error() {
+        let bytes = two_topics(30);
         let mut flipped = bytes.clone();
         let k = flipped.len() / 3;
         flipped[k] ^= 0x55;
-        assert!(summarize(flipped.as_slice(), "/events").is_err());
-        assert!(matches!(
-            summarize(&b"not an mcap file"[..], "/events"),
-            Err(ReadError::NotMcap)
-        ));
+        let s = summarize(flipped.as_slice(), "/events").expect("magic");
+        let stopped = s.stopped.clone().expect("stopped at the damage");
+        assert!(stopped.offset <= k as u64, "{stopped:?}");
+        assert!(s.topic("/a").map_or(0, |t| t.count) < 30);
+        for short in [&b""[..], b"\x89MCA", b"not an mcap file"] {
+            assert!(matches!(
+                summarize(short, "/events"),
+                Err(ReadError::NotMcap)
+            ));
+        }
     }
 }

@@ -37,8 +37,14 @@ pub const SCENE_ARM: &str = "/scene/arm";
 pub const SCENE_CAMERAS: &str = "/scene/cameras";
 /// Object estimates, their covariance ellipsoids and 1 s predictions.
 pub const SCENE_OBJECTS: &str = "/scene/objects";
-/// The meeting point and the trail of set-points being followed.
+/// The meeting point, the trail of set-points sent and the planned path ahead.
 pub const SCENE_PLAN: &str = "/scene/plan";
+/// `/scene/plan`'s meeting point (magenta).
+pub const MEETING_COLOUR: [f64; 4] = [1.0, 0.2, 0.8, 0.9];
+/// `/scene/plan`'s trail of the set-points sent in the last 3 s (yellow).
+pub const TRAIL_COLOUR: [f64; 4] = [1.0, 0.85, 0.1, 0.9];
+/// `/scene/plan`'s planned path of the current motion, start to goal (green).
+pub const PATH_COLOUR: [f64; 4] = [0.2, 1.0, 0.35, 0.9];
 /// Innovations of the trackers (measurement − prediction).
 pub const TRACKER_INNOVATION: &str = "/tracker/innovation";
 /// The hand's opening.
@@ -719,12 +725,16 @@ impl<W: Write> TopicWriter<W> {
         )
     }
 
-    /// [`SCENE_PLAN`]: the meeting point (if planned) and the trail of set-points sent.
+    /// [`SCENE_PLAN`]: the meeting point (if planned) and the trail of set-points sent
+    /// (entity `plan`), and the planned path of the motion being streamed, from its start
+    /// to its goal (entity `planned_path`, metadata `start_s` and `duration_s`: the
+    /// motion's planner time and length, s).
     pub fn plan(
         &mut self,
         ns: u64,
         meeting: Option<Vector3<f64>>,
         trail: &[Vector3<f64>],
+        path: &super::PlannedPath,
     ) -> Result<(), McapError> {
         let mut e = entity(ns, "plan", BASE_FRAME, 500_000_000, false);
         if let Some(m) = meeting {
@@ -732,7 +742,7 @@ impl<W: Write> TopicWriter<W> {
                 &mut e,
                 "cubes",
                 json!({"pose": pose(&m, &UnitQuaternion::identity()),
-                       "size": {"x": 0.03, "y": 0.03, "z": 0.03}, "color": colour([1.0, 0.2, 0.8, 0.9])}),
+                       "size": {"x": 0.03, "y": 0.03, "z": 0.03}, "color": colour(MEETING_COLOUR)}),
             );
             push(
                 &mut e,
@@ -740,18 +750,38 @@ impl<W: Write> TopicWriter<W> {
                 text(
                     &(m + Vector3::new(0.0, 0.0, 0.05)),
                     "meeting point",
-                    [1.0, 0.2, 0.8, 1.0],
+                    MEETING_COLOUR,
                 ),
             );
         }
         if trail.len() >= 2 {
+            push(&mut e, "lines", line_strip(trail, 0.006, TRAIL_COLOUR, 0));
+        }
+        let mut entities = vec![e];
+        if path.points.len() >= 2 {
+            let mut e = entity(ns, "planned_path", BASE_FRAME, 500_000_000, false);
+            for (key, v) in [("start_s", path.start_s), ("duration_s", path.duration_s)] {
+                push(
+                    &mut e,
+                    "metadata",
+                    json!({"key": key, "value": v.to_string()}),
+                );
+            }
             push(
                 &mut e,
                 "lines",
-                line_strip(trail, 0.006, [1.0, 0.85, 0.1, 0.9], 0),
+                line_strip(&path.points, 0.004, PATH_COLOUR, 0),
             );
+            if let Some(goal) = path.points.last() {
+                push(
+                    &mut e,
+                    "spheres",
+                    sphere(goal, [0.02, 0.02, 0.02], PATH_COLOUR),
+                );
+            }
+            entities.push(e);
         }
-        self.write_json(SCENE_PLAN, "foxglove.SceneUpdate", ns, &scene(vec![e]))
+        self.write_json(SCENE_PLAN, "foxglove.SceneUpdate", ns, &scene(entities))
     }
 
     /// [`TASK_EVENTS`]: one task step change or pipeline event.

@@ -5,13 +5,15 @@
 //! The batch trials model the cameras (projected boxes, their errors and latencies) but
 //! render no images: a trial's recording has the arm, the cameras' frames and frustums,
 //! the object (true position, the tracker's estimate and its 1 s prediction), the meeting
-//! point and the set-point trail, the hand, the loop's statistics and the task steps —
+//! point, the set-point trail and the planned path of each motion, the hand, the loop's statistics and the task steps —
 //! no camera images, boxes or innovations (`graspd run --record` has those). Rates as in
 //! [`super`], of simulated time.
 
 use std::io::Write;
 
-use super::{Decimator, McapError, ObjectView, SetpointTrail, TopicWriter};
+use super::{
+    Decimator, McapError, MotionWatch, ObjectView, PlannedPath, SetpointTrail, TopicWriter,
+};
 use crate::experiment::trial::{TrialObserver, TrialTick};
 use crate::model::PandaModel;
 use crate::vision::config::CameraConfig;
@@ -29,6 +31,8 @@ pub struct TrialRecorder<W: Write> {
     fixed: Decimator,
     plan: Decimator,
     trail: SetpointTrail,
+    watch: MotionWatch,
+    path: PlannedPath,
     phase: &'static str,
     error: Option<McapError>,
 }
@@ -51,6 +55,8 @@ impl<W: Write> TrialRecorder<W> {
             fixed: Decimator::new(super::STATIC_HZ),
             plan: Decimator::new(super::PLAN_HZ),
             trail: SetpointTrail::default(),
+            watch: MotionWatch::default(),
+            path: PlannedPath::none(),
             phase: "",
             error: None,
         })
@@ -104,9 +110,12 @@ impl<W: Write> TrialRecorder<W> {
         if self.loop_stats.due(t) {
             self.out.loop_stats(ns, s)?;
         }
+        if let Some(path) = self.watch.changed(t, tick.motion) {
+            self.path = path;
+        }
         if self.plan.due(t) {
             self.out
-                .plan(ns, tick.meeting_point, &self.trail.points())?;
+                .plan(ns, tick.meeting_point, &self.trail.points(), &self.path)?;
         }
         if tick.tracker_updated {
             let (class, truth) = tick.object;
