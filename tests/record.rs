@@ -243,6 +243,7 @@ fn a_sim_trial_is_recorded_on_its_virtual_clock() {
     );
     assert!(events.iter().any(|e| e["event"]["kind"] == "TaskStep"));
     planned_paths_start_at_the_tcp_and_end_at_the_goal(&file);
+    ellipsoids_follow_the_trackers_covariance(&file);
     a_cut_off_copy_is_read_up_to_the_cut(&file, dir.path());
 }
 
@@ -323,6 +324,49 @@ fn planned_paths_start_at_the_tcp_and_end_at_the_goal(file: &Path) {
             "motion at {start} s ends {d} m from its set-point"
         );
     }
+}
+
+/// `/scene/objects`: each estimate carries its tracker's covariance (metadata
+/// `covariance_m2`, the particle filter's particle spread here) and its ellipsoid's axes
+/// are 2 × 3σ of it: the ellipsoid follows the covariance as it shrinks and grows.
+fn ellipsoids_follow_the_trackers_covariance(file: &Path) {
+    let mut sizes = Vec::new();
+    for (_, m) in messages(file, "/scene/objects") {
+        for e in m["entities"].as_array().expect("entities") {
+            let meta = |key: &str| {
+                e["metadata"]
+                    .as_array()
+                    .and_then(|a| a.iter().find(|kv| kv["key"] == key))
+                    .and_then(|kv| kv["value"].as_str())
+                    .unwrap_or_else(|| panic!("no {key} in {e}"))
+                    .to_string()
+            };
+            assert_eq!(meta("covariance_source"), "tracker");
+            let c: Vec<f64> = serde_json::from_str(&meta("covariance_m2")).expect("3×3");
+            assert_eq!(c.len(), 9);
+            // Independent axes: diagonal; the ellipsoid (second sphere) is axis-aligned.
+            let mut want: Vec<f64> = [c[0], c[4], c[8]].iter().map(|v| 6.0 * v.sqrt()).collect();
+            let size = &e["spheres"][1]["size"];
+            let mut got: Vec<f64> = ["x", "y", "z"]
+                .iter()
+                .map(|k| size[k].as_f64().expect("size"))
+                .collect();
+            want.sort_by(f64::total_cmp);
+            got.sort_by(f64::total_cmp);
+            for k in 0..3 {
+                assert!(
+                    (got[k] - want[k]).abs() <= 1e-9 + 1e-6 * want[k],
+                    "{got:?} {want:?}"
+                );
+            }
+            sizes.push(got[2]);
+        }
+    }
+    assert!(sizes.len() > 50, "{} estimates", sizes.len());
+    let (lo, hi) = sizes
+        .iter()
+        .fold((f64::MAX, 0.0f64), |(a, b), &s| (a.min(s), b.max(s)));
+    assert!(hi > 1.5 * lo, "the ellipsoid never changes: {lo}..{hi} m");
 }
 
 /// `graspd replay` of the recording cut off at several byte offsets (a kill): the intact

@@ -102,6 +102,21 @@ impl Ring {
         let beta = if stt > 0.0 { stz / stt } else { 0.0 };
         (mz - beta * mt, beta)
     }
+
+    /// The variance of [`line_fit`](Self::line_fit)'s `α` (the line at `t0`) from the
+    /// residuals; `None` below 3 samples or with all at one time.
+    pub fn fit_variance(&self, t0: f64) -> Option<f64> {
+        let n = self.len;
+        let (alpha, beta) = self.line_fit(t0);
+        let mt = (0..n).map(|i| self.newest(i).0 - t0).sum::<f64>() / n.max(1) as f64;
+        let (mut stt, mut sse) = (0.0, 0.0);
+        for i in 0..n {
+            let (t, z) = self.newest(i);
+            stt += (t - t0 - mt).powi(2);
+            sse += (z - alpha - beta * (t - t0)).powi(2);
+        }
+        (n >= 3 && stt > 0.0).then(|| sse / (n - 2) as f64 * (1.0 / n as f64 + mt * mt / stt))
+    }
 }
 
 /// Which classical filter.
@@ -274,6 +289,14 @@ impl AxisFilter for ClassicFilter {
 
     fn estimate(&self) -> (f64, AxisState) {
         (self.t, self.est)
+    }
+    /// The linear fit's: the variance of the fitted line at the last time, from the
+    /// residuals (`σ̂² (1/n + t̄²/Σ(t−t̄)²)`, `σ̂² = Σ res² / (n − 2)`, times after the last);
+    /// `None` for the other filters and below 3 samples.
+    fn position_variance(&self) -> Option<f64> {
+        (self.kind == ClassicKind::LinearFit)
+            .then(|| self.ring.fit_variance(self.t))
+            .flatten()
     }
 }
 

@@ -113,6 +113,9 @@ impl AxisFilter for KalmanFilter {
             },
         )
     }
+    fn position_variance(&self) -> Option<f64> {
+        Some(self.p[(0, 0)])
+    }
 }
 
 /// The Kalman filter on x, y, z.

@@ -53,6 +53,10 @@ impl AxisFilter for KfLinFit {
             a: 0.0,
         }
     }
+    /// The Kalman filter's (the estimate is its own).
+    fn position_variance(&self) -> Option<f64> {
+        self.kf.position_variance()
+    }
 }
 
 /// KF-LF on x, y, z.

@@ -724,6 +724,10 @@ impl AxisFilter for ParticleFilter {
     fn estimate(&self) -> (f64, AxisState) {
         (self.t, self.est)
     }
+
+    fn position_variance(&self) -> Option<f64> {
+        Some(super::tracker::weighted_variance(&self.s, self.weights()))
+    }
 }
 
 /// The particle filter on x, y, z, seeded from `config.seed` (one stream per axis); z has

@@ -268,3 +268,104 @@ fn z_with_few_particles_is_as_accurate_as_with_many() {
     assert!(few <= 1.1 * many, "4096: {few} m, 32768: {many} m");
     assert!(few < 0.004, "{few} m");
 }
+
+/// Feeds a noisy constant-velocity track at 30 FPS for `frames` frames.
+fn feed(tracker: &mut dyn Tracker, frames: usize) {
+    let mut noise = 0x2545_f491_4f6c_dd1d_u64;
+    for k in 0..frames {
+        let t = k as f64 / 30.0;
+        let mut n = || {
+            noise ^= noise << 13;
+            noise ^= noise >> 7;
+            noise ^= noise << 17;
+            (noise % 2001) as f64 / 1000.0 - 1.0 // ±1, uniform
+        };
+        let p = cv(t) + Vector3::new(n(), n(), n()) * 0.004;
+        tracker
+            .update(t, &Observation::at(p.x, p.y, p.z))
+            .expect("accepted");
+    }
+}
+
+#[test]
+fn the_particle_filters_covariance_is_the_weighted_spread_of_its_particles() {
+    // Both with resampling every frame (equal weights) and without (ESS threshold 0:
+    // the weights of the last update).
+    for ess_threshold in [1.0, 0.0] {
+        let config = TrackingConfig {
+            particles: 2000,
+            z_particles: 500,
+            ess_threshold,
+            ..Default::default()
+        };
+        let mut tracker = particle_filter::tracker(&config);
+        assert_eq!(tracker.position_covariance(), None, "no estimate yet");
+        feed(&mut tracker, 45);
+        let cov = tracker.position_covariance().expect("covariance");
+        for (axis, f) in tracker.axes().iter().enumerate() {
+            let (s, _, _) = f.particles();
+            let n = s.len() as f64;
+            let w: Vec<f64> = f.weights().map_or(vec![1.0 / n; s.len()], <[f64]>::to_vec);
+            assert_eq!(w.len(), s.len());
+            let total: f64 = w.iter().sum();
+            let mean = s.iter().zip(&w).map(|(x, w)| x * w).sum::<f64>() / total;
+            let var = s
+                .iter()
+                .zip(&w)
+                .map(|(x, w)| w * (x - mean).powi(2))
+                .sum::<f64>()
+                / total;
+            assert!(
+                (cov[(axis, axis)] - var).abs() <= 1e-9 * var,
+                "axis {axis} (ESS threshold {ess_threshold}): {} vs {var}",
+                cov[(axis, axis)]
+            );
+            // Not an exploded cloud (a resampled one may have collapsed to µm: z here).
+            assert!((0.0..1e-3).contains(&var), "axis {axis}: {var} m²");
+        }
+        assert_eq!(cov[(0, 1)], 0.0, "independent axes");
+        tracker.reset();
+        assert_eq!(tracker.position_covariance(), None, "lost");
+    }
+}
+
+#[test]
+fn the_kalman_filters_covariance_is_the_position_block_of_p() {
+    let config = TrackingConfig::default();
+    let mut kf = kalman::tracker(&config);
+    feed(&mut kf, 40);
+    let cov = kf.position_covariance().expect("covariance");
+    for (axis, f) in kf.axes().iter().enumerate() {
+        assert_eq!(cov[(axis, axis)], f.covariance()[(0, 0)]);
+    }
+    assert_eq!(cov[(1, 2)], 0.0);
+    // Below R after 40 frames.
+    assert!(cov[(0, 0)] > 0.0 && cov[(0, 0)] < config.r, "{cov}");
+    // KF-LF: the Kalman filter's.
+    let mut kflf = kf_linfit::tracker(&config);
+    feed(&mut kflf, 40);
+    assert_eq!(kflf.position_covariance(), Some(cov));
+}
+
+#[test]
+fn the_linear_fit_has_the_variance_of_its_fitted_line_and_the_window_filters_none() {
+    let config = TrackingConfig {
+        window: 3,
+        ..Default::default()
+    };
+    let mut lf = build_tracker(FilterKind::LinFit, &config);
+    for (t, z) in [(0.0, 0.2), (1.0, 0.21), (2.0, 0.2)] {
+        lf.update(t, &Observation::at(z, 0.4 + 0.01 * t, 0.1))
+            .expect("accepted");
+    }
+    let cov = lf.position_covariance().expect("covariance");
+    // x: residuals −⅓, ⅔, −⅓ (×1 cm) about the flat line ⅓ cm up: σ̂² = (⅔ cm²)/(3 − 2),
+    // Var α = σ̂² (1/3 + 1²/2) = 5/9 cm² at the newest time. y lies on a line: 0.
+    assert!((cov[(0, 0)] - 5.0 / 9.0 * 1e-4).abs() < 1e-12, "{cov}");
+    assert!(cov[(1, 1)].abs() < 1e-12, "{cov}");
+    for kind in [FilterKind::Fir, FilterKind::Avg, FilterKind::Median] {
+        let mut f = build_tracker(kind, &config);
+        feed(f.as_mut(), 10);
+        assert_eq!(f.position_covariance(), None, "{kind}");
+    }
+}

@@ -161,6 +161,24 @@ pub trait Tracker: Send {
     fn stats(&self) -> TrackerStats;
     /// The filter's short name (`pf`, `kf`, …).
     fn name(&self) -> &'static str;
+    /// The covariance of [`estimate`](Tracker::estimate)'s position (m², base frame), where
+    /// the filter has one (for recordings and views); `None` while there is no estimate.
+    /// Computed on demand (a particle filter's costs a pass over its particles).
+    fn position_covariance(&self) -> Option<Matrix3<f64>> {
+        None
+    }
+}
+
+/// The variance of `x` under the normalized weights `w` (`None`: all equal), about its
+/// weighted mean: a particle cloud's spread.
+pub fn weighted_variance(x: &[f64], w: Option<&[f64]>) -> f64 {
+    let n = x.len().max(1) as f64;
+    let weight = |i: usize| w.map_or(1.0 / n, |w| w.get(i).copied().unwrap_or(0.0));
+    let mean: f64 = x.iter().enumerate().map(|(i, v)| weight(i) * v).sum();
+    x.iter()
+        .enumerate()
+        .map(|(i, v)| weight(i) * (v - mean) * (v - mean))
+        .sum()
 }
 
 /// The state of one axis: position (m), velocity (m/s), acceleration (m/s²).
@@ -198,6 +216,10 @@ pub trait AxisFilter: Send {
     fn predict(&self, t_future: f64) -> AxisState {
         let (t, x) = self.estimate();
         x.propagated(t_future - t)
+    }
+    /// The variance of the estimate's position (m²), where the filter has one.
+    fn position_variance(&self) -> Option<f64> {
+        None
     }
 }
 
@@ -374,6 +396,20 @@ impl<A: AxisFilter> Tracker for AxisTracker<A> {
 
     fn name(&self) -> &'static str {
         self.name
+    }
+
+    /// The axes are filtered independently: a diagonal of the axes' variances.
+    fn position_covariance(&self) -> Option<Matrix3<f64>> {
+        if self.lost || self.last_t.is_none() {
+            return None;
+        }
+        let [x, y, z] = &self.axes;
+        let d = Vector3::new(
+            x.position_variance()?,
+            y.position_variance()?,
+            z.position_variance()?,
+        );
+        Some(Matrix3::from_diagonal(&d))
     }
 }
 

@@ -165,7 +165,7 @@ pub struct Recording {
 const HAND_STROKE_M: f64 = 0.08;
 
 /// What a trial shows an observer after every 1 ms tick (virtual time).
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct TrialTick<'a> {
     /// Simulated time (s).
     pub now: f64,
@@ -185,6 +185,8 @@ pub struct TrialTick<'a> {
     pub meeting_point: Option<Vector3<f64>>,
     /// The motion the planner streams.
     pub motion: Option<crate::plan::task::CurrentMotion<'a>>,
+    /// The tracker (for its covariance; query it only when `tracker_updated`).
+    pub tracker: &'a dyn crate::estimate::Tracker,
 }
 
 /// Watches a trial tick by tick (`graspd sim --record` writes a recording from it); the
@@ -503,6 +505,7 @@ pub fn run_trial_observed(
             phase,
             meeting_point: planner.meeting_point(),
             motion: planner.current_motion(),
+            tracker: tracker.as_ref(),
         });
         let tcp = Isometry3::from_parts(
             Translation3::from(Vector3::from(st.position)),

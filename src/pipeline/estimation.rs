@@ -152,6 +152,7 @@ impl ClassTrackers {
                     position: e.position,
                     velocity: e.velocity,
                     predicted: tracker.predict(e.t + PREDICTION_S).map(|p| p.position),
+                    covariance: tracker.position_covariance(),
                 })
             })
             .collect()

@@ -9,9 +9,11 @@
 //! the offset between the two clocks at start, so a viewer shows wall-clock times.
 //!
 //! The covariance ellipsoids of `/scene/objects` are 3 standard deviations of each
-//! tracker's innovations (running mean of their squares per axis, weight
-//! [`INNOVATION_WEIGHT`]): the trackers do not expose a covariance of their own, and the
-//! innovation spread is what the estimate's error looks like from the measurements.
+//! tracker's own position covariance (`Tracker::position_covariance`: the particle
+//! filter's weighted particle spread, the Kalman filters' `P`, the linear fit's residual
+//! variance). The window filters (FIR, average, median) have none: theirs are 3 standard
+//! deviations of their innovations (running mean of their squares per axis, weight
+//! [`INNOVATION_WEIGHT`]), marked `covariance_source: innovations`.
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -19,7 +21,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use super::config::ThreadPlacement;
 use super::status::Shared;
@@ -309,7 +311,14 @@ impl<W: std::io::Write> Sampler<W> {
                 position: v.position,
                 velocity: v.velocity,
                 predicted: v.predicted,
-                variance: self.variance[v.class.index()],
+                covariance: v.covariance.or_else(|| {
+                    self.variance[v.class.index()].map(|d| Matrix3::from_diagonal(&d.into()))
+                }),
+                covariance_source: if v.covariance.is_some() {
+                    "tracker"
+                } else {
+                    "innovations"
+                },
                 target: t.target == Some(v.class),
                 truth: None,
             })

@@ -53,6 +53,9 @@ pub struct TrackView {
     pub velocity: Vector3<f64>,
     /// The tracker's prediction [`PREDICTION_S`] ahead of its estimate.
     pub predicted: Option<Vector3<f64>>,
+    /// The covariance of the estimated position (m², base frame), where the tracker has
+    /// one (`Tracker::position_covariance`).
+    pub covariance: Option<nalgebra::Matrix3<f64>>,
 }
 
 /// The trackers after one detection batch.

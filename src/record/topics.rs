@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::io::Write;
 
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde_json::{Value, json};
 
 use super::live::LiveServer;
@@ -190,6 +190,23 @@ fn text(at: &Vector3<f64>, label: &str, c: [f64; 4]) -> Value {
     })
 }
 
+/// The 3σ ellipsoid of the covariance `c` (m²): its orientation (principal axes as the
+/// rotation's columns) and its full axis lengths, 2 × 3σ along each principal axis.
+pub fn ellipsoid(c: &Matrix3<f64>) -> (UnitQuaternion<f64>, [f64; 3]) {
+    let symmetric = (c + c.transpose()) * 0.5;
+    if !symmetric.iter().all(|v| v.is_finite()) {
+        return (UnitQuaternion::identity(), [0.0; 3]);
+    }
+    let eigen = symmetric.symmetric_eigen();
+    let mut axes = eigen.eigenvectors;
+    if axes.determinant() < 0.0 {
+        axes.set_column(2, &(-axes.column(2)));
+    }
+    let rotation = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(axes));
+    let size = [0, 1, 2].map(|k| 6.0 * eigen.eigenvalues[k].max(0.0).sqrt());
+    (rotation, size)
+}
+
 /// What the recording shows of one tracked object.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectView {
@@ -201,9 +218,12 @@ pub struct ObjectView {
     pub velocity: Vector3<f64>,
     /// The tracker's prediction 1 s ahead, if it has one.
     pub predicted: Option<Vector3<f64>>,
-    /// Variances of the position per axis (m²), if known: the ellipsoid's half axes are
-    /// 3 standard deviations.
-    pub variance: Option<[f64; 3]>,
+    /// The covariance of the position (m², base frame), if known: the ellipsoid's half
+    /// axes are 3 standard deviations along its principal axes.
+    pub covariance: Option<Matrix3<f64>>,
+    /// Where [`covariance`](Self::covariance) comes from: `tracker` (the filter's own) or
+    /// `innovations` (the spread of its innovations, for filters without one).
+    pub covariance_source: &'static str,
     /// Whether this is the planner's target.
     pub target: bool,
     /// The object's true position (simulations only).
@@ -653,12 +673,28 @@ impl<W: Write> TopicWriter<W> {
                     class_colour(o.class, 0.9),
                 ),
             );
-            if let Some(v) = o.variance {
-                let axes = v.map(|s| 6.0 * s.max(0.0).sqrt());
+            if let Some(c) = o.covariance {
+                let (rotation, axes) = ellipsoid(&c);
                 push(
                     &mut e,
                     "spheres",
-                    sphere(&o.position, axes, class_colour(o.class, 0.25)),
+                    json!({
+                        "pose": pose(&o.position, &rotation),
+                        "size": {"x": axes[0], "y": axes[1], "z": axes[2]},
+                        "color": colour(class_colour(o.class, 0.25))
+                    }),
+                );
+                let rows: Vec<f64> = (0..9).map(|k| c[(k / 3, k % 3)]).collect();
+                let value = serde_json::to_string(&rows).unwrap_or_default();
+                push(
+                    &mut e,
+                    "metadata",
+                    json!({"key": "covariance_m2", "value": value}),
+                );
+                push(
+                    &mut e,
+                    "metadata",
+                    json!({"key": "covariance_source", "value": o.covariance_source}),
                 );
             }
             if let Some(t) = o.truth {
@@ -841,6 +877,73 @@ mod tests {
             ("foobar", "Zm9vYmFy"),
         ] {
             assert_eq!(base64(input.as_bytes()), out, "{input}");
+        }
+    }
+
+    #[test]
+    fn the_recorded_ellipsoid_is_three_sigma_of_the_covariance_and_the_matrix_is_recorded() {
+        let r0 = Rotation3::from_euler_angles(0.3, -0.2, 1.1);
+        let d = Matrix3::from_diagonal(&Vector3::new(1e-4, 4e-4, 9e-6));
+        let c = r0.matrix() * d * r0.matrix().transpose();
+        let view = |covariance: Matrix3<f64>| ObjectView {
+            class: ObjectClass::Orange,
+            position: Vector3::new(0.4, 0.1, 0.05),
+            velocity: Vector3::zeros(),
+            predicted: None,
+            covariance: Some(covariance),
+            covariance_source: "tracker",
+            target: true,
+            truth: None,
+        };
+        let mut w = TopicWriter::new(Vec::new()).expect("writer");
+        w.objects(1_000, &[view(c)]).expect("objects");
+        w.objects(2_000, &[view(c * 4.0)]).expect("objects");
+        let bytes = w.finish().expect("finish").expect("file");
+        let read = super::super::summarize(bytes.as_slice(), SCENE_OBJECTS).expect("read");
+        let mut sizes = Vec::new();
+        for (_, text) in &read.events {
+            let m: Value = serde_json::from_str(text).expect("JSON");
+            let e = &m["entities"][0];
+            let s = &e["spheres"][1];
+            let f = |v: &Value, k: &str| v[k].as_f64().expect(k);
+            let o = &s["pose"]["orientation"];
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                f(o, "w"),
+                f(o, "x"),
+                f(o, "y"),
+                f(o, "z"),
+            ));
+            let size = Vector3::new(f(&s["size"], "x"), f(&s["size"], "y"), f(&s["size"], "z"));
+            // Back from the drawn ellipsoid: R diag((size / 6)²) Rᵀ.
+            let sigma = size / 6.0;
+            let back = q.to_rotation_matrix().matrix()
+                * Matrix3::from_diagonal(&sigma.component_mul(&sigma))
+                * q.to_rotation_matrix().matrix().transpose();
+            let meta = e["metadata"].as_array().expect("metadata");
+            let value = |key: &str| {
+                meta.iter()
+                    .find(|kv| kv["key"] == key)
+                    .and_then(|kv| kv["value"].as_str())
+                    .expect(key)
+                    .to_string()
+            };
+            let rows: Vec<f64> = serde_json::from_str(&value("covariance_m2")).expect("rows");
+            let recorded = Matrix3::from_row_slice(&rows);
+            assert!((back - recorded).norm() < 1e-12, "{back} vs {recorded}");
+            assert_eq!(value("covariance_source"), "tracker");
+            sizes.push(size);
+        }
+        assert_eq!(sizes.len(), 2);
+        let sorted = |v: &Vector3<f64>| {
+            let mut a = [v.x, v.y, v.z];
+            a.sort_by(f64::total_cmp);
+            a
+        };
+        // Full axes 2 × 3σ: σ = 3 mm, 1 cm, 2 cm; four times the covariance: twice the size.
+        let (a, b) = (sorted(&sizes[0]), sorted(&sizes[1]));
+        for k in 0..3 {
+            assert!((a[k] - [0.018, 0.06, 0.12][k]).abs() < 1e-9, "{a:?}");
+            assert!((b[k] - 2.0 * a[k]).abs() < 1e-9, "{a:?} {b:?}");
         }
     }
 

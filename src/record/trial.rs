@@ -124,7 +124,8 @@ impl<W: Write> TrialRecorder<W> {
                 position: track.predict(t),
                 velocity: track.velocity,
                 predicted: Some(track.predict(t + super::PREDICTION_S)),
-                variance: None,
+                covariance: tick.tracker.position_covariance(),
+                covariance_source: "tracker",
                 target: true,
                 truth: Some(truth),
             });
