@@ -23,7 +23,7 @@
 //! | `/camera/<name>/calibration` | foxglove.CameraCalibration | 1 Hz |
 //! | `/camera/<name>/image` | foxglove.CompressedImage (JPEG, quality 80) | 5 Hz per camera |
 //! | `/camera/<name>/annotations` | foxglove.ImageAnnotations (boxes, class, score) | every detected frame pair (camera rate) |
-//! | `/scene/objects` | foxglove.SceneUpdate (estimate, 3σ ellipsoid, 1 s prediction) | every tracker update (camera rate) |
+//! | `/scene/objects` | foxglove.SceneUpdate (estimate, 3σ ellipsoid of the tracker's covariance, recorded as metadata `covariance_m2`, 1 s prediction) | every tracker update (camera rate) |
 //! | `/tracker/innovation` | graspd.TrackerInnovation | every measurement |
 //! | `/scene/plan` | foxglove.SceneUpdate (meeting point, set-point trail, planned path) | 10 Hz |
 //! | `/gripper/state` | graspd.Gripper (opening 0–1, moving, holding) | 50 Hz |
