@@ -444,7 +444,11 @@ fn the_hand_occludes_the_bowl_during_the_top_down_descent() {
     config.world.perception.outlier_rate = 0.0;
     let model = PandaModel::embedded().expect("model");
     let mut occluded_in_descent = 0;
-    for seed in 1..=3 {
+    // The hand hides the bowl from the top camera in some descents only (it takes the bowl
+    // by its rim, off the top camera's line of sight to most of the bowl): 1 in 10 on
+    // 2026-12-18's main, after the camera model's border-cut boxes changed these seeds'
+    // plans (3 seeds were enough before).
+    for seed in 1..=10 {
         let s = TrialSpec {
             speed: 0.06,
             ..spec(Scenario::Conveyor, ObjectClass::Bowl, seed)

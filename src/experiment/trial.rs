@@ -171,7 +171,7 @@ pub struct Recording {
 const HAND_STROKE_M: f64 = 0.08;
 
 /// What a trial shows an observer after every 1 ms tick (virtual time).
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct TrialTick<'a> {
     /// Simulated time (s).
     pub now: f64,
@@ -189,6 +189,11 @@ pub struct TrialTick<'a> {
     pub phase: &'static str,
     /// The planner's meeting point, while it has one.
     pub meeting_point: Option<Vector3<f64>>,
+    /// The motion the planner streams.
+    pub motion: Option<crate::plan::task::CurrentMotion<'a>>,
+    /// The object class's tracker (for its covariance; query it only when
+    /// `tracker_updated`).
+    pub tracker: Option<&'a dyn crate::estimate::Tracker>,
 }
 
 /// Watches a trial tick by tick (`graspd sim --record` writes a recording from it); the
@@ -598,6 +603,8 @@ pub fn run_trial_observed(
             tracker_updated,
             phase,
             meeting_point: t.planner.meeting_point(),
+            motion: t.planner.current_motion(),
+            tracker: t.trackers.tracker_of(spec.class),
         });
         let tcp = Isometry3::from_parts(
             Translation3::from(Vector3::from(st.position)),

@@ -54,6 +54,14 @@ impl ClassTrackers {
         }
     }
 
+    /// The tracker of `class`, if it is tracked.
+    pub fn tracker_of(&self, class: ObjectClass) -> Option<&dyn Tracker> {
+        self.trackers
+            .iter()
+            .find(|(c, _)| *c == class)
+            .map(|(_, t)| t.as_ref())
+    }
+
     /// Updates with one batch: measured classes are corrected, the others miss a frame.
     /// Returns the number of rejected measurements.
     pub fn apply(&mut self, batch: &DetectionBatch) -> u64 {
@@ -152,6 +160,7 @@ impl ClassTrackers {
                     position: e.position,
                     velocity: e.velocity,
                     predicted: tracker.predict(e.t + PREDICTION_S).map(|p| p.position),
+                    covariance: tracker.position_covariance(),
                 })
             })
             .collect()

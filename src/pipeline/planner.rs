@@ -593,6 +593,8 @@ impl PlannerStage {
                 &view,
                 &mut |event| report(event, &shared, stale_after_s, &mut blocked_reported),
             );
+            self.tap
+                .offer_motion(host, now, self.planner.current_motion());
             shared.planner_steps.fetch_add(1, Ordering::Relaxed);
             let changed = status != last_status;
             operator.after_step(changed, &status, &shared);

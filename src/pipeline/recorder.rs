@@ -9,9 +9,11 @@
 //! the offset between the two clocks at start, so a viewer shows wall-clock times.
 //!
 //! The covariance ellipsoids of `/scene/objects` are 3 standard deviations of each
-//! tracker's innovations (running mean of their squares per axis, weight
-//! [`INNOVATION_WEIGHT`]): the trackers do not expose a covariance of their own, and the
-//! innovation spread is what the estimate's error looks like from the measurements.
+//! tracker's own position covariance (`Tracker::position_covariance`: the particle
+//! filter's weighted particle spread, the Kalman filters' `P`, the linear fit's residual
+//! variance). The window filters (FIR, average, median) have none: theirs are 3 standard
+//! deviations of their innovations (running mean of their squares per axis, weight
+//! [`INNOVATION_WEIGHT`]), marked `covariance_source: innovations`.
 
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
@@ -19,11 +21,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use super::config::ThreadPlacement;
 use super::status::Shared;
-use super::tap::{Decimator, PlannerSample, TapReceivers, TrackSample, VisionSample};
+use super::tap::{Decimator, PlannedPath, PlannerSample, TapReceivers, TrackSample, VisionSample};
 use super::threads::spawn_stage;
 use crate::control::clock;
 use crate::model::PandaModel;
@@ -192,6 +194,7 @@ struct Sampler<W: std::io::Write> {
     events: Decimator,
     events_seen: u64,
     trail: SetpointTrail,
+    path: PlannedPath,
     meeting: Option<Vector3<f64>>,
     variance: [Option<[f64; 3]>; 3],
 }
@@ -216,6 +219,7 @@ impl<W: std::io::Write> Sampler<W> {
             events: Decimator::new(EVENTS_HZ),
             events_seen: 0,
             trail: SetpointTrail::default(),
+            path: PlannedPath::none(),
             meeting: None,
             variance: [None; 3],
         }
@@ -238,7 +242,10 @@ impl<W: std::io::Write> Sampler<W> {
                     taps.vision.try_iter().count(),
                     taps.tracks.try_iter().count(),
                 );
-                let _ = taps.planner.try_iter().count();
+                let _ = (
+                    taps.planner.try_iter().count(),
+                    taps.paths.try_iter().count(),
+                );
                 if stopping {
                     return Ok(());
                 }
@@ -250,6 +257,9 @@ impl<W: std::io::Write> Sampler<W> {
             }
             for t in taps.tracks.try_iter() {
                 self.tracks(&t)?;
+            }
+            for p in taps.paths.try_iter() {
+                self.path = p.path;
             }
             for p in taps.planner.try_iter() {
                 self.planner(&p)?;
@@ -301,7 +311,14 @@ impl<W: std::io::Write> Sampler<W> {
                 position: v.position,
                 velocity: v.velocity,
                 predicted: v.predicted,
-                variance: self.variance[v.class.index()],
+                covariance: v.covariance.or_else(|| {
+                    self.variance[v.class.index()].map(|d| Matrix3::from_diagonal(&d.into()))
+                }),
+                covariance_source: if v.covariance.is_some() {
+                    "tracker"
+                } else {
+                    "innovations"
+                },
                 target: t.target == Some(v.class),
                 truth: None,
             })
@@ -327,7 +344,8 @@ impl<W: std::io::Write> Sampler<W> {
             self.out.loop_stats(ns, stats)?;
         }
         if self.plan.due(p.t) {
-            self.out.plan(ns, self.meeting, &self.trail.points())?;
+            self.out
+                .plan(ns, self.meeting, &self.trail.points(), &self.path)?;
         }
         Ok(())
     }
