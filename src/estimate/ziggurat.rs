@@ -51,6 +51,14 @@ fn tables() -> &'static Tables {
     })
 }
 
+/// `x` (≥ 0) negated when bit 8 of the draw `bits` is set: the sign bit flipped, the same
+/// value as `-x` without a branch on a random bit (a mispredicted branch every other draw
+/// cost more than the rest of the fast path).
+#[inline(always)]
+fn with_sign(x: f64, bits: u64) -> f64 {
+    f64::from_bits(x.to_bits() ^ ((bits & 0x100) << 55))
+}
+
 /// A standard normal sampler; [`Ziggurat::new`] builds the tables once per process.
 #[derive(Clone, Copy)]
 pub struct Ziggurat {
@@ -80,18 +88,65 @@ impl Ziggurat {
     pub fn sample<G: RngCore + ?Sized>(&self, rng: &mut G) -> f64 {
         loop {
             let bits = rng.next_u64();
-            let i = (bits & 0xff) as usize;
-            let negative = bits & 0x100 != 0;
-            let u = (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
-            // `i + 1 ≤ 256`: both indices are inside the 257-entry tables.
-            let x = u * self.t.x[i];
-            if x < self.t.x[i + 1] {
-                return if negative { -x } else { x };
-            }
-            if let Some(x) = self.slow(rng, i, x) {
-                return if negative { -x } else { x };
+            match self.fast(bits) {
+                Ok(x) => return x,
+                Err((i, x)) => {
+                    if let Some(x) = self.slow(rng, i, x) {
+                        return with_sign(x, bits);
+                    }
+                }
             }
         }
+    }
+
+    /// Fills `out` with N(0, 1) samples: the same numbers in the same order as
+    /// `out.len()` calls of [`Ziggurat::sample`] on `rng`, and `rng` ends in the same
+    /// state, but faster: the generator is worked on as a local copy that the fast path
+    /// keeps in registers. (A `&mut` generator that the out-of-line slow path may reach
+    /// lives in memory, so every draw stores and reloads its state; here only the ≈ 1 %
+    /// of draws that take the slow path move it through memory.)
+    pub fn fill<G: RngCore + Clone>(&self, rng: &mut G, out: &mut [f64]) {
+        let mut r = rng.clone();
+        for o in out.iter_mut() {
+            *o = loop {
+                let bits = r.next_u64();
+                match self.fast(bits) {
+                    Ok(x) => break x,
+                    Err((i, x)) => {
+                        let (back, y) = self.slow_owned(r, i, x);
+                        r = back;
+                        if let Some(y) = y {
+                            break with_sign(y, bits);
+                        }
+                    }
+                }
+            };
+        }
+        *rng = r;
+    }
+
+    /// The fast path of one draw `bits`: the signed sample when it lies inside its layer's
+    /// inner rectangle (≈ 99 %), else the layer and the unsigned candidate for the slow path.
+    #[inline(always)]
+    fn fast(&self, bits: u64) -> Result<f64, (usize, f64)> {
+        let i = (bits & 0xff) as usize;
+        let u = (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
+        // `i + 1 ≤ 256`: both indices are inside the 257-entry tables.
+        let x = u * self.t.x[i];
+        if x < self.t.x[i + 1] {
+            Ok(with_sign(x, bits))
+        } else {
+            Err((i, x))
+        }
+    }
+
+    /// [`Ziggurat::slow`] on a generator passed by value and handed back (see
+    /// [`Ziggurat::fill`]).
+    #[cold]
+    #[inline(never)]
+    fn slow_owned<G: RngCore>(&self, mut rng: G, i: usize, x: f64) -> (G, Option<f64>) {
+        let y = self.slow(&mut rng, i, x);
+        (rng, y)
     }
 
     /// The ≈ 1 % of draws outside the layer's inner rectangle.
@@ -181,6 +236,25 @@ mod tests {
             })
             .fold(0.0, f64::max);
         assert!(d < 1.95 / (n as f64).sqrt(), "KS distance {d}");
+    }
+
+    #[test]
+    fn fill_draws_what_sample_draws() {
+        let z = Ziggurat::new();
+        let (mut a, mut b) = (SmallRng::seed_from_u64(3), SmallRng::seed_from_u64(3));
+        // Enough draws that the slow path (tail and wedges, ≈ 1 %) is taken many times.
+        let mut filled = vec![0.0; 100_000];
+        z.fill(&mut a, &mut filled);
+        let sampled: Vec<f64> = (0..filled.len()).map(|_| z.sample(&mut b)).collect();
+        assert!(
+            filled
+                .iter()
+                .zip(&sampled)
+                .all(|(x, y)| x.to_bits() == y.to_bits())
+        );
+        assert!(filled.iter().any(|&x| x < 0.0) && filled.iter().any(|&x| x > R));
+        // Both generators end in the same state.
+        assert_eq!(a.next_u64(), b.next_u64());
     }
 
     #[test]

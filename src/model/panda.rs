@@ -197,6 +197,34 @@ impl PandaModel {
             None => JointVector::zeros(),
         }
     }
+    /// [`PandaModel::forward_dynamics`] under `tau + G(q)` (with `add_gravity`) `+ extra`
+    /// (added in that order), with G from the same kinematics pass: the same numbers as
+    /// `forward_dynamics(q, qd, &(tau + gravity(q) + extra))` for one forward kinematics
+    /// instead of two (the simulated robot evaluates it four times a millisecond).
+    pub fn forward_dynamics_with(
+        &self,
+        q: &JointVector,
+        qd: &JointVector,
+        tau: &JointVector,
+        add_gravity: bool,
+        extra: Option<&JointVector>,
+    ) -> JointVector {
+        let kin = dynamics::forward_kinematics(&self.params, q);
+        let bodies = dynamics::world_bodies(&self.params, &kin);
+        let mut tau = *tau;
+        if add_gravity {
+            tau += dynamics::gravity(&kin, &bodies, &GRAVITY);
+        }
+        if let Some(e) = extra {
+            tau += e;
+        }
+        let m = dynamics::mass_matrix(&kin, &bodies);
+        let bias = dynamics::rnea(&kin, &bodies, qd, &JointVector::zeros(), &(-GRAVITY));
+        match Cholesky::new(m) {
+            Some(chol) => chol.solve(&(tau - bias)),
+            None => JointVector::zeros(),
+        }
+    }
     /// All terms the control law needs, in one pass.
     pub fn terms(&self, q: &JointVector, qd: &JointVector, frame: Frame) -> ModelTerms {
         let kin = dynamics::forward_kinematics(&self.params, q);

@@ -249,6 +249,31 @@ fn forward_dynamics_inverts_inverse_dynamics() {
 }
 
 #[test]
+fn forward_dynamics_with_gravity_and_extra_is_bit_for_bit_the_summed_torque() {
+    let m = model();
+    let mut rng = SmallRng::seed_from_u64(11);
+    for _ in 0..50 {
+        let q = random_q(&mut rng, m.limits());
+        let qd = random_qd(&mut rng, m.limits());
+        let tau = random_qdd(&mut rng);
+        let extra = random_qdd(&mut rng);
+        let summed = (tau + m.gravity(&q)) + extra;
+        assert_eq!(
+            m.forward_dynamics_with(&q, &qd, &tau, true, Some(&extra)),
+            m.forward_dynamics(&q, &qd, &summed)
+        );
+        assert_eq!(
+            m.forward_dynamics_with(&q, &qd, &tau, false, None),
+            m.forward_dynamics(&q, &qd, &tau)
+        );
+        assert_eq!(
+            m.forward_dynamics_with(&q, &qd, &tau, true, None),
+            m.forward_dynamics(&q, &qd, &(tau + m.gravity(&q)))
+        );
+    }
+}
+
+#[test]
 fn forward_dynamics_of_non_finite_state_is_zero_not_a_panic() {
     let m = model();
     let mut q = JointVector::zeros();

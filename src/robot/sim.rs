@@ -179,17 +179,20 @@ impl SimRobot {
         dq: &JointVector,
         tau_c: &JointVector,
     ) -> JointVector {
-        let mut tau = tau_c - self.options.viscous_friction.component_mul(dq);
-        if self.options.gravity_compensation {
-            tau += self.model.gravity(q);
-        }
-        if let Some(ext) = self.external.as_mut() {
-            let e = ext.torque(t, q, dq, &self.model);
-            if e.iter().all(|v| v.is_finite()) {
-                tau += e;
-            }
-        }
-        self.model.forward_dynamics(q, dq, &tau)
+        let tau = tau_c - self.options.viscous_friction.component_mul(dq);
+        let external = self
+            .external
+            .as_mut()
+            .map(|ext| ext.torque(t, q, dq, &self.model))
+            .filter(|e| e.iter().all(|v| v.is_finite()));
+        // τ + G(q) + τ_ext, G from the forward dynamics' own kinematics pass.
+        self.model.forward_dynamics_with(
+            q,
+            dq,
+            &tau,
+            self.options.gravity_compensation,
+            external.as_ref(),
+        )
     }
 
     /// Advances the dynamics by one period under the torque `tau_c`.
