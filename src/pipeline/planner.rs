@@ -15,7 +15,10 @@
 //! held where it is. While stale (and the hand holds
 //! nothing), a `Track` or `Follow` command whose position is closer to the stale object
 //! position `p_o` than the arm is, `|p_cmd − p_o| < |p_arm − p_o| − 5 mm`, is dropped and
-//! counted: nothing moves toward a stale target, while retreating stays possible.
+//! counted: nothing moves toward a stale target, while retreating stays possible. When the
+//! hand lets go of an object it held, its pre-grasp position is forgotten
+//! ([`StaleGuard::released`]): the object is no longer there, and the retreat after a place
+//! must not be dropped for moving toward where it once was.
 //! Except during an occlusion the planner planned
 //! ([`TaskPlanner::planned_occlusion_until`]: the hand over the object hides it, the
 //! conveyor plan follows its prediction): the estimate going stale is then expected, the
@@ -89,6 +92,14 @@ impl StaleGuard {
     /// Whether a planned occlusion is set.
     pub fn in_planned_occlusion(&self) -> bool {
         self.planned_occlusion
+    }
+
+    /// The hand let go of the object: its last fresh position is where it was before the
+    /// pick, not where it is now, so it is forgotten (commands may move anywhere until a
+    /// fresh estimate arrives; the retreat after a place must not be dropped).
+    pub fn released(&mut self) {
+        self.last_fresh = None;
+        self.stale = false;
     }
 
     /// Whether the target is stale now.
@@ -245,6 +256,8 @@ pub enum StepEvent<'a> {
 #[derive(Debug)]
 pub struct PlannerStep {
     guard: StaleGuard,
+    /// Whether the hand held the object at the last step.
+    held: bool,
     last_target: Option<Vector3<f64>>,
     actions: Vec<PlannerAction>,
 }
@@ -254,6 +267,7 @@ impl PlannerStep {
     pub fn new(stale_after_s: f64) -> Self {
         PlannerStep {
             guard: StaleGuard::new(stale_after_s),
+            held: false,
             last_target: None,
             actions: Vec::with_capacity(16),
         }
@@ -278,6 +292,10 @@ impl PlannerStep {
         let now = view.now_s;
         let stats = &view.stats;
         let holding = view.gripper.holding;
+        if self.held && !holding {
+            self.guard.released();
+        }
+        self.held = holding;
         let (object, change) = self.guard.observe(view.track, now);
         self.guard.set_planned_occlusion(
             planner
@@ -696,6 +714,22 @@ mod tests {
         assert!(!g.approaches(&Vector3::new(0.55, 0.15, 0.3), &arm));
         g.set_planned_occlusion(false);
         assert!(!g.allows(&toward, &arm, false), "blocked again after it");
+        // After the hand let go of the object, its old position no longer blocks anything,
+        // until a fresh estimate is stale again.
+        g.released();
+        assert!(!g.is_stale());
+        assert!(
+            g.allows(&toward, &arm, false),
+            "released: the object is not there"
+        );
+        assert_eq!(g.observe(None, 2.0), (None, GuardChange::None));
+        assert!(g.allows(&toward, &arm, false));
+        g.observe(Some(track(2.0, object)), 2.1);
+        g.observe(None, 3.0);
+        assert!(
+            !g.allows(&toward, &arm, false),
+            "a new estimate guards again"
+        );
     }
 
     #[test]
