@@ -71,6 +71,16 @@ pub struct TasksConfig {
     /// The release starts once the measured TCP is this far above the lowering's set-point
     /// (m): the table holds the object up. Above the sag of a held object under its weight.
     pub touchdown_contact_m: f64,
+    /// The angle (degrees) a bowl taken by its rim hangs tilted in the hand, its far side
+    /// down: the vertical pads squeeze the slanted wall flat, so the lifted bowl turns by
+    /// the wall's slant. The conveyor plan turns the hand back by it after the lift
+    /// (`plan::grasp_point::levelling_orientation`), so the bowl is carried and set down
+    /// level; 0 = not turned. The planner's bowl model: rim 150 mm, foot 90 mm across,
+    /// 65 mm high, slant atan(30 / 65) = 24.8°; the traces agree (`graspd sim --scenario
+    /// conveyor --speeds 0.02 --trials 60 --seed 1 --trace DIR`: the held bowl's centre
+    /// 5.2 cm from the TCP horizontally and 4.5–5.1 cm below it, against 7.3 and 2.25 cm
+    /// level).
+    pub rim_grasp_tilt_deg: f64,
     /// Duration of the final descent onto a moving object (s).
     pub descend_s: f64,
     /// Detections the estimate must have before a plan starts.
@@ -91,6 +101,16 @@ pub struct TasksConfig {
     pub conveyor_wait: [f64; 3],
     /// Peak speed of the approach to a moving object (m/s).
     pub approach_speed: f64,
+    /// The horizontal direction `[x, y]` (base frame, either sense) the fingers close along
+    /// in the conveyor plan: on the way to the waiting pose the hand turns about the
+    /// vertical to it (`plan::grasp_point::top_grasp_orientation`); `[0, 0]` keeps the start
+    /// orientation. Default base x, across the belt: the bowl is then taken by the rim
+    /// nearer the base across the belt, so an error along the belt (the estimate's largest:
+    /// the side camera's depth, and the velocity's, growing with the prediction time) moves
+    /// the grip along the rim instead of off the wall, and the hand and arm stay on the
+    /// base's side of the bowl, out of the top camera's line of sight (it looks down from
+    /// x = 0.64 m, beyond the belt).
+    pub conveyor_closing_axis: [f64; 2],
     /// Meeting points must lie in this box (m, base frame): lower corner.
     pub reach_min: [f64; 3],
     /// Upper corner.
@@ -129,6 +149,7 @@ impl Default for TasksConfig {
             // set-point under its weight (measured in the same runs), the other way.
             // Without this early end, 6 `misplaced` in the same 40 trials.
             touchdown_contact_m: 0.005,
+            rim_grasp_tilt_deg: 25.0,
             descend_s: 1.1,
             min_detections: 8,
             confirm_window_s: 0.5,
@@ -136,6 +157,7 @@ impl Default for TasksConfig {
             stale_s: 0.4,
             conveyor_wait: [0.45, 0.05, 0.30],
             approach_speed: 0.5,
+            conveyor_closing_axis: [1.0, 0.0],
             reach_min: [0.25, -0.5, 0.0],
             reach_max: [0.75, 0.55, 0.7],
             orange: ObjectTaskConfig::default(),
@@ -189,6 +211,12 @@ impl TasksConfig {
                 0.001,
                 0.05,
             ),
+            (
+                "tasks.rim_grasp_tilt_deg",
+                self.rim_grasp_tilt_deg,
+                0.0,
+                60.0,
+            ),
             ("tasks.descend_s", self.descend_s, 0.1, 5.0),
             ("tasks.stale_s", self.stale_s, 0.05, 10.0),
             ("tasks.confirm_window_s", self.confirm_window_s, 0.0, 2.0),
@@ -223,6 +251,13 @@ impl TasksConfig {
                 format!("is [{ax}, {ay}]; must be a finite horizontal direction, not [0, 0]"),
             ));
         }
+        let [cx, cy] = self.conveyor_closing_axis;
+        if !(cx.is_finite() && cy.is_finite()) {
+            return Err(ConfigProblem::new(
+                "tasks.conveyor_closing_axis",
+                format!("is [{cx}, {cy}]; must be a finite horizontal direction, or [0, 0]"),
+            ));
+        }
         for i in 0..3 {
             if !self.conveyor_wait[i].is_finite() {
                 return Err(ConfigProblem::new(
@@ -249,6 +284,11 @@ mod tests {
     #[test]
     fn the_grasp_keys_are_checked() {
         assert!(TasksConfig::default().check().is_ok());
+        let keep = TasksConfig {
+            conveyor_closing_axis: [0.0, 0.0],
+            ..TasksConfig::default()
+        };
+        assert!(keep.check().is_ok(), "[0, 0] keeps the start orientation");
         for (bad, key) in [
             (
                 TasksConfig {
@@ -263,6 +303,20 @@ mod tests {
                     ..TasksConfig::default()
                 },
                 "tasks.top_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    conveyor_closing_axis: [f64::INFINITY, 0.0],
+                    ..TasksConfig::default()
+                },
+                "tasks.conveyor_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    rim_grasp_tilt_deg: 90.0,
+                    ..TasksConfig::default()
+                },
+                "tasks.rim_grasp_tilt_deg",
             ),
             (
                 TasksConfig {

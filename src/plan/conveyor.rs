@@ -50,7 +50,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
-use super::grasp_point::grasp_offset;
+use super::grasp_point::{grasp_offset, levelling_orientation, top_grasp_orientation};
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
@@ -222,6 +222,10 @@ pub struct ConveyorGrasp {
     offset: Vector3<f64>,
     /// The TCP's grasp point minus the object's centre (the bowl's rim offset).
     hold: Vector3<f64>,
+    /// The grasp offset chosen when the approach starts, kept to the grasp: the side of the
+    /// bowl the hand takes does not flip when the centre crosses the line the choice turns
+    /// on ([`grasp_offset`]: the rim nearer the base) during the descent.
+    rim: Option<Vector3<f64>>,
     close_sent: bool,
     open_sent: bool,
     wait_started: bool,
@@ -267,6 +271,7 @@ impl ConveyorGrasp {
             descend_from: Vector3::zeros(),
             offset: Vector3::zeros(),
             hold: Vector3::zeros(),
+            rim: None,
             close_sent: false,
             open_sent: false,
             wait_started: false,
@@ -361,7 +366,10 @@ impl ConveyorGrasp {
     fn grasp_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
         let centre = belt_predict(track, t);
         let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
-        centre + grasp_offset(self.class, &q, &centre)
+        centre
+            + self
+                .rim
+                .unwrap_or_else(|| grasp_offset(self.class, &q, &centre))
     }
 
     /// The track to follow in the approach and the descent ([`occluded_track`]); updates
@@ -472,7 +480,15 @@ impl TaskPlanner for ConveyorGrasp {
                     return TaskStatus::Waiting;
                 }
                 if !self.wait_started {
-                    let seg = self.segment(Vector3::from(self.tasks.conveyor_wait));
+                    // Turned on the way so that the fingers close along
+                    // `conveyor_closing_axis`.
+                    let (p0, q0) = self.pose.unwrap_or_else(|| input.loop_stats.pose());
+                    let [ax, ay] = self.tasks.conveyor_closing_axis;
+                    let q = top_grasp_orientation(&q0, &Vector3::new(ax, ay, 0.0));
+                    let wait = Vector3::from(self.tasks.conveyor_wait);
+                    let seg = self
+                        .tasks
+                        .segment((p0, q0), (wait, q), self.tasks.segment_speed);
                     self.pose = Some(seg.end());
                     self.runner.start(Move::Segment(seg), now);
                     self.wait_started = true;
@@ -562,6 +578,8 @@ impl TaskPlanner for ConveyorGrasp {
                     return TaskStatus::Waiting;
                 }
                 self.meet_t = t_m;
+                let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
+                self.rim = Some(grasp_offset(self.class, &q, &at));
                 self.blind_until = t_m + BLIND_MARGIN_S;
                 self.held = Some(t);
                 self.planned_meeting = Some((at, t_m));
@@ -622,7 +640,9 @@ impl TaskPlanner for ConveyorGrasp {
                         );
                     }
                     let centre = belt_predict(&t, now);
-                    self.hold = grasp_offset(self.class, &point.target.orientation, &centre);
+                    self.hold = self.rim.unwrap_or_else(|| {
+                        grasp_offset(self.class, &point.target.orientation, &centre)
+                    });
                     let seg = self
                         .segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
                     self.pose = Some(seg.end());
@@ -632,9 +652,19 @@ impl TaskPlanner for ConveyorGrasp {
             }
             Step::Lift => {
                 if self.runner.stream(now, 0.0, actions) {
-                    // Above the place location, then down onto it.
+                    // Above the place location, then down onto it; on the way the hand
+                    // turns so that a bowl hanging from its rim is level (the grip point
+                    // stays at the TCP, so the level bowl's centre is `hold` below it).
                     let above = self.place + self.hold + Vector3::new(0.0, 0.0, self.tasks.hover_m);
-                    let seg = self.segment(above);
+                    let (p0, q0) = self.pose.unwrap_or((above, UnitQuaternion::identity()));
+                    let q = levelling_orientation(
+                        &q0,
+                        &self.hold,
+                        self.tasks.rim_grasp_tilt_deg.to_radians(),
+                    );
+                    let seg = self
+                        .tasks
+                        .segment((p0, q0), (above, q), self.tasks.segment_speed);
                     self.pose = Some(seg.end());
                     self.runner.start(Move::Segment(seg), now);
                     self.enter(Step::Carry, now);
@@ -670,8 +700,11 @@ impl TaskPlanner for ConveyorGrasp {
                     && !input.gripper.moving
                     && input.gripper.opening >= 1.0
                 {
-                    if let Some((hp, _)) = self.home {
-                        let seg = self.segment(hp);
+                    if let Some(home) = self.home {
+                        // Back to the start pose, its orientation too (the carry turned
+                        // the hand to level the bowl).
+                        let from = self.pose.unwrap_or(home);
+                        let seg = self.tasks.segment(from, home, self.tasks.segment_speed);
                         self.pose = Some(seg.end());
                         self.runner.start(Move::Segment(seg), now);
                     }
@@ -995,5 +1028,113 @@ mod tests {
             panic!("not aborted: {seen:?}");
         };
         assert!(why.contains("track was lost"), "{why}");
+    }
+
+    #[test]
+    fn the_bowl_is_carried_level_and_the_hand_returns_to_its_start_orientation() {
+        let tasks = agreement_only();
+        let place = Vector3::new(0.30, -0.40, 0.0425);
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, place);
+        let tracks: Vec<_> = (0..20).map(belt_track).collect();
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        let (_, meet_t) = plan.planned_meeting.expect("planned");
+        let rim = plan.rim.expect("the side is chosen with the plan");
+        let (_, home_q) = plan.home.expect("home");
+        let tilt = tasks.rim_grasp_tilt_deg.to_radians();
+        let mut actions = Vec::new();
+        let mut arm = tasks.conveyor_wait;
+        let (mut now, mut opened) = (tracks[frame].t + FRAME_S, false);
+        let mut seen: Vec<(&'static str, UnitQuaternion<f64>, Vector3<f64>)> = Vec::new();
+        while now < meet_t + 30.0 {
+            let mut i = input(now, arm, None);
+            let closed = now > meet_t + 0.1;
+            i.gripper = GripperState {
+                opening: if opened {
+                    1.0
+                } else if closed {
+                    0.4
+                } else {
+                    1.0
+                },
+                moving: false,
+                holding: closed && !opened,
+            };
+            actions.clear();
+            let status = plan.step(&i, &mut actions);
+            for a in &actions {
+                match a {
+                    PlannerAction::Control(ControlCommand::Follow(p)) => {
+                        arm = p.target.position.into();
+                        if let TaskStatus::Running(name) = status {
+                            seen.push((name, p.target.orientation, p.target.position));
+                        }
+                    }
+                    PlannerAction::OpenGripper => opened = true,
+                    _ => {}
+                }
+            }
+            match status {
+                TaskStatus::Done => break,
+                TaskStatus::Aborted(why) => panic!("aborted: {why}"),
+                _ => {}
+            }
+            now += 0.005;
+        }
+        assert_eq!(plan.step, Step::Done, "the task finished");
+        assert_eq!(plan.hold, rim, "held by the side chosen with the plan");
+        // Grasped with the start orientation; set down turned by the slant, the TCP at
+        // the level bowl's grip point over the place location.
+        let last_of = |step: Step| {
+            seen.iter()
+                .rev()
+                .find(|(n, _, _)| *n == step.name())
+                .copied()
+                .expect(step.name())
+        };
+        let (_, grasp_q, _) = last_of(Step::Descend);
+        let (_, q, p) = last_of(Step::Lower);
+        assert!(
+            (q.angle_to(&grasp_q) - tilt).abs() < 1e-6,
+            "{}",
+            q.angle_to(&grasp_q)
+        );
+        assert!((p - (place + rim)).norm() < 1e-6, "{p}");
+        // The far side lifted: the bowl's centre, hanging turned by +tilt, is level again.
+        let u = Vector3::new(-rim.x, -rim.y, 0.0).normalize();
+        let hang = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::z().cross(&u)),
+            tilt,
+        );
+        let bowl_in_hand = grasp_q.inverse() * hang;
+        assert!(((q * bowl_in_hand) * Vector3::z() - Vector3::z()).norm() < 1e-6);
+        let (_, q, _) = last_of(Step::Return);
+        assert!(q.angle_to(&home_q) < 1e-9, "returned turned");
+    }
+
+    #[test]
+    fn the_hand_turns_to_close_across_the_belt_and_takes_the_rim_nearer_the_base() {
+        let run = |axis: [f64; 2]| {
+            let tasks = TasksConfig {
+                conveyor_closing_axis: axis,
+                ..agreement_only()
+            };
+            let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+            let tracks: Vec<_> = (0..20).map(belt_track).collect();
+            frame_of_approach(&mut plan, &tracks).expect("approach");
+            let (_, q) = plan.pose.expect("pose");
+            (
+                q * Vector3::y(),
+                plan.rim.expect("rim"),
+                plan.home.expect("home").1,
+            )
+        };
+        let (closing, rim, _) = run([1.0, 0.0]);
+        assert!((closing.x.abs() - 1.0).abs() < 1e-9, "{closing}");
+        // The bowl's centre at x = 0.5 m: its rim nearer the base is at −x.
+        assert!(rim.x < -0.07 && rim.y.abs() < 1e-9, "{rim}");
+        // [0, 0]: the start orientation (the test arm's closing axis is base y).
+        let (closing, rim, home) = run([0.0, 0.0]);
+        assert!((closing - home * Vector3::y()).norm() < 1e-12, "{closing}");
+        assert!(rim.x.abs() < 1e-9 && rim.y.abs() > 0.07, "{rim}");
     }
 }

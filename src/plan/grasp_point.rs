@@ -137,6 +137,31 @@ pub fn grasp_offset(
     toward_base * radial + Vector3::new(0.0, 0.0, size[2] / 2.0 - RIM_GRIP_DEPTH_M)
 }
 
+/// The hand orientation that holds a bowl, taken by its rim with `hold` (the TCP's grasp
+/// point minus the bowl's centre, from [`grasp_offset`]), level: `hand` turned by
+/// `tilt_rad` about the horizontal axis through the TCP across the line from the grip to
+/// the centre, lifting the bowl's far side.
+///
+/// The vertical pads squeeze the wall flat, so a lifted bowl turns in the hand until the
+/// slanted wall stands vertical: it hangs with its far side down by the wall's slant
+/// (`[tasks] rim_grasp_tilt_deg`) and, set down like that, it met the table with its far
+/// edge first and often came to rest tilted (the `misplaced` trials). The wall stays flat
+/// against the pads, so turning the hand back by the slant levels the bowl. Returns
+/// `hand` unchanged for a hold without a horizontal part (not a rim grasp) or a zero tilt.
+pub fn levelling_orientation(
+    hand: &UnitQuaternion<f64>,
+    hold: &Vector3<f64>,
+    tilt_rad: f64,
+) -> UnitQuaternion<f64> {
+    // From the grip toward the centre, horizontal.
+    let Some(towards_centre) = Vector3::new(-hold.x, -hold.y, 0.0).try_normalize(1e-6) else {
+        return *hand;
+    };
+    // The bowl hangs turned by +tilt about z × u (its centre goes down); undo that.
+    let axis = nalgebra::Unit::new_normalize(Vector3::z().cross(&towards_centre));
+    UnitQuaternion::from_axis_angle(&axis, -tilt_rad) * hand
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -229,5 +254,39 @@ mod tests {
             grasp_offset(ObjectClass::Bottle, &q, &centre),
             Vector3::zeros()
         );
+    }
+
+    #[test]
+    fn a_bowl_hanging_tilted_from_its_rim_is_levelled_by_turning_the_hand_back() {
+        let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+        let tilt = 25f64.to_radians();
+        for centre_y in [0.2, -0.2] {
+            let centre = Vector3::new(0.45, centre_y, 0.0925);
+            let hold = grasp_offset(ObjectClass::Bowl, &down, &centre);
+            assert!(
+                hold.y.abs() > 0.07,
+                "a rim grasp along the closing axis: {hold}"
+            );
+            // Hanging: the bowl turned by the slant about the horizontal axis across the
+            // line grip → centre, its centre below the grip's level by more than the rim
+            // depth (as the traces show: 4.5–5 cm instead of 2.25 cm).
+            let u = Vector3::new(-hold.x, -hold.y, 0.0).normalize();
+            let hang = UnitQuaternion::from_axis_angle(
+                &nalgebra::Unit::new_normalize(Vector3::z().cross(&u)),
+                tilt,
+            );
+            let centre_from_grip = hang * -hold;
+            assert!(centre_from_grip.z < -0.045, "{centre_from_grip}");
+            // The bowl's pose relative to the hand stays; turn the hand and it is level.
+            let in_hand = down.inverse() * hang;
+            let level = levelling_orientation(&down, &hold, tilt);
+            let bowl_up = (level * in_hand) * Vector3::z();
+            assert!((bowl_up - Vector3::z()).norm() < 1e-9, "{bowl_up}");
+            assert!((level.angle_to(&down) - tilt).abs() < 1e-9);
+        }
+        // No horizontal hold (the orange), or no tilt: unchanged.
+        assert_eq!(levelling_orientation(&down, &Vector3::zeros(), tilt), down);
+        let hold = Vector3::new(0.0, -0.073, 0.0225);
+        assert!(levelling_orientation(&down, &hold, 0.0).angle_to(&down) < 1e-12);
     }
 }
