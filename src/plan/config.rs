@@ -103,13 +103,12 @@ pub struct TasksConfig {
     pub approach_speed: f64,
     /// The horizontal direction `[x, y]` (base frame, either sense) the fingers close along
     /// in the conveyor plan: on the way to the waiting pose the hand turns about the
-    /// vertical to it (`plan::grasp_point::top_grasp_orientation`); `[0, 0]` keeps the start
-    /// orientation. Default base x, across the belt: the bowl is then taken by the rim
-    /// nearer the base across the belt, so an error along the belt (the estimate's largest:
-    /// the side camera's depth, and the velocity's, growing with the prediction time) moves
-    /// the grip along the rim instead of off the wall, and the hand and arm stay on the
-    /// base's side of the bowl, out of the top camera's line of sight (it looks down from
-    /// x = 0.64 m, beyond the belt).
+    /// vertical to it (`plan::grasp_point::top_grasp_orientation`); `[0, 0]` (the default)
+    /// keeps the start orientation (the shipped start pose closes along base y, along the
+    /// belt). Across the belt (`[1, 0]`) was measured worse: `graspd sim --scenario conveyor
+    /// --speeds 0.02,0.10 --trials 60 --seed 1`: at 10 cm/s every trial ended in a safety
+    /// stop while carrying, and at 2 cm/s 5 of the first 35 failed (the closing fingers
+    /// dragged the bowl across the belt, or the carry stopped), against none.
     pub conveyor_closing_axis: [f64; 2],
     /// Meeting points must lie in this box (m, base frame): lower corner.
     pub reach_min: [f64; 3],
@@ -157,7 +156,7 @@ impl Default for TasksConfig {
             stale_s: 0.4,
             conveyor_wait: [0.45, 0.05, 0.30],
             approach_speed: 0.5,
-            conveyor_closing_axis: [1.0, 0.0],
+            conveyor_closing_axis: [0.0, 0.0],
             reach_min: [0.25, -0.5, 0.0],
             reach_max: [0.75, 0.55, 0.7],
             orange: ObjectTaskConfig::default(),
