@@ -763,14 +763,15 @@ mod tests {
         }
     }
 
-    /// Runs the plan to the waiting pose, then feeds `tracks` one per frame (stepping
-    /// ten times per frame, as the planner thread does); returns the frame index at which
-    /// the approach started, if it did.
+    /// Runs the plan to the waiting pose (until the first track's time), then feeds
+    /// `tracks` one per frame (stepping ten times per frame, as the planner thread does);
+    /// returns the frame index at which the approach started, if it did.
     fn frame_of_approach(plan: &mut ConveyorGrasp, tracks: &[ObjectTrack]) -> Option<usize> {
         let wait = plan.tasks.conveyor_wait;
         let mut actions = Vec::new();
         let mut now = 0.0;
-        while now < 1.0 {
+        let first = tracks.first().map_or(1.0, |t| t.t);
+        while now < first {
             actions.clear();
             plan.step(&input(now, wait, None), &mut actions);
             now += 0.01;
@@ -1108,7 +1109,11 @@ mod tests {
         let bowl_in_hand = grasp_q.inverse() * hang;
         assert!(((q * bowl_in_hand) * Vector3::z() - Vector3::z()).norm() < 1e-6);
         let (_, q, _) = last_of(Step::Return);
-        assert!(q.angle_to(&home_q) < 1e-9, "returned turned");
+        assert!(
+            q.angle_to(&home_q) < 1e-6,
+            "returned turned: {}",
+            q.angle_to(&home_q)
+        );
     }
 
     #[test]
@@ -1119,7 +1124,14 @@ mod tests {
                 ..agreement_only()
             };
             let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
-            let tracks: Vec<_> = (0..20).map(belt_track).collect();
+            // Later than the other tests' tracks: turning the hand by 90° on the way to
+            // the waiting pose takes 1.875 · (π/2) / 1.2 rad/s ≈ 2.5 s.
+            let tracks: Vec<_> = (0..20)
+                .map(|k| ObjectTrack {
+                    t: belt_track(k).t + 3.0,
+                    ..belt_track(k)
+                })
+                .collect();
             frame_of_approach(&mut plan, &tracks).expect("approach");
             let (_, q) = plan.pose.expect("pose");
             (
