@@ -1090,7 +1090,7 @@ mod tests {
                 .rev()
                 .find(|(n, _, _)| *n == step.name())
                 .copied()
-                .expect(step.name())
+                .unwrap_or_else(|| panic!("no {} point", step.name()))
         };
         let (_, grasp_q, _) = last_of(Step::Descend);
         let (_, q, p) = last_of(Step::Lower);
