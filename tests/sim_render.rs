@@ -167,13 +167,13 @@ fn boxes_of_what_the_arm_leaves_visible_shrink() {
     let top = &cameras()[0];
     let bare = orange_world();
     let (_, ids) = render(top, &bare);
-    let (whole, _) = boxes_from_ids(&ids, top.width as usize, 1)[0].expect("seen");
+    let (whole, _) = boxes_from_ids(&ids, top.intrinsics.width as usize, 1)[0].expect("seen");
     // A link over the orange's +x half.
     let mut w = bare.clone();
     w.robot
         .push(capsule([0.66, 0.30, 0.25], [0.66, 0.45, 0.25], 0.02));
     let (_, ids) = render(top, &w);
-    let (cut, _) = boxes_from_ids(&ids, top.width as usize, 1)[0].expect("part seen");
+    let (cut, _) = boxes_from_ids(&ids, top.intrinsics.width as usize, 1)[0].expect("part seen");
     assert!(
         cut.width() * cut.height() < 0.9 * whole.width() * whole.height(),
         "{cut} vs {whole}"

@@ -93,7 +93,10 @@ pub fn project_board_corners(
 impl BoardRenderer {
     /// Caches the rays of every pixel centre of `camera`.
     pub fn new(camera: &CameraModel) -> Self {
-        let (w, h) = (camera.width as usize, camera.height as usize);
+        let (w, h) = (
+            camera.intrinsics.width as usize,
+            camera.intrinsics.height as usize,
+        );
         let mut rays = Vec::with_capacity(w * h);
         for j in 0..h {
             let mut guess = None;
@@ -130,7 +133,10 @@ impl BoardRenderer {
         board_to_base: &Isometry3<f64>,
         options: &BoardRenderOptions,
     ) -> Vec<f64> {
-        let (w, h) = (self.camera.width as usize, self.camera.height as usize);
+        let (w, h) = (
+            self.camera.intrinsics.width as usize,
+            self.camera.intrinsics.height as usize,
+        );
         let cam_board = camera_pose(&self.camera).inverse() * board_to_base;
         let o = cam_board.translation.vector;
         let rot = cam_board.rotation.to_rotation_matrix().into_inner();
@@ -223,8 +229,11 @@ impl BoardRenderer {
         options: &BoardRenderOptions,
     ) -> ImageFrame {
         let gray = self.render_gray(board, board_to_base, options);
-        let mut frame =
-            ImageFrame::new_rgb8(&self.camera.name, self.camera.width, self.camera.height);
+        let mut frame = ImageFrame::new_rgb8(
+            &self.camera.name,
+            self.camera.intrinsics.width,
+            self.camera.intrinsics.height,
+        );
         for (px, g) in frame.data.chunks_exact_mut(3).zip(&gray) {
             let v = g.round().clamp(0.0, 255.0) as u8;
             px.copy_from_slice(&[v, v, v]);

@@ -44,7 +44,6 @@ use super::hand_eye::{
 };
 use super::least_squares::{LeastSquaresOptions, LeastSquaresSolution, ResidualModel, minimize};
 use crate::vision::camera::{CameraModel, CameraModelError};
-use crate::vision::config::CameraConfig;
 
 /// One image of the board: where the arm was and what the camera saw.
 #[derive(Debug, Clone, PartialEq)]
@@ -178,19 +177,13 @@ pub struct ExtrinsicsCalibration {
 
 /// The camera with its pose reset to the identity, so `project` works in the camera frame.
 fn intrinsics_only(camera: &CameraModel) -> Result<CameraModel, CameraModelError> {
-    CameraModel::from_config(&CameraConfig {
-        name: camera.name.clone(),
-        width: camera.width,
-        height: camera.height,
-        fx: camera.fx,
-        fy: camera.fy,
-        cx: camera.cx,
-        cy: camera.cy,
-        distortion: camera.distortion,
-        position: [0.0; 3],
-        orientation: [0.0, 0.0, 0.0, 1.0],
-        fov_diagonal_deg: camera.fov_diagonal.to_degrees(),
-    })
+    CameraModel::new(
+        &camera.name,
+        camera.intrinsics,
+        [0.0; 3],
+        [0.0, 0.0, 0.0, 1.0],
+        camera.fov_diagonal.to_degrees(),
+    )
 }
 
 fn skew(v: &Vector3<f64>) -> Matrix3<f64> {

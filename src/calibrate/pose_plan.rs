@@ -154,7 +154,9 @@ pub fn pose_qualifies(
     if normal.dot(&to_camera) < distance * options.max_tilt_deg.to_radians().cos() {
         return false;
     }
-    if camera.fx.min(camera.fy) * board.square_m / distance < options.min_square_px {
+    if camera.intrinsics.fx.min(camera.intrinsics.fy) * board.square_m / distance
+        < options.min_square_px
+    {
         return false;
     }
     let m = options.margin_px;
@@ -164,8 +166,8 @@ pub fn pose_qualifies(
             && camera.project(&p.coords).is_some_and(|uv| {
                 uv.x >= m
                     && uv.y >= m
-                    && uv.x <= f64::from(camera.width) - m
-                    && uv.y <= f64::from(camera.height) - m
+                    && uv.x <= f64::from(camera.intrinsics.width) - m
+                    && uv.y <= f64::from(camera.intrinsics.height) - m
             })
     })
 }

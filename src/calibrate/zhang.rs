@@ -48,8 +48,8 @@ use super::least_squares::{
     LeastSquaresError, LeastSquaresOptions, ResidualModel, difference_step, minimize,
     pose_from_params, pose_to_params,
 };
+pub use crate::vision::camera::Intrinsics;
 use crate::vision::camera::{CameraModel, CameraModelError};
-use crate::vision::config::CameraConfig;
 
 /// Why a calibration or a pose could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -97,77 +97,6 @@ pub enum CalibrationError {
         /// Height (px).
         height: u32,
     },
-}
-
-/// Intrinsics of a camera: focal lengths, principal point (continuous pixel convention),
-/// distortion `[k1, k2, p1, p2, k3]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Intrinsics {
-    /// Image width (px).
-    pub width: u32,
-    /// Image height (px).
-    pub height: u32,
-    /// Focal length x (px).
-    pub fx: f64,
-    /// Focal length y (px).
-    pub fy: f64,
-    /// Principal point x (px).
-    pub cx: f64,
-    /// Principal point y (px).
-    pub cy: f64,
-    /// `[k1, k2, p1, p2, k3]`.
-    pub distortion: [f64; 5],
-}
-
-impl Intrinsics {
-    /// The intrinsics of a camera model.
-    pub fn from_camera(c: &CameraModel) -> Self {
-        Intrinsics {
-            width: c.width,
-            height: c.height,
-            fx: c.fx,
-            fy: c.fy,
-            cx: c.cx,
-            cy: c.cy,
-            distortion: c.distortion,
-        }
-    }
-
-    /// The intrinsics of a `[[cameras]]` entry.
-    pub fn from_config(c: &CameraConfig) -> Self {
-        Intrinsics {
-            width: c.width,
-            height: c.height,
-            fx: c.fx,
-            fy: c.fy,
-            cx: c.cx,
-            cy: c.cy,
-            distortion: c.distortion,
-        }
-    }
-
-    /// `A = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`.
-    pub fn matrix(&self) -> Matrix3<f64> {
-        Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
-    }
-
-    /// A camera model with these intrinsics at the base origin (camera frame = base frame),
-    /// so that `project` maps camera-frame points.
-    pub fn camera_model(&self, name: &str) -> Result<CameraModel, CameraModelError> {
-        CameraModel::from_config(&CameraConfig {
-            name: name.to_string(),
-            width: self.width,
-            height: self.height,
-            fx: self.fx,
-            fy: self.fy,
-            cx: self.cx,
-            cy: self.cy,
-            distortion: self.distortion,
-            position: [0.0; 3],
-            orientation: [0.0, 0.0, 0.0, 1.0],
-            fov_diagonal_deg: 78.0,
-        })
-    }
 }
 
 /// One view of a planar target: plane points (m, target frame `z = 0`) and their pixels.
@@ -399,11 +328,12 @@ impl<'a> ReprojectionModel<'a> {
     fn camera(&self, x: &DVector<f64>) -> CameraModel {
         let mut c = self.template.clone();
         if self.intrinsic_count >= 8 {
-            c.fx = x[0];
-            c.fy = x[1];
-            c.cx = x[2];
-            c.cy = x[3];
-            c.distortion = [
+            let k = &mut c.intrinsics;
+            k.fx = x[0];
+            k.fy = x[1];
+            k.cx = x[2];
+            k.cy = x[3];
+            k.distortion = [
                 x[4],
                 x[5],
                 x[6],

@@ -24,8 +24,8 @@ use graspd::calibrate::board_render::camera_pose;
 use graspd::calibrate::least_squares::pose_to_params;
 use graspd::calibrate::zhang::MIN_VIEWS;
 use graspd::calibrate::{
-    BoardRenderOptions, BoardRenderer, CalibrationOptions, Checkerboard, CornerOptions, Intrinsics,
-    PlanarView, calibrate, find_board_corners_in_file, project_board_corners,
+    BoardRenderOptions, BoardRenderer, CalibrationOptions, Checkerboard, CornerOptions, PlanarView,
+    calibrate, find_board_corners_in_file, project_board_corners,
 };
 use graspd::config::Config;
 use graspd::vision::CameraModel;
@@ -427,7 +427,8 @@ fn random_board_pose(
     cell: usize,
     rng: &mut SmallRng,
 ) -> Option<Isometry3<f64>> {
-    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    let k = &camera.intrinsics;
+    let (w, h) = (f64::from(k.width), f64::from(k.height));
     let ([x0, y0], [x1, y1]) = board.outer_extent();
     let span = (x1 - x0).max(y1 - y0);
     let facing = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
@@ -440,7 +441,7 @@ fn random_board_pose(
             continue;
         };
         let frac = rng.random_range(0.35..0.8);
-        let depth = camera.fx * span / (frac * w);
+        let depth = k.fx * span / (frac * w);
         let tilt = 40f64.to_radians();
         let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rng.random_range(-tilt..tilt))
             * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rng.random_range(-tilt..tilt))
@@ -468,7 +469,7 @@ fn random_board_pose(
             let dv = push(cj, bbox[1], bbox[3], h, gap);
             let z = (pose * Point3::new(c.x, c.y, 0.0)).z;
             let mut moved = pose;
-            moved.translation.vector += Vector3::new(du * z / camera.fx, dv * z / camera.fy, 0.0);
+            moved.translation.vector += Vector3::new(du * z / k.fx, dv * z / k.fy, 0.0);
             match outline_box(camera, board, &moved) {
                 Some(b) => {
                     pose = moved;
@@ -563,7 +564,7 @@ fn run_render_intrinsics(args: &RenderIntrinsicsArgs) -> Result<()> {
         }));
         eprintln!("wrote {}", args.out.join(&name).display());
     }
-    let k = Intrinsics::from_camera(&camera);
+    let k = camera.intrinsics;
     let truth = json!({
         "camera": {"name": camera.name, "width": k.width, "height": k.height,
                    "fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "distortion": k.distortion},

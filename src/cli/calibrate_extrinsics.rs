@@ -23,7 +23,7 @@ use graspd::calibrate::extrinsics::{
 use graspd::calibrate::pose_plan::{BoardGeometry, PosePlanOptions, plan_calibration_poses};
 use graspd::calibrate::poses_file::{format_poses, read_poses};
 use graspd::calibrate::{
-    BoardRenderOptions, BoardRenderer, Checkerboard, CornerOptions, Intrinsics, board_pose,
+    BoardRenderOptions, BoardRenderer, Checkerboard, CornerOptions, board_pose,
     find_board_corners_in_file,
 };
 use graspd::config::Config;
@@ -220,7 +220,7 @@ pub fn run_extrinsics(args: &ExtrinsicsArgs) -> Result<()> {
     let config = Config::load(&args.config)?;
     let camera_config = configured_camera(&args.config, &args.camera)?;
     let camera = CameraModel::from_config(&camera_config)?;
-    let intrinsics = Intrinsics::from_camera(&camera);
+    let intrinsics = camera.intrinsics;
     let model = load_model(&config)?;
     let board = args.board.checkerboard()?;
     let rows = read_poses(&args.poses, model.limits())?;

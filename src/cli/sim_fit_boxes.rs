@@ -88,7 +88,10 @@ pub fn run(args: &SimFitBoxesArgs) -> Result<()> {
         for (r, m) in renderers.iter_mut().zip(&models) {
             let (img, labs) = render_labelled(r, &world, k as u64, &options);
             let dets = detector.detect(&img)?;
-            let (w, h) = (f64::from(m.width), f64::from(m.height));
+            let (w, h) = (
+                f64::from(m.intrinsics.width),
+                f64::from(m.intrinsics.height),
+            );
             for l in labs.iter().filter(|l| !l.ignore) {
                 let b = l.bbox;
                 if cut_sides(&b, w, h) != [false; 4] {
@@ -231,7 +234,10 @@ fn measure_border(
             let Some(label) = labs.first() else {
                 continue;
             };
-            let (w, h) = (f64::from(m.width), f64::from(m.height));
+            let (w, h) = (
+                f64::from(m.intrinsics.width),
+                f64::from(m.intrinsics.height),
+            );
             let sides = cut_sides(&label.bbox, w, h);
             if sides == [false; 4] {
                 continue;

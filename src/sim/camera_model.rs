@@ -136,13 +136,15 @@ fn fraction_in_image(camera: &CameraModel, points: &[Vector3<f64>]) -> f64 {
 
 /// Which edges of `b` (left, top, right, bottom) lie outside `camera`'s image.
 fn cut_edges(camera: &CameraModel, b: &BoundingBox) -> [bool; 4] {
-    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    let k = &camera.intrinsics;
+    let (w, h) = (f64::from(k.width), f64::from(k.height));
     [b.xmin < 0.0, b.ymin < 0.0, b.xmax > w, b.ymax > h]
 }
 
 /// `b` clipped to `camera`'s image.
 fn clipped(camera: &CameraModel, b: &BoundingBox) -> BoundingBox {
-    let (w, h) = (f64::from(camera.width), f64::from(camera.height));
+    let k = &camera.intrinsics;
+    let (w, h) = (f64::from(k.width), f64::from(k.height));
     BoundingBox::new(
         b.xmin.clamp(0.0, w),
         b.ymin.clamp(0.0, h),
@@ -411,13 +413,17 @@ mod tests {
         let (mut model, top) = exact_model();
         // The point at the left border's middle at the height of an orange on the table.
         let ray = top
-            .ray_base(&Vector2::new(0.0, top.cy))
+            .ray_base(&Vector2::new(0.0, top.intrinsics.cy))
             .expect("a pixel of the image");
         let z = 0.0375;
         let along = (z - top.position.z) / ray.z;
         let on_border = top.position + ray * along;
         let outward = {
-            let d = top.ray_base(&Vector2::new(-50.0, top.cy)).expect("ray") * along + top.position
+            let d = top
+                .ray_base(&Vector2::new(-50.0, top.intrinsics.cy))
+                .expect("ray")
+                * along
+                + top.position
                 - on_border;
             Vector3::new(d.x, d.y, 0.0).normalize()
         };
@@ -429,7 +435,7 @@ mod tests {
             .camera_box(0, ObjectClass::Orange, &points, &[])
             .expect("a cut object with half its outline in the image is detected");
         assert_eq!(b.xmin, 0.0, "{b}");
-        assert!(b.xmax > 5.0 && b.ymin > 0.0 && b.ymax < f64::from(top.height));
+        assert!(b.xmax > 5.0 && b.ymin > 0.0 && b.ymax < f64::from(top.intrinsics.height));
         assert_eq!(model.stats.cut_by_border, 1);
         // Almost entirely outside: no box.
         let mut p = on_border;

@@ -55,25 +55,61 @@ pub enum CameraModelError {
     },
 }
 
-/// A calibrated camera: intrinsics, distortion and pose in the base frame.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CameraModel {
-    /// Name from the config.
-    pub name: String,
+/// Intrinsics of a camera: image size, focal lengths, principal point (continuous pixel
+/// convention) and distortion `[k1, k2, p1, p2, k3]`. [`CameraModel`] holds them and
+/// calibration (`crate::calibrate::zhang`) produces them; in `[[cameras]]` the keys stay
+/// flat (`width`, `height`, `fx`, `fy`, `cx`, `cy`, `distortion`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Intrinsics {
     /// Image width (px).
     pub width: u32,
     /// Image height (px).
     pub height: u32,
-    /// Focal lengths (px).
+    /// Focal length x (px).
     pub fx: f64,
     /// Focal length y (px).
     pub fy: f64,
-    /// Principal point (px).
+    /// Principal point x (px).
     pub cx: f64,
     /// Principal point y (px).
     pub cy: f64,
     /// `[k1, k2, p1, p2, k3]`.
     pub distortion: [f64; 5],
+}
+
+impl Intrinsics {
+    /// The intrinsics of a `[[cameras]]` entry.
+    pub fn from_config(c: &CameraConfig) -> Self {
+        Intrinsics {
+            width: c.width,
+            height: c.height,
+            fx: c.fx,
+            fy: c.fy,
+            cx: c.cx,
+            cy: c.cy,
+            distortion: c.distortion,
+        }
+    }
+
+    /// `A = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]`.
+    pub fn matrix(&self) -> Matrix3<f64> {
+        Matrix3::new(self.fx, 0.0, self.cx, 0.0, self.fy, self.cy, 0.0, 0.0, 1.0)
+    }
+
+    /// A camera model with these intrinsics at the base origin (camera frame = base frame),
+    /// so that `project` maps camera-frame points.
+    pub fn camera_model(&self, name: &str) -> Result<CameraModel, CameraModelError> {
+        CameraModel::new(name, *self, [0.0; 3], [0.0, 0.0, 0.0, 1.0], 78.0)
+    }
+}
+
+/// A calibrated camera: intrinsics (with distortion) and pose in the base frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraModel {
+    /// Name from the config.
+    pub name: String,
+    /// Image size, focal lengths, principal point, distortion.
+    pub intrinsics: Intrinsics,
     /// Rotation camera → base.
     pub rotation: UnitQuaternion<f64>,
     /// Camera origin in the base frame (m).
@@ -87,36 +123,56 @@ pub struct CameraModel {
 impl CameraModel {
     /// Builds the model from a `[[cameras]]` entry; the quaternion is normalized.
     pub fn from_config(c: &CameraConfig) -> Result<Self, CameraModelError> {
+        Self::new(
+            &c.name,
+            Intrinsics::from_config(c),
+            c.position,
+            c.orientation,
+            c.fov_diagonal_deg,
+        )
+    }
+
+    /// Builds the model of camera `name` from its intrinsics, its `position` (camera origin
+    /// in the base frame, m), its `orientation` `[qx, qy, qz, qw]` (camera → base, normalized
+    /// here) and its diagonal view angle (deg).
+    pub fn new(
+        name: &str,
+        intrinsics: Intrinsics,
+        position: [f64; 3],
+        orientation: [f64; 4],
+        fov_diagonal_deg: f64,
+    ) -> Result<Self, CameraModelError> {
         let bad = |key, value, what| CameraModelError::BadParameter {
-            camera: c.name.clone(),
+            camera: name.to_string(),
             key,
             value,
             what,
         };
-        for (key, v) in [("fx", c.fx), ("fy", c.fy)] {
+        let k = &intrinsics;
+        for (key, v) in [("fx", k.fx), ("fy", k.fy)] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(bad(key, v, "must be a finite number > 0"));
             }
         }
-        for (key, v) in [("cx", c.cx), ("cy", c.cy)] {
+        for (key, v) in [("cx", k.cx), ("cy", k.cy)] {
             if !v.is_finite() {
                 return Err(bad(key, v, "must be finite"));
             }
         }
-        if c.width == 0 || c.height == 0 {
+        if k.width == 0 || k.height == 0 {
             return Err(bad(
                 "width/height",
-                f64::from(c.width.min(c.height)),
+                f64::from(k.width.min(k.height)),
                 "must be > 0",
             ));
         }
-        if c.distortion.iter().any(|d| !d.is_finite()) {
+        if k.distortion.iter().any(|d| !d.is_finite()) {
             return Err(bad("distortion", f64::NAN, "must be finite"));
         }
-        if c.position.iter().any(|p| !p.is_finite()) {
+        if position.iter().any(|p| !p.is_finite()) {
             return Err(bad("position", f64::NAN, "must be finite"));
         }
-        let [qx, qy, qz, qw] = c.orientation;
+        let [qx, qy, qz, qw] = orientation;
         let q = Quaternion::new(qw, qx, qy, qz);
         let norm = q.norm();
         if !(norm.is_finite() && norm > 0.5) {
@@ -128,17 +184,11 @@ impl CameraModel {
         }
         let rotation = UnitQuaternion::from_quaternion(q);
         Ok(CameraModel {
-            name: c.name.clone(),
-            width: c.width,
-            height: c.height,
-            fx: c.fx,
-            fy: c.fy,
-            cx: c.cx,
-            cy: c.cy,
-            distortion: c.distortion,
+            name: name.to_string(),
+            intrinsics,
             rotation,
-            position: Vector3::from(c.position),
-            fov_diagonal: c.fov_diagonal_deg.to_radians(),
+            position: Vector3::from(position),
+            fov_diagonal: fov_diagonal_deg.to_radians(),
             r: rotation.to_rotation_matrix().into_inner(),
         })
     }
@@ -165,7 +215,7 @@ impl CameraModel {
 
     /// Distortion and its Jacobian `∂(x'', y'')/∂(x', y')`.
     pub fn distort_with_jacobian(&self, n: &Vector2<f64>) -> (Vector2<f64>, Matrix2<f64>) {
-        let [k1, k2, p1, p2, k3] = self.distortion;
+        let [k1, k2, p1, p2, k3] = self.intrinsics.distortion;
         let (x, y) = (n.x, n.y);
         let r2 = x * x + y * y;
         let radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3));
@@ -190,10 +240,8 @@ impl CameraModel {
             return None;
         }
         let d = self.distort(&Vector2::new(p.x / p.z, p.y / p.z));
-        Some(Vector2::new(
-            self.fx * d.x + self.cx,
-            self.fy * d.y + self.cy,
-        ))
+        let k = &self.intrinsics;
+        Some(Vector2::new(k.fx * d.x + k.cx, k.fy * d.y + k.cy))
     }
 
     /// Base-frame point → pixel; `None` when the point is not in front of the camera.
@@ -215,12 +263,10 @@ impl CameraModel {
         let (d, jd) = self.distort_with_jacobian(&n);
         // ∂(x', y')/∂p
         let jn = Matrix2x3::new(iz, 0.0, -p.x * iz * iz, 0.0, iz, -p.y * iz * iz);
-        let jk = Matrix2::new(self.fx, 0.0, 0.0, self.fy);
+        let k = &self.intrinsics;
+        let jk = Matrix2::new(k.fx, 0.0, 0.0, k.fy);
         let j = jk * jd * jn * self.r.transpose();
-        Some((
-            Vector2::new(self.fx * d.x + self.cx, self.fy * d.y + self.cy),
-            j,
-        ))
+        Some((Vector2::new(k.fx * d.x + k.cx, k.fy * d.y + k.cy), j))
     }
 
     /// Pixel → undistorted normalized coordinates `(x', y')` (the ray `(x', y', 1)` in the
@@ -236,7 +282,8 @@ impl CameraModel {
         pixel: &Vector2<f64>,
         guess: Option<Vector2<f64>>,
     ) -> Result<Vector2<f64>, CameraModelError> {
-        let target = Vector2::new((pixel.x - self.cx) / self.fx, (pixel.y - self.cy) / self.fy);
+        let k = &self.intrinsics;
+        let target = Vector2::new((pixel.x - k.cx) / k.fx, (pixel.y - k.cy) / k.fy);
         let fail = || CameraModelError::Undistort {
             camera: self.name.clone(),
             u: pixel.x,
@@ -245,7 +292,7 @@ impl CameraModel {
         if !(target.x.is_finite() && target.y.is_finite()) {
             return Err(fail());
         }
-        if self.distortion.iter().all(|&d| d == 0.0) {
+        if k.distortion.iter().all(|&d| d == 0.0) {
             return Ok(target);
         }
         // Newton's method on distort(n) = target, started at the distorted point.
@@ -280,8 +327,8 @@ impl CameraModel {
     pub fn contains(&self, pixel: &Vector2<f64>) -> bool {
         pixel.x >= 0.0
             && pixel.y >= 0.0
-            && pixel.x <= f64::from(self.width)
-            && pixel.y <= f64::from(self.height)
+            && pixel.x <= f64::from(self.intrinsics.width)
+            && pixel.y <= f64::from(self.intrinsics.height)
     }
 
     /// Optical axis (camera z) in the base frame.
@@ -409,7 +456,8 @@ mod tests {
             let c = test_camera([k1, k2, p1, p2, k3]);
             let n = Vector2::new(x, y);
             let d = c.distort(&n);
-            let px = Vector2::new(c.fx * d.x + c.cx, c.fy * d.y + c.cy);
+            let k = &c.intrinsics;
+            let px = Vector2::new(k.fx * d.x + k.cx, k.fy * d.y + k.cy);
             // A lens whose polynomial folds over inside this range is allowed to fail,
             // but never to return a wrong ray.
             if let Ok(back) = c.undistort(&px) {

@@ -19,7 +19,7 @@ pub mod localize;
 pub mod v4l2;
 
 pub use bbox::BoundingBox;
-pub use camera::{CameraModel, CameraModelError};
+pub use camera::{CameraModel, CameraModelError, Intrinsics};
 pub use capture::{Camera, CameraError};
 pub use detect::{DetectError, Detection, Detector};
 pub use frame::{ImageFrame, PixelFormat};

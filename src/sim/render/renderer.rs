@@ -390,7 +390,10 @@ pub fn boxes_from_ids(
 impl SimRenderer {
     /// Precomputes the ray of every pixel of `model`.
     pub fn new(model: &CameraModel) -> Self {
-        let (w, h) = (model.width as usize, model.height as usize);
+        let (w, h) = (
+            model.intrinsics.width as usize,
+            model.intrinsics.height as usize,
+        );
         let r = model.rotation_matrix().cast::<f32>();
         let mut rays = Vec::with_capacity(w * h);
         let mut max_radius: f64 = 0.0;
@@ -937,7 +940,13 @@ impl SimRenderer {
         if dist <= radius {
             return Some((0, self.width, 0, self.height));
         }
-        let step = GRID as f32 / self.model.fx.min(self.model.fy).max(1.0) as f32;
+        let step = GRID as f32
+            / self
+                .model
+                .intrinsics
+                .fx
+                .min(self.model.intrinsics.fy)
+                .max(1.0) as f32;
         let grown = radius + 2.0 * step * dist;
         let (mut x0, mut y0, mut x1, mut y1) = (usize::MAX, usize::MAX, 0, 0);
         let sample = |x: usize, y: usize| -> bool {
@@ -1102,7 +1111,7 @@ mod tests {
         let w = World::demo();
         for cam in &cams {
             let (_, ids) = render(cam, &w, 1);
-            let boxes = boxes_from_ids(&ids, cam.width as usize, w.objects.len());
+            let boxes = boxes_from_ids(&ids, cam.intrinsics.width as usize, w.objects.len());
             for (obj, b) in w.objects.iter().zip(&boxes) {
                 let Some((b, _)) = b else {
                     // The side camera may not see everything; the top camera must.

@@ -133,20 +133,21 @@ pub fn jitter_camera(
         rng.random_range(-1.0..1.0),
     );
     let turn = UnitQuaternion::from_scaled_axis(axis * turn_rad);
+    let k = &m.intrinsics;
     let mut cfg = crate::vision::config::CameraConfig {
         name: m.name.clone(),
-        width: m.width,
-        height: m.height,
-        fx: m.fx * rng.random_range(0.95..1.05),
-        fy: m.fy,
-        cx: m.cx,
-        cy: m.cy,
-        distortion: m.distortion,
+        width: k.width,
+        height: k.height,
+        fx: k.fx * rng.random_range(0.95..1.05),
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+        distortion: k.distortion,
         position: [0.0; 3],
         orientation: [0.0, 0.0, 0.0, 1.0],
         fov_diagonal_deg: m.fov_diagonal.to_degrees(),
     };
-    cfg.fy = cfg.fx * (m.fy / m.fx);
+    cfg.fy = cfg.fx * (k.fy / k.fx);
     let p = m.position + d;
     cfg.position = [p.x, p.y, p.z];
     let q = turn * m.rotation;

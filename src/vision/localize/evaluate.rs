@@ -74,8 +74,8 @@ pub fn visible_grid(
                     c.project(&p).is_some_and(|uv| {
                         uv.x >= margin_px
                             && uv.y >= margin_px
-                            && uv.x <= f64::from(c.width) - margin_px
-                            && uv.y <= f64::from(c.height) - margin_px
+                            && uv.x <= f64::from(c.intrinsics.width) - margin_px
+                            && uv.y <= f64::from(c.intrinsics.height) - margin_px
                     })
                 });
                 if seen {

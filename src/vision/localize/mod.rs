@@ -287,8 +287,8 @@ impl Localizer {
         let m = self.config.border_margin_px;
         b.xmin <= m
             || b.ymin <= m
-            || b.xmax >= f64::from(camera.width) - m
-            || b.ymax >= f64::from(camera.height) - m
+            || b.xmax >= f64::from(camera.intrinsics.width) - m
+            || b.ymax >= f64::from(camera.intrinsics.height) - m
     }
 
     /// [`Localizer::localize_views_with`] without the border check (the shape correction
@@ -612,7 +612,10 @@ mod tests {
             BoundingBox::from_centre(uv.x, uv.y, 30.0, 30.0)
         };
         let top = loc.top();
-        let (w, h) = (f64::from(top.width), f64::from(top.height));
+        let (w, h) = (
+            f64::from(top.intrinsics.width),
+            f64::from(top.intrinsics.height),
+        );
         let margin = config.localization.border_margin_px;
         assert!(margin > 0.0);
         // Cut on each side in turn: clipped exactly to the border, and just inside the margin.

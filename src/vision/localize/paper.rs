@@ -62,7 +62,7 @@ pub struct PaperSolution {
 
 /// Per-pixel angle `k` (rad/px) of a camera.
 pub fn pixel_angle(camera: &CameraModel, model: PixelAngle) -> f64 {
-    let n = f64::from(camera.width).hypot(f64::from(camera.height));
+    let n = f64::from(camera.intrinsics.width).hypot(f64::from(camera.intrinsics.height));
     match model {
         PixelAngle::Paper => (camera.fov_diagonal / n).tan(),
         PixelAngle::Pinhole => 2.0 * (camera.fov_diagonal / 2.0).tan() / n,
@@ -87,10 +87,10 @@ pub fn localize(
     }
     let k_t = pixel_angle(top, params.pixel_angle);
     let k_s = pixel_angle(side, params.pixel_angle);
-    let u_t = (f64::from(top.width) - (top_box.xmin + top_box.xmax)) / 2.0;
-    let v_t = (f64::from(top.height) - (top_box.ymin + top_box.ymax)) / 2.0;
-    let w_s = (f64::from(side.width) - (side_box.xmin + side_box.xmax)) / 2.0;
-    let u_s = (f64::from(side.height) - (side_box.ymin + side_box.ymax)) / 2.0;
+    let u_t = (f64::from(top.intrinsics.width) - (top_box.xmin + top_box.xmax)) / 2.0;
+    let v_t = (f64::from(top.intrinsics.height) - (top_box.ymin + top_box.ymax)) / 2.0;
+    let w_s = (f64::from(side.intrinsics.width) - (side_box.xmin + side_box.xmax)) / 2.0;
+    let u_s = (f64::from(side.intrinsics.height) - (side_box.ymin + side_box.ymax)) / 2.0;
 
     let a = w_s * k_s;
     let b = v_t * k_t;
