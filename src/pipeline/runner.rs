@@ -33,7 +33,7 @@ use super::threads::spawn_stage;
 use crate::config::Config;
 use crate::control::clock;
 use crate::control::handoff::{HandoffWriter, handoff};
-use crate::control::realtime::{RealtimeError, RealtimeReport, setup_current_thread};
+use crate::control::realtime::{RealtimeError, RealtimeReport, spawn_control};
 use crate::control::{ControlLoop, LoopEnd, LoopError, LoopStats};
 use crate::gripper::Gripper;
 use crate::model::PandaModel;
@@ -246,22 +246,18 @@ impl Pipeline {
 
         // 1. The control loop, real-time, holding the arm where it is.
         let (mut control, link) = ControlLoop::new(&config.control, &config.robot, model, driver)?;
-        let rt = config.control.realtime.clone();
         let (report_tx, report_rx) = crossbeam_channel::bounded(1);
         let stop = Arc::clone(&loop_stop);
-        let control_handle = std::thread::Builder::new()
-            .name("graspd-control".into())
-            .spawn(move || {
-                let setup = setup_current_thread(&rt);
-                let ok = setup.is_ok();
-                let _ = report_tx.send(setup);
-                if !ok {
-                    return (LoopEnd::TickLimit, *control.stats());
-                }
-                let end = control.run_supervised(&stop);
-                (end, *control.stats())
-            })
-            .map_err(spawn_err("control"))?;
+        let control_handle = spawn_control(&config.control.realtime, move |setup| {
+            let ok = setup.is_ok();
+            let _ = report_tx.send(setup);
+            if !ok {
+                return (LoopEnd::TickLimit, *control.stats());
+            }
+            let end = control.run_supervised(&stop);
+            (end, *control.stats())
+        })
+        .map_err(spawn_err("control"))?;
         let realtime = match report_rx.recv_timeout(Duration::from_secs(5)) {
             Ok(Ok(report)) => report,
             Ok(Err(e)) => {

@@ -1,5 +1,7 @@
 //! Starting a named stage thread with its `[threads]` placement (core pinning and an
-//! optional `SCHED_FIFO` priority), applied once by the thread itself before its body runs.
+//! optional `SCHED_FIFO` priority), applied once by the thread itself before its body runs,
+//! through the crate's one way to start a placed thread,
+//! [`crate::control::realtime::spawn_placed`].
 //!
 //! A placement that cannot be applied (no such core, no permission for `SCHED_FIFO`) is
 //! logged as a warning and the stage runs unplaced: only the control thread may refuse to
@@ -8,34 +10,24 @@
 use std::thread::JoinHandle;
 
 use super::config::ThreadPlacement;
+use crate::control::realtime::{Placement, place_current, spawn_placed};
+
+/// A stage's `[threads]` placement (stages never lock memory).
+fn placement_of(placement: &ThreadPlacement) -> Placement {
+    Placement {
+        core: placement.core,
+        priority: placement.priority,
+        lock_memory: false,
+    }
+}
 
 /// Applies `placement` to the calling thread; returns what could not be done.
 pub fn place_current_thread(placement: &ThreadPlacement) -> Vec<String> {
-    let mut warnings = Vec::new();
-    if let Some(core) = placement.core {
-        let ids = core_affinity::get_core_ids().unwrap_or_default();
-        match ids.into_iter().find(|c| c.id == core) {
-            Some(id) if core_affinity::set_for_current(id) => {}
-            Some(_) => warnings.push(format!("cannot pin to core {core}")),
-            None => warnings.push(format!("core {core} does not exist")),
-        }
-    }
-    if let Some(priority) = placement.priority {
-        let value = thread_priority::ThreadPriorityValue::try_from(priority.clamp(1, 99))
-            .unwrap_or_default();
-        if let Err(e) = thread_priority::set_thread_priority_and_policy(
-            thread_priority::thread_native_id(),
-            thread_priority::ThreadPriority::Crossplatform(value),
-            thread_priority::ThreadSchedulePolicy::Realtime(
-                thread_priority::RealtimeThreadSchedulePolicy::Fifo,
-            ),
-        ) {
-            warnings.push(format!(
-                "SCHED_FIFO priority {priority} not permitted: {e:?}"
-            ));
-        }
-    }
-    warnings
+    place_current(&placement_of(placement))
+        .problems
+        .iter()
+        .map(ToString::to_string)
+        .collect()
 }
 
 /// Spawns thread `name` (at most 15 characters are kept by Linux), places it, runs `body`.
@@ -49,17 +41,15 @@ where
     F: FnOnce() -> T + Send + 'static,
 {
     let label = name.to_string();
-    std::thread::Builder::new()
-        .name(name.to_string())
-        .spawn(move || {
-            for w in place_current_thread(&placement) {
-                tracing::warn!(
-                    thread = %label,
-                    "{w}; the stage runs without this placement (see [threads])"
-                );
-            }
-            body()
-        })
+    spawn_placed(name, placement_of(&placement), move |placed| {
+        for w in &placed.problems {
+            tracing::warn!(
+                thread = %label,
+                "{w}; the stage runs without this placement (see [threads])"
+            );
+        }
+        body()
+    })
 }
 
 #[cfg(test)]
