@@ -21,14 +21,16 @@
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
+use graspd::control::stats::unit_quaternion_xyzw;
 use graspd::object::ObjectClass;
-use graspd::sim::camera_error::{fit_border_visibility, fit_box_errors};
+use graspd::sim::camera_error::{fit_border_visibility, fit_box_errors, quantile};
+use graspd::sim::camera_model::fraction_in_image;
 use graspd::sim::render::scene::{Label, random_world, render_labelled};
 use graspd::sim::render::{RenderOptions, SimRenderer};
 use graspd::sim::world::{SimObject, World};
 use graspd::vision::detect::{self, Detection};
 use graspd::vision::{BoundingBox, CameraModel};
-use nalgebra::{UnitQuaternion, Vector2, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
 
@@ -99,18 +101,12 @@ pub fn run(args: &SimFitBoxesArgs) -> Result<()> {
                 }
                 let c = l.class.index();
                 labels[c] += 1;
-                let best = dets
-                    .iter()
-                    .filter(|d| d.class == l.class.name())
-                    .map(|d| (d, d.bbox.iou(&b)))
-                    .filter(|(_, iou)| *iou >= MATCH_IOU)
-                    .max_by(|a, b| a.1.total_cmp(&b.1));
-                match best {
-                    Some((d, _)) => errors[c].extend([
-                        b.xmin - d.bbox.xmin,
-                        b.ymin - d.bbox.ymin,
-                        d.bbox.xmax - b.xmax,
-                        d.bbox.ymax - b.ymax,
+                match matching(&dets, l) {
+                    Some(d) => errors[c].extend([
+                        b.xmin - d.xmin,
+                        b.ymin - d.ymin,
+                        d.xmax - b.xmax,
+                        d.ymax - b.ymax,
                     ]),
                     None => misses[c] += 1,
                 }
@@ -188,13 +184,15 @@ fn belt_world(seed: u64) -> World {
     let (c, sn) = (belt.yaw.cos(), belt.yaw.sin());
     let x = belt.centre[0] + along * c - across * sn;
     let y = belt.centre[1] + along * sn + across * c;
-    let z = belt.centre[2] + size[2] / 2.0;
     let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-3.1..3.1));
-    let mut o = SimObject::standing(class, x, y, belt.centre[2]);
-    o.position = [x, y, z];
-    o.orientation = [q.i, q.j, q.k, q.w];
-    o.size = size;
-    w.objects.push(o);
+    let object = SimObject {
+        class,
+        position: [x, y, belt.centre[2] + size[2] / 2.0],
+        orientation: [q.i, q.j, q.k, q.w],
+        size,
+        colour: class.typical_colour(),
+    };
+    w.objects.push(object);
     w
 }
 
@@ -219,13 +217,10 @@ fn measure_border(
         let Some(object) = world.objects.first() else {
             continue;
         };
-        let q = object.orientation;
-        let orientation =
-            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[3], q[0], q[1], q[2]));
         graspd::object::surface_points(
             object.class,
             &Vector3::from(object.position),
-            &orientation,
+            &unit_quaternion_xyzw(object.orientation),
             object.size,
             &mut points,
         );
@@ -242,11 +237,7 @@ fn measure_border(
             if sides == [false; 4] {
                 continue;
             }
-            let inside = points
-                .iter()
-                .filter(|p| m.project(p).is_some_and(|px: Vector2<f64>| m.contains(&px)))
-                .count() as f64
-                / points.len().max(1) as f64;
+            let inside = fraction_in_image(m, &points);
             let dets = detector.detect(&img)?;
             let found = matching(&dets, label);
             samples.push((inside, found.is_some()));
@@ -282,7 +273,7 @@ fn measure_border(
     }
     cut_edge_px.sort_by(f64::total_cmp);
     if let (Some(max), false) = (cut_edge_px.last(), cut_edge_px.is_empty()) {
-        let q = |p: f64| cut_edge_px[((p * (cut_edge_px.len() - 1) as f64).round()) as usize];
+        let q = |p: f64| quantile(&cut_edge_px, p);
         println!(
             "# detected boxes' cut edges from the border ({} edges): p50 {:.2} px, p90 {:.2} px, p99 {:.2} px, max {:.2} px",
             cut_edge_px.len(),

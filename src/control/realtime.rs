@@ -118,16 +118,12 @@ where
         .spawn(move || body(place_current(&placement)))
 }
 
-/// What the real-time setup achieved.
+/// What the control thread's real-time setup achieved.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct RealtimeReport {
-    /// Pinned to this core.
-    pub pinned_core: Option<usize>,
-    /// SCHED_FIFO at this priority.
-    pub fifo_priority: Option<u8>,
-    /// mlockall succeeded.
-    pub memory_locked: bool,
-    /// What could not be done, for the log.
+    /// The placement's result (core, priority, memory lock, problems).
+    pub placed: Placed,
+    /// The problems in words naming the control thread's keys, for the log.
     pub warnings: Vec<String>,
 }
 
@@ -172,12 +168,7 @@ fn realtime_report(
     if config.require_realtime && !warnings.is_empty() {
         return Err(RealtimeError(warnings.join("; ")));
     }
-    Ok(RealtimeReport {
-        pinned_core: placed.pinned_core,
-        fifo_priority: placed.fifo_priority,
-        memory_locked: placed.memory_locked,
-        warnings,
-    })
+    Ok(RealtimeReport { placed, warnings })
 }
 
 /// Spawns the control thread ([`CONTROL_THREAD`]), set up first with `config` (pinning,
@@ -248,7 +239,7 @@ mod tests {
         let (name, setup) = handle.join().expect("join");
         assert_eq!(name.as_deref(), Some(CONTROL_THREAD));
         let report = setup.expect("not required");
-        assert_eq!(report.pinned_core, None);
+        assert_eq!(report.placed.pinned_core, None);
         assert!(report.warnings[0].contains("4095"), "{report:?}");
     }
 }

@@ -122,7 +122,7 @@ fn surface_points(o: &TrialObject, out: &mut Vec<Vector3<f64>>) {
 }
 
 /// The fraction of `points` that project into `camera`'s image.
-fn fraction_in_image(camera: &CameraModel, points: &[Vector3<f64>]) -> f64 {
+pub fn fraction_in_image(camera: &CameraModel, points: &[Vector3<f64>]) -> f64 {
     let inside = points
         .iter()
         .filter(|p| {
