@@ -25,8 +25,9 @@
 //!   material point between the pads moves [`SLIP_LIMIT_M`] from the TCP, has `slipped`;
 //! - any contact of the hand with the table or the belt is a `collision`;
 //! - after release the object must come to rest (speed below [`REST_SPEED`] for
-//!   [`REST_S`]) standing on the table within the place tolerance (horizontal), else
-//!   `misplaced`.
+//!   [`REST_S`], on the table or the belt and touched by no part of the hand, so a bowl
+//!   still pinched or leaning on a pad is not yet placed) standing on the table within the
+//!   place tolerance (horizontal), else `misplaced`.
 
 use std::f64::consts::PI;
 
@@ -560,7 +561,9 @@ impl SimWorld {
         // After release: wait for the object to rest, then judge the place.
         if self.released.is_some() && self.rest.is_none() {
             let (v, _) = self.physics.object_velocity();
-            if v.norm() < REST_SPEED && contacts.object_on_environment {
+            let touched =
+                contacts.hand_on_object || contacts.left_on_object || contacts.right_on_object;
+            if v.norm() < REST_SPEED && contacts.object_on_environment && !touched {
                 self.resting_s += DT;
             } else {
                 self.resting_s = 0.0;
@@ -695,4 +698,135 @@ pub fn empty_render_world(config: &WorldConfig, belt: bool) -> World {
     }
     w.objects.clear();
     w
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::gripper::Gripper;
+    use rand::SeedableRng;
+
+    /// Steps the world with the TCP moving in a straight line from `from` to `to` at
+    /// `speed` (m/s), keeping its orientation; `each` sees the world after every step.
+    fn glide(
+        world: &mut SimWorld,
+        gripper: &mut SimGripper,
+        from: &Isometry3<f64>,
+        to: Vector3<f64>,
+        speed: f64,
+        each: &mut dyn FnMut(&SimWorld),
+    ) -> Isometry3<f64> {
+        let start = from.translation.vector;
+        let steps = (((to - start).norm() / speed) / DT).ceil().max(1.0) as u32;
+        let mut tcp = *from;
+        for k in 1..=steps {
+            let p = start + (to - start) * (f64::from(k) / f64::from(steps));
+            tcp = Isometry3::from_parts(p.into(), from.rotation);
+            world.step(DT, &tcp, gripper).expect("step");
+            each(world);
+        }
+        tcp
+    }
+
+    fn touched(world: &SimWorld) -> bool {
+        let c = world.physics.contacts();
+        c.hand_on_object || c.left_on_object || c.right_on_object
+    }
+
+    /// A released object that a finger still pushes slowly across the table is not at rest:
+    /// the rest that judges a place starts only once no part of the hand touches it.
+    #[test]
+    fn a_released_object_still_touched_by_a_finger_is_not_at_rest() {
+        let config = Config::embedded_sim().expect("sim config");
+        let mut gripper = SimGripper::new(&config.gripper);
+        let mut rng = SmallRng::seed_from_u64(7);
+        let mut world =
+            SimWorld::new_static(&config.world, &gripper, ObjectClass::Orange, &mut rng)
+                .expect("world");
+        let mut nothing = |_: &SimWorld| {};
+        let parked = parked();
+        let tcp = glide(
+            &mut world,
+            &mut gripper,
+            &parked,
+            parked.translation.vector,
+            1.0,
+            &mut nothing,
+        );
+        for _ in 0..300 {
+            world.step(DT, &tcp, &mut gripper).expect("settle");
+        }
+        let centre = world.object().position;
+        let above = glide(
+            &mut world,
+            &mut gripper,
+            &tcp,
+            centre + Vector3::new(0.0, 0.0, 0.12),
+            0.3,
+            &mut nothing,
+        );
+        let at = glide(&mut world, &mut gripper, &above, centre, 0.1, &mut nothing);
+        gripper.close().expect("close");
+        for _ in 0..2000 {
+            world.step(DT, &at, &mut gripper).expect("close");
+            if world.is_held() {
+                break;
+            }
+        }
+        assert!(
+            world.is_held(),
+            "the orange was not grasped: {:?}",
+            world.last_grasp_check()
+        );
+        gripper.open().expect("open");
+        for _ in 0..30 {
+            world.step(DT, &at, &mut gripper).expect("open");
+        }
+        assert!(world.released_at().is_some());
+
+        // Push it with a pad along the closing axis at 3 mm/s (slower than REST_SPEED),
+        // then lift the hand away; note which steps the hand touched it.
+        let window = (REST_S / DT).round() as usize;
+        let mut history: Vec<bool> = Vec::new();
+        let mut rest_step = None;
+        let mut watch = |w: &SimWorld| {
+            history.push(touched(w));
+            if rest_step.is_none() && w.rest_position().is_some() {
+                rest_step = Some(history.len());
+            }
+        };
+        let closing = at.rotation * Vector3::y();
+        let pushed = glide(
+            &mut world,
+            &mut gripper,
+            &at,
+            centre + closing * 0.012,
+            0.003,
+            &mut watch,
+        );
+        let _ = glide(
+            &mut world,
+            &mut gripper,
+            &pushed,
+            pushed.translation.vector + Vector3::new(0.0, 0.0, 0.15),
+            0.1,
+            &mut watch,
+        );
+        for _ in 0..1000 {
+            world.step(DT, &parked, &mut gripper).expect("wait");
+            watch(&world);
+        }
+        let pushes = history.iter().filter(|&&t| t).count();
+        assert!(
+            pushes > 2 * window,
+            "the pad touched the orange for only {pushes} steps"
+        );
+        let rest = rest_step.expect("the orange came to rest after the hand left");
+        let before = &history[rest.saturating_sub(window)..rest];
+        assert!(
+            before.iter().all(|&t| !t),
+            "rest declared at step {rest} while the hand touched the orange in the {window} steps before"
+        );
+    }
 }
