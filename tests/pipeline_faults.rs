@@ -39,7 +39,7 @@ fn start(config: &graspd::config::Config, modify: impl FnOnce(&mut PipelineParts
     let (planner, record) = ApproachPlanner::new(SPEED);
     let (mut parts, faults) = sim_parts(config, Box::new(planner));
     modify(&mut parts);
-    let pipeline = Pipeline::start(config, parts).expect("pipeline starts");
+    let pipeline = Pipeline::start(config.pipeline_settings(), parts).expect("pipeline starts");
     Run {
         pipeline,
         record,

@@ -1,14 +1,15 @@
 //! The one place that builds the configured parts: the robot driver ([`robot`]: sim or
 //! Panda, for the use at hand), the hardware hand ([`gripper`]), the cameras
 //! ([`cameras`]: sim, files, V4L2), the detector ([`detector`]: the configured one or the
-//! HSV fallback) and the daemon's [`crate::pipeline::PipelineParts`] around them
-//! ([`parts`]). `graspd run`, `teach`, `calibrate record`, `doctor` and the batch trials
+//! HSV fallback), the task planner `pipeline.planner` names ([`planner`]) and the daemon's
+//! [`crate::pipeline::PipelineParts`] around them ([`parts`]). `graspd run`, `teach`, `calibrate record`, `doctor` and the batch trials
 //! call it; the CLI files only parse arguments and report.
 
 pub mod cameras;
 pub mod detector;
 pub mod gripper;
 pub mod parts;
+pub mod planner;
 pub mod robot;
 
 pub use detector::detector_from_config;

@@ -29,9 +29,8 @@ use std::time::{Duration, Instant};
 use crate::control::{ControlLoop, LoopEnd, LoopMode, LoopStats, RestReason};
 use crate::model::{JointVector, PandaModel};
 use crate::motion::teach::{CompliantArm, TeachError, TeachSetup};
-use crate::pipeline::capture::RETRY_PAUSE;
 use crate::robot::RobotDriver;
-use crate::vision::capture::{Camera, CameraError};
+use crate::vision::capture::{Camera, CameraError, RETRY_PAUSE};
 use crate::vision::frame::{ImageFrame, monotonic_now};
 use crate::vision::image_io::{ImageError, write_image};
 

@@ -37,8 +37,10 @@ pub struct DoctorArgs {
 /// Runs every check, prints the report, fails when any check failed.
 pub fn run(args: &DoctorArgs) -> Result<()> {
     let config = load_config(args.config.as_deref())?;
-    let mut checks =
-        preflight::host_checks(&HostFacts::read(config.control.realtime.core), &config);
+    let mut checks = preflight::host_checks(
+        &HostFacts::read(config.control.realtime.core),
+        &config.host_needs(),
+    );
     if config.robot.backend == RobotBackend::Franka {
         checks.extend(robot_checks(&config, args.ping_count));
     }

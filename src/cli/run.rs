@@ -17,10 +17,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
+use graspd::assembly::planner::planner_from_config;
 use graspd::assembly::{self, AssembledRobot};
 use graspd::bounds::{self, Bounds};
 use graspd::control::{LoopMode, LoopStats};
-use graspd::pipeline::{Pipeline, PipelineSnapshot, tap, tasks};
+use graspd::pipeline::{Pipeline, PipelineSnapshot, tap};
 use graspd::service;
 use graspd::service::stop_signal::StopSignals;
 
@@ -115,7 +116,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         return Ok(());
     }
     let signals = StopSignals::install().context("installing the SIGTERM and SIGINT handlers")?;
-    let planner = tasks::planner_from_config(&config);
+    let planner = planner_from_config(&config);
     let hand = assembly::hardware_gripper(&config)?;
     let (parts, notes) = assembly::parts_with_gripper(&config, model, driver, planner, hand)?;
     for note in &notes {
@@ -127,7 +128,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     } else {
         (tap::TapSenders::off(), None)
     };
-    let mut pipeline = Pipeline::start_tapped(&config, parts, taps)?;
+    let mut pipeline = Pipeline::start_tapped(config.pipeline_settings(), parts, taps)?;
     let ctl_stop = Arc::new(AtomicBool::new(false));
     let _control = run_control::start(&config, &pipeline, Arc::clone(&ctl_stop))?;
     let recorder = match tap_ends {

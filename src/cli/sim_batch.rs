@@ -250,7 +250,7 @@ fn record_trial(
     realtime: bool,
 ) -> Result<()> {
     use graspd::experiment::trial::{Recording, run_trial_observed};
-    use graspd::record::trial::TrialRecorder;
+    use graspd::experiment::trial_recording::TrialRecorder;
     let Some(spec) = specs.get(n) else {
         bail!(
             "--trial {n}: the batch has {} trials (0 to {})",

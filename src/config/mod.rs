@@ -105,6 +105,34 @@ impl Config {
         }
     }
 
+    /// The sections `crate::pipeline::Pipeline::start` reads.
+    pub fn pipeline_settings(&self) -> crate::pipeline::PipelineSettings<'_> {
+        crate::pipeline::PipelineSettings {
+            pipeline: &self.pipeline,
+            threads: &self.threads,
+            control: &self.control,
+            robot: &self.robot,
+        }
+    }
+
+    /// What `graspd doctor`'s host checks need of the file (`[control.realtime]`, the
+    /// `[threads]` cores, whether the backend needs real time).
+    pub fn host_needs(&self) -> crate::service::preflight::HostNeeds {
+        let t = &self.threads;
+        crate::service::preflight::HostNeeds {
+            realtime_required: self.robot.backend == RobotBackend::Franka
+                || self.control.realtime.require_realtime,
+            realtime: self.control.realtime.clone(),
+            stage_cores: vec![
+                ("capture", t.capture.core),
+                ("inference", t.inference.core),
+                ("estimation", t.estimation.core),
+                ("planner", t.planner.core),
+                ("world", t.world.core),
+            ],
+        }
+    }
+
     /// The effective configuration as TOML (every default written out).
     pub fn to_toml_string(&self) -> String {
         // Serializing plain structs of numbers, strings and arrays cannot fail;

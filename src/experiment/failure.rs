@@ -159,6 +159,29 @@ pub fn classify(f: &TrialFacts<'_>) -> Option<FailureReason> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::object::ObjectClass;
+    use crate::plan::conveyor::occluded_track;
+    use crate::plan::task::ObjectTrack;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn an_object_pushed_off_its_predicted_path_counts_as_a_lost_track() {
+        let on_belt = |t: f64, dx: f64| ObjectTrack {
+            class: ObjectClass::Bowl,
+            t,
+            position: Vector3::new(0.5 + dx, -0.25 + 0.06 * (t - 1.0), 0.05),
+            velocity: Vector3::new(0.0, 0.06, 0.0),
+            acceleration: Vector3::zeros(),
+        };
+        // Held at t = 1 s; one second later seen 0.2 m off the belt's line, inside the
+        // planned occlusion (until 3 s).
+        let lost = occluded_track(&on_belt(1.0, 0.0), Some(&on_belt(2.0, 0.2)), 2.1, 3.0, 0.4)
+            .unwrap_err();
+        assert_eq!(
+            FailureReason::of_planner_abort(&lost),
+            FailureReason::LostTrack
+        );
+    }
 
     #[test]
     fn names_are_distinct_snake_case() {

@@ -13,7 +13,7 @@ use std::time::Duration;
 use super::channel::DropOldestSender;
 use super::status::{EventKind, Shared, Throttle};
 use crate::control::clock;
-use crate::vision::capture::{Camera, CameraError};
+use crate::vision::capture::{Camera, CameraError, RETRY_PAUSE};
 use crate::vision::frame::{ImageFrame, monotonic_now};
 
 /// A camera and how the capture thread drives it.
@@ -27,9 +27,6 @@ pub struct CameraSource {
     /// `CLOCK_MONOTONIC`, like a folder replay).
     pub restamp: bool,
 }
-
-/// Pause after a failed grab before the next attempt.
-pub const RETRY_PAUSE: Duration = Duration::from_millis(20);
 
 /// The body of camera `index`'s capture thread; returns when `stop` is set or the
 /// inference thread is gone.

@@ -18,7 +18,6 @@
 //!   time limits); [`threads`]: starting a placed stage thread.
 //! - [`channel`]: drop-oldest channels; [`clock`]: host ↔ robot clock mapping.
 //! - [`capture`], [`inference`], [`estimation`], [`planner`]: the stage bodies;
-//!   [`tasks`]: the planner `pipeline.planner` names (the plans are in `crate::plan`);
 //!   [`operator`]: a person's requests (pause, resume, recover, live settings) to the
 //!   planner thread; [`status_json`]: the state `graspd ctl status` returns.
 //! - The shared simulated world (snapshots for the sim cameras, the sim hand) is
@@ -44,9 +43,11 @@ pub mod status;
 pub mod status_json;
 pub mod status_words;
 pub mod tap;
-pub mod tasks;
 pub mod threads;
 
 pub use config::{PipelineConfig, ThreadPlacement, ThreadsConfig};
-pub use runner::{Pipeline, PipelineEnd, PipelineError, PipelineParts, SimWorldParts, VisionParts};
+pub use runner::{
+    Pipeline, PipelineEnd, PipelineError, PipelineParts, PipelineSettings, SimWorldParts,
+    VisionParts,
+};
 pub use status::{EventKind, PipelineEvent, PipelineSnapshot};

@@ -23,6 +23,7 @@ use nalgebra::Isometry3;
 
 use super::capture::{CameraSource, run_capture};
 use super::channel::drop_oldest;
+use super::config::{PipelineConfig, ThreadsConfig};
 use super::estimation::{ClassTrackers, run_estimation};
 use super::inference::InferenceStage;
 use super::operator::{Operator, operator_channel};
@@ -30,15 +31,15 @@ use super::planner::{PlannerEnd, PlannerStage};
 use super::status::{EventKind, PipelineSnapshot, Shared};
 use super::tap::{TapSenders, TrackTap, VisionTap};
 use super::threads::spawn_stage;
-use crate::config::Config;
 use crate::control::clock;
 use crate::control::handoff::{HandoffWriter, handoff};
 use crate::control::realtime::{RealtimeError, RealtimeReport, spawn_control};
-use crate::control::{ControlLoop, LoopEnd, LoopError, LoopStats};
+use crate::control::{ControlConfig, ControlLoop, LoopEnd, LoopError, LoopStats};
 use crate::gripper::Gripper;
 use crate::model::PandaModel;
 use crate::plan::task::{ObjectTrack, TaskPlanner};
 use crate::robot::RobotDriver;
+use crate::robot::config::RobotConfig;
 use crate::sim::world::World;
 use crate::sim::world_thread::{HandView, SharedSimGripper, WorldModel, WorldPublisher};
 use crate::vision::{CameraError, DetectError, Detector, LocalizeError, Localizer};
@@ -128,6 +129,21 @@ pub struct PipelineParts {
     pub world: Option<SimWorldParts>,
 }
 
+/// The sections of the file the pipeline itself reads (`config::Config::pipeline_settings`
+/// builds it): its rates and queues, the stages' thread placement, the control loop's and
+/// the robot's sections.
+#[derive(Debug, Clone, Copy)]
+pub struct PipelineSettings<'a> {
+    /// `[pipeline]`.
+    pub pipeline: &'a PipelineConfig,
+    /// `[threads]`.
+    pub threads: &'a ThreadsConfig,
+    /// `[control]`.
+    pub control: &'a ControlConfig,
+    /// `[robot]`.
+    pub robot: &'a RobotConfig,
+}
+
 /// How the pipeline ended.
 #[derive(Debug, Clone)]
 pub struct PipelineEnd {
@@ -196,14 +212,17 @@ fn run_world(mut parts: SimWorldParts, rate_hz: f64, shared: Arc<Shared>, stop: 
 
 impl Pipeline {
     /// Starts every stage (see the module doc for the order).
-    pub fn start(config: &Config, parts: PipelineParts) -> Result<Self, PipelineError> {
+    pub fn start(
+        config: PipelineSettings<'_>,
+        parts: PipelineParts,
+    ) -> Result<Self, PipelineError> {
         Self::start_tapped(config, parts, TapSenders::off())
     }
 
     /// [`start`](Self::start), the stages offering their data to `taps` (a recorder's:
     /// [`super::tap::taps`]).
     pub fn start_tapped(
-        config: &Config,
+        config: PipelineSettings<'_>,
         parts: PipelineParts,
         taps: TapSenders,
     ) -> Result<Self, PipelineError> {
@@ -212,8 +231,7 @@ impl Pipeline {
             tracks: track_tap,
             planner: planner_tap,
         } = taps;
-        let p = &config.pipeline;
-        let threads = &config.threads;
+        let (p, threads) = (config.pipeline, config.threads);
         let PipelineParts {
             vision,
             model,
@@ -245,7 +263,7 @@ impl Pipeline {
         let stage_stop = Arc::new(AtomicBool::new(false));
 
         // 1. The control loop, real-time, holding the arm where it is.
-        let (mut control, link) = ControlLoop::new(&config.control, &config.robot, model, driver)?;
+        let (mut control, link) = ControlLoop::new(config.control, config.robot, model, driver)?;
         let (report_tx, report_rx) = crossbeam_channel::bounded(1);
         let stop = Arc::clone(&loop_stop);
         let control_handle = spawn_control(&config.control.realtime, move |setup| {
@@ -334,13 +352,13 @@ impl Pipeline {
 
     fn start_vision(
         &mut self,
-        config: &Config,
+        config: PipelineSettings<'_>,
         vision: VisionParts,
         track_w: HandoffWriter<Option<ObjectTrack>>,
         vision_tap: VisionTap,
         track_tap: TrackTap,
     ) -> Result<(), PipelineError> {
-        let (p, threads) = (&config.pipeline, &config.threads);
+        let (p, threads) = (config.pipeline, config.threads);
         let shared = Arc::clone(&self.shared);
         let stage_stop = Arc::clone(&self.stage_stop);
         let VisionParts {

@@ -957,10 +957,8 @@ mod tests {
         gone.position.x += 0.2;
         let lost = occluded_track(&held, Some(&gone), 2.1, blind_until, stale_s).unwrap_err();
         assert!(lost.contains("track was lost"), "{lost}");
-        assert_eq!(
-            crate::experiment::failure::FailureReason::of_planner_abort(&lost),
-            crate::experiment::failure::FailureReason::LostTrack
-        );
+        // (That it counts as `lost_track` in the batch tables is tested beside the
+        // classification, `experiment::failure`.)
     }
 
     /// Steps `plan` from `from` to `to` (s) every 5 ms with `object` (the arm reported

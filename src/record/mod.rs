@@ -33,7 +33,6 @@ pub mod live;
 pub mod mcap;
 pub mod replay;
 pub mod topics;
-pub mod trial;
 
 pub use mcap::{McapError, McapWriter};
 pub use replay::{ReadError, RecordingSummary, Stopped, TopicSummary, summarize};

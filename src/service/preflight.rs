@@ -27,7 +27,20 @@
 
 use std::fmt;
 
-use crate::config::{Config, RobotBackend};
+use crate::control::config::RealtimeConfig;
+
+/// What the host must give the configuration (built from the whole file by
+/// `config::Config::host_needs`): whether it needs real time, the control loop's
+/// real-time settings, and the cores the other stages are pinned to.
+#[derive(Debug, Clone)]
+pub struct HostNeeds {
+    /// The Franka backend or `control.realtime.require_realtime`: real-time problems fail.
+    pub realtime_required: bool,
+    /// `[control.realtime]`.
+    pub realtime: RealtimeConfig,
+    /// `[threads]`: each non-control stage's name and the core it is pinned to.
+    pub stage_cores: Vec<(&'static str, Option<usize>)>,
+}
 
 /// How a check came out.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -197,23 +210,18 @@ pub fn parse_cpu_list(text: &str) -> Vec<usize> {
     cores
 }
 
-/// Whether the config needs real-time scheduling (then RT problems are failures).
-pub fn needs_realtime(config: &Config) -> bool {
-    config.robot.backend == RobotBackend::Franka || config.control.realtime.require_realtime
-}
-
 fn limit_text(l: Option<u64>) -> String {
     l.map_or("unlimited".into(), |v| v.to_string())
 }
 
-/// The host checks for `config`, judged on `facts`.
-pub fn host_checks(facts: &HostFacts, config: &Config) -> Vec<Check> {
-    let bad = if needs_realtime(config) {
+/// The host checks for what the configuration `needs`, judged on `facts`.
+pub fn host_checks(facts: &HostFacts, needs: &HostNeeds) -> Vec<Check> {
+    let bad = if needs.realtime_required {
         Verdict::Fail
     } else {
         Verdict::Warn
     };
-    let rt = &config.control.realtime;
+    let rt = &needs.realtime;
     let mut checks = Vec::new();
 
     checks.push(match facts.realtime.as_deref() {
@@ -256,7 +264,7 @@ pub fn host_checks(facts: &HostFacts, config: &Config) -> Vec<Check> {
         ),
     });
 
-    checks.push(placement_check(facts, config, bad));
+    checks.push(placement_check(facts, needs, bad));
 
     let prio_needed = u64::from(rt.priority);
     checks.push(match facts.rtprio.0 {
@@ -297,9 +305,9 @@ pub fn host_checks(facts: &HostFacts, config: &Config) -> Vec<Check> {
     checks
 }
 
-fn placement_check(facts: &HostFacts, config: &Config, bad: Verdict) -> Check {
+fn placement_check(facts: &HostFacts, needs: &HostNeeds, bad: Verdict) -> Check {
     let name = "core_placement";
-    let Some(core) = config.control.realtime.core else {
+    let Some(core) = needs.realtime.core else {
         return Check::problem(
             name,
             bad,
@@ -307,18 +315,12 @@ fn placement_check(facts: &HostFacts, config: &Config, bad: Verdict) -> Check {
             "pin the control thread to an isolated core (control.realtime.core, isolcpus=)",
         );
     };
-    let t = &config.threads;
-    let pinned_beside: Vec<&str> = [
-        ("capture", t.capture.core),
-        ("inference", t.inference.core),
-        ("estimation", t.estimation.core),
-        ("planner", t.planner.core),
-        ("world", t.world.core),
-    ]
-    .into_iter()
-    .filter(|(_, c)| *c == Some(core))
-    .map(|(n, _)| n)
-    .collect();
+    let pinned_beside: Vec<&str> = needs
+        .stage_cores
+        .iter()
+        .filter(|(_, c)| *c == Some(core))
+        .map(|(n, _)| *n)
+        .collect();
     if !pinned_beside.is_empty() {
         return Check::problem(
             name,
@@ -458,8 +460,10 @@ mod tests {
         }
     }
 
-    fn lab() -> Config {
-        Config::load(std::path::Path::new("config/lab.toml")).expect("lab.toml")
+    fn lab() -> HostNeeds {
+        crate::config::Config::load(std::path::Path::new("config/lab.toml"))
+            .expect("lab.toml")
+            .host_needs()
     }
 
     fn verdicts(checks: &[Check]) -> Vec<(&str, Verdict)> {
@@ -504,7 +508,9 @@ mod tests {
         assert!(checks[0].detail.contains("does not exist"), "{}", checks[0]);
         assert!(checks[3].fix.contains("realtime"), "{}", checks[3]);
         // The sim config needs no real time: the same host only warns.
-        let sim = Config::embedded_sim().expect("sim config");
+        let sim = crate::config::Config::embedded_sim()
+            .expect("sim config")
+            .host_needs();
         let checks = host_checks(&plain, &sim);
         assert!(
             checks.iter().all(|c| c.verdict != Verdict::Fail),
@@ -523,9 +529,10 @@ mod tests {
         let c = placement_check(&host, &lab(), Verdict::Fail);
         assert_eq!(c.verdict, Verdict::Fail, "{c}");
         assert!(c.detail.contains("YOLO"), "{c}");
-        let mut pinned = lab();
+        let mut pinned =
+            crate::config::Config::load(std::path::Path::new("config/lab.toml")).expect("lab.toml");
         pinned.threads.inference.core = Some(3);
-        let c = placement_check(&rt_host(), &pinned, Verdict::Fail);
+        let c = placement_check(&rt_host(), &pinned.host_needs(), Verdict::Fail);
         assert!(c.detail.contains("inference"), "{c}");
     }
 

@@ -125,6 +125,10 @@ impl CameraError {
     }
 }
 
+/// Pause after a failed grab before the next attempt (the capture stage's threads and
+/// `graspd calibrate record` both wait this long).
+pub const RETRY_PAUSE: Duration = Duration::from_millis(20);
+
 /// A source of frames.
 pub trait Camera: Send {
     /// The camera's configured name.

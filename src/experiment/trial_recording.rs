@@ -7,15 +7,15 @@
 //! the object (true position, the tracker's estimate and its 1 s prediction), the meeting
 //! point, the set-point trail and the planned path of each motion, the hand, the loop's statistics and the task steps —
 //! no camera images, boxes or innovations (`graspd run --record` has those). Rates as in
-//! [`super`], of simulated time.
+//! [`crate::record`], of simulated time.
 
 use std::io::Write;
 
-use super::{
-    Decimator, McapError, MotionWatch, ObjectView, PlannedPath, SetpointTrail, TopicWriter,
-};
-use crate::experiment::trial::{TrialObserver, TrialTick};
+use super::trial::{TrialObserver, TrialTick};
 use crate::model::PandaModel;
+use crate::record::{
+    self, Decimator, McapError, MotionWatch, ObjectView, PlannedPath, SetpointTrail, TopicWriter,
+};
 use crate::vision::config::CameraConfig;
 
 /// Records a trial.
@@ -48,12 +48,12 @@ impl<W: Write> TrialRecorder<W> {
             model,
             cameras,
             epoch_ns,
-            arm: Decimator::new(super::ARM_STATE_HZ),
-            frames: Decimator::new(super::ARM_FRAMES_HZ),
-            gripper: Decimator::new(super::GRIPPER_HZ),
-            loop_stats: Decimator::new(super::LOOP_STATS_HZ),
-            fixed: Decimator::new(super::STATIC_HZ),
-            plan: Decimator::new(super::PLAN_HZ),
+            arm: Decimator::new(record::ARM_STATE_HZ),
+            frames: Decimator::new(record::ARM_FRAMES_HZ),
+            gripper: Decimator::new(record::GRIPPER_HZ),
+            loop_stats: Decimator::new(record::LOOP_STATS_HZ),
+            fixed: Decimator::new(record::STATIC_HZ),
+            plan: Decimator::new(record::PLAN_HZ),
             trail: SetpointTrail::default(),
             watch: MotionWatch::default(),
             path: PlannedPath::none(),
@@ -123,7 +123,7 @@ impl<W: Write> TrialRecorder<W> {
                 class,
                 position: track.predict(t),
                 velocity: track.velocity,
-                predicted: Some(track.predict(t + super::PREDICTION_S)),
+                predicted: Some(track.predict(t + record::PREDICTION_S)),
                 covariance: tick.tracker.and_then(|t| t.position_covariance()),
                 covariance_source: "tracker",
                 target: true,

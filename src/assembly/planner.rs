@@ -4,9 +4,9 @@
 
 use nalgebra::Vector3;
 
-use super::config::PlannerKind;
 use crate::config::Config;
 use crate::object::ObjectClass;
+use crate::pipeline::config::PlannerKind;
 use crate::plan::conveyor::ConveyorGrasp;
 use crate::plan::idle::IdlePlanner;
 use crate::plan::pick_place::PickPlace;
