@@ -17,7 +17,7 @@ use graspd::vision::detect::yolo::decode::Layout;
 use graspd::vision::detect::yolo::raw_head::RawMemory;
 use graspd::vision::detect::yolo::runtime::{self, ProviderError, RuntimeError};
 use graspd::vision::detect::{DetectError, Detector};
-use graspd::vision::{BoundingBox, CameraModel, ImageFrame};
+use graspd::vision::{BoundingBox, CameraModel, ImageFrame, PixelRegion};
 
 fn data(name: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -318,4 +318,149 @@ fn shipped_sim_detector_finds_the_objects_in_fresh_renders() {
     assert!(counts.true_positives > 100, "{counts:?}");
     assert!(r >= 0.95, "recall {r:.3} < 0.95: {counts:?}");
     assert!(p >= 0.95, "precision {p:.3} < 0.95: {counts:?}");
+}
+
+/// A region of interest around a labelled object: the shipped detector on the region read
+/// in place gives exactly the boxes it gives on a copy of the region, moved by the
+/// region's origin, and still finds the object; the HSV fallback's default
+/// `detect_region` (a copy) does the same; a region past the frame is refused.
+#[test]
+fn detection_in_a_region_maps_boxes_back_to_the_full_frame_exactly() {
+    if runtime_available().is_none() {
+        return;
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let config = Config::load(&root.join("config/sim.toml")).expect("sim config");
+    let mut yolo = config.detector.yolo.clone();
+    yolo.model = root.join(&yolo.model);
+    let mut detector =
+        YoloDetector::new(&yolo, &config.detector.classes).expect("shipped model loads");
+    let mut renderer =
+        SimRenderer::new(&CameraModel::from_config(&config.cameras[0]).expect("camera"));
+    let mut found = 0;
+    for k in 0..10u64 {
+        let seed = 7_100_000 + k;
+        let (frame, labels) = render_labelled(
+            &mut renderer,
+            &random_world(seed),
+            k,
+            &RenderOptions {
+                noise_std: 2.0,
+                seed,
+            },
+        );
+        let Some(label) = labels.iter().find(|l| !l.ignore) else {
+            continue;
+        };
+        // A 480×360 window around the object, inside the image: letterboxed into the
+        // model's 320 at 2/3 instead of the full frame's 1/2 (the model was trained on full
+        // frames; a much smaller region would show it objects larger than it learned).
+        let b = label.bbox;
+        let (cx, cy) = ((b.xmin + b.xmax) / 2.0, (b.ymin + b.ymax) / 2.0);
+        let x0 = (cx - 240.0).clamp(0.0, f64::from(frame.width) - 480.0).round();
+        let y0 = (cy - 180.0).clamp(0.0, f64::from(frame.height) - 360.0).round();
+        let region = PixelRegion::covering(
+            x0,
+            y0,
+            x0 + 480.0,
+            y0 + 360.0,
+            0.0,
+            frame.width,
+            frame.height,
+        )
+        .expect("inside the image");
+        assert_eq!((region.width, region.height), (480, 360));
+        let in_place = detector.detect_region(&frame, &region).expect("detects");
+        let crop = frame.crop(&region).expect("fits");
+        let (ox, oy) = (f64::from(region.x), f64::from(region.y));
+        let on_copy: Vec<_> = detector
+            .detect(&crop)
+            .expect("detects")
+            .into_iter()
+            .map(|mut d| {
+                let c = d.bbox;
+                d.bbox = BoundingBox::new(c.xmin + ox, c.ymin + oy, c.xmax + ox, c.ymax + oy);
+                d
+            })
+            .collect();
+        assert_eq!(in_place, on_copy, "seed {seed}, region {region:?}");
+        for d in &in_place {
+            assert!(
+                d.bbox.xmin >= ox && d.bbox.xmax <= ox + f64::from(region.width),
+                "{d:?}"
+            );
+            assert!(
+                d.bbox.ymin >= oy && d.bbox.ymax <= oy + f64::from(region.height),
+                "{d:?}"
+            );
+        }
+        if in_place
+            .iter()
+            .any(|d| d.class == label.class.name() && d.bbox.iou(&label.bbox) >= 0.5)
+        {
+            found += 1;
+        }
+    }
+    assert!(
+        found >= 5,
+        "the object was found in {found} of the regions around it"
+    );
+    let frame = ImageFrame::new_rgb8("top", 64, 48);
+    let past = PixelRegion {
+        x: 40,
+        y: 0,
+        width: 30,
+        height: 10,
+    };
+    let err = detector.detect_region(&frame, &past).unwrap_err();
+    assert!(matches!(err, DetectError::BadFrame { .. }), "{err}");
+    assert!(err.to_string().contains("does not lie inside"), "{err}");
+    // The default implementation (a copy), through the HSV detector.
+    let mut hsv = graspd::vision::detect::hsv::HsvDetector::new(
+        &config.detector.hsv,
+        &config.detector.classes,
+    )
+    .expect("hsv");
+    let (frame, _) = render_labelled(
+        &mut renderer,
+        &random_world(7_100_000),
+        0,
+        &RenderOptions {
+            noise_std: 0.0,
+            seed: 1,
+        },
+    );
+    let region = PixelRegion {
+        x: 100,
+        y: 60,
+        width: 300,
+        height: 250,
+    };
+    let in_region = hsv.detect_region(&frame, &region).expect("hsv region");
+    let crop = frame.crop(&region).expect("fits");
+    let on_copy = hsv.detect(&crop).expect("hsv copy");
+    assert_eq!(in_region.len(), on_copy.len());
+    for (a, b) in in_region.iter().zip(&on_copy) {
+        assert_eq!(
+            a.bbox,
+            BoundingBox::new(
+                b.bbox.xmin + 100.0,
+                b.bbox.ymin + 60.0,
+                b.bbox.xmax + 100.0,
+                b.bbox.ymax + 60.0
+            )
+        );
+    }
+    assert!(
+        hsv.detect_region(
+            &frame,
+            &PixelRegion {
+                x: 0,
+                y: 0,
+                width: 0,
+                height: 5
+            }
+        )
+        .is_err()
+    );
 }

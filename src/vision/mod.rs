@@ -22,5 +22,5 @@ pub use bbox::BoundingBox;
 pub use camera::{CameraModel, CameraModelError, Intrinsics};
 pub use capture::{Camera, CameraError};
 pub use detect::{DetectError, Detection, Detector};
-pub use frame::{ImageFrame, PixelFormat};
+pub use frame::{ImageFrame, PixelFormat, PixelRegion};
 pub use localize::{Localization, LocalizeError, Localizer};

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use super::bbox::BoundingBox;
 use super::config::{DetectorBackend, DetectorConfig};
-use super::frame::ImageFrame;
+use super::frame::{ImageFrame, PixelRegion};
 use crate::object::ObjectClass;
 
 /// One detected object.
@@ -97,6 +97,27 @@ pub enum DetectError {
 pub trait Detector: Send {
     /// Boxes of the objects in `frame`.
     fn detect(&mut self, frame: &ImageFrame) -> Result<Vec<Detection>, DetectError>;
+    /// Boxes of the objects in `region` of `frame` (a region of interest around a
+    /// tracked object), in the full frame's pixels, clipped to the region. The default
+    /// detects on a copy of the region; detectors that can read the region in place
+    /// (YOLO's letterbox) do so. A region that does not fit the frame is a bad frame.
+    fn detect_region(
+        &mut self,
+        frame: &ImageFrame,
+        region: &PixelRegion,
+    ) -> Result<Vec<Detection>, DetectError> {
+        check_region(frame, region)?;
+        let crop = frame
+            .crop(region)
+            .ok_or_else(|| bad_region(frame, region))?;
+        let (ox, oy) = (f64::from(region.x), f64::from(region.y));
+        let mut dets = self.detect(&crop)?;
+        for d in &mut dets {
+            let b = d.bbox;
+            d.bbox = BoundingBox::new(b.xmin + ox, b.ymin + oy, b.xmax + ox, b.ymax + oy);
+        }
+        Ok(dets)
+    }
     /// Counters since start.
     fn stats(&self) -> DetectorStats;
     /// The detector's class names, in class-id order.
@@ -139,6 +160,26 @@ pub fn check_frame(frame: &ImageFrame) -> Result<(), DetectError> {
         });
     }
     Ok(())
+}
+
+/// Checks a frame ([`check_frame`]) and that `region` lies inside it.
+pub fn check_region(frame: &ImageFrame, region: &PixelRegion) -> Result<(), DetectError> {
+    check_frame(frame)?;
+    if region.fits(frame.width, frame.height) {
+        Ok(())
+    } else {
+        Err(bad_region(frame, region))
+    }
+}
+
+fn bad_region(frame: &ImageFrame, region: &PixelRegion) -> DetectError {
+    DetectError::BadFrame {
+        camera: frame.camera.clone(),
+        why: format!(
+            "region {}×{} at ({}, {}) does not lie inside the {}×{} frame",
+            region.width, region.height, region.x, region.y, frame.width, frame.height
+        ),
+    }
 }
 
 /// The detector the config asks for.

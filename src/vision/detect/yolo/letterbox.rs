@@ -3,11 +3,16 @@
 //! write it as a `[1, 3, S, S]` f32 tensor in `[0, 1]` (planar RGB).
 //!
 //! Resampling is bilinear with pixel centres aligned (`x_src = (x_dst + ½)/s − ½`).
+//!
+//! A region of interest (a [`PixelRegion`] of the frame, [`Resampler::run_region`]) is
+//! letterboxed the same way, read in place from the frame; boxes map back to the full
+//! image by adding the region's origin: `x = (x_in − pad_x)/scale + x₀`.
 //! Hand-written instead of an image crate: it writes straight into the planar f32
 //! tensor in one pass with precomputed index/weight tables, which is what keeps
 //! pre-processing a small fraction of inference time.
 
 use crate::vision::bbox::BoundingBox;
+use crate::vision::frame::PixelRegion;
 
 /// Grey of the padding, as Ultralytics uses.
 pub const PAD_VALUE: f32 = 114.0 / 255.0;
@@ -23,10 +28,14 @@ pub struct Letterbox {
     pub pad_x: f64,
     /// Top padding (px of the input).
     pub pad_y: f64,
-    /// Original width (px).
+    /// Width of the letterboxed image or region (px).
     pub width: u32,
-    /// Original height (px).
+    /// Height of the letterboxed image or region (px).
     pub height: u32,
+    /// Column of the region's first pixel in the full image (0 for a whole frame).
+    pub origin_x: u32,
+    /// Row of the region's first pixel in the full image (0 for a whole frame).
+    pub origin_y: u32,
 }
 
 impl Letterbox {
@@ -43,6 +52,17 @@ impl Letterbox {
             pad_y: ((s - new_h) / 2.0).floor(),
             width,
             height,
+            origin_x: 0,
+            origin_y: 0,
+        }
+    }
+
+    /// The mapping of `region` of a frame into an `input_size` square.
+    pub fn of_region(region: &PixelRegion, input_size: u32) -> Self {
+        Letterbox {
+            origin_x: region.x,
+            origin_y: region.y,
+            ..Letterbox::new(region.width, region.height, input_size)
         }
     }
 
@@ -55,7 +75,8 @@ impl Letterbox {
         )
     }
 
-    /// A box from network-input pixels back to image pixels, clipped to the image.
+    /// A box from network-input pixels back to image pixels, clipped to the image (the
+    /// region).
     pub fn to_image(&self, b: &BoundingBox) -> BoundingBox {
         self.clip(&self.to_image_unclipped(b))
     }
@@ -63,18 +84,26 @@ impl Letterbox {
     /// A box from network-input pixels back to image pixels, not clipped: it may reach
     /// past the image's border (NMS runs on these, as ultralytics does).
     pub fn to_image_unclipped(&self, b: &BoundingBox) -> BoundingBox {
-        let f = |v: f64, pad: f64| (v - pad) / self.scale;
+        let (ox, oy) = (f64::from(self.origin_x), f64::from(self.origin_y));
+        let f = |v: f64, pad: f64, origin: f64| (v - pad) / self.scale + origin;
         BoundingBox::new(
-            f(b.xmin, self.pad_x),
-            f(b.ymin, self.pad_y),
-            f(b.xmax, self.pad_x),
-            f(b.ymax, self.pad_y),
+            f(b.xmin, self.pad_x, ox),
+            f(b.ymin, self.pad_y, oy),
+            f(b.xmax, self.pad_x, ox),
+            f(b.ymax, self.pad_y, oy),
         )
     }
 
-    /// A box in image pixels clipped to the image.
+    /// A box in image pixels clipped to the image (the region).
     pub fn clip(&self, b: &BoundingBox) -> BoundingBox {
-        b.clipped(f64::from(self.width), f64::from(self.height))
+        let (x0, y0) = (f64::from(self.origin_x), f64::from(self.origin_y));
+        let (x1, y1) = (x0 + f64::from(self.width), y0 + f64::from(self.height));
+        BoundingBox::new(
+            b.xmin.clamp(x0, x1),
+            b.ymin.clamp(y0, y1),
+            b.xmax.clamp(x0, x1),
+            b.ymax.clamp(y0, y1),
+        )
     }
 }
 
@@ -121,7 +150,29 @@ impl Resampler {
         input_size: u32,
         out: &mut Vec<f32>,
     ) -> Letterbox {
-        let lb = Letterbox::new(width, height, input_size);
+        self.run_region(
+            rgb,
+            width,
+            &PixelRegion::whole(width, height),
+            input_size,
+            out,
+        )
+    }
+
+    /// Writes `region` of `rgb` (RGB8 rows of `width` px) letterboxed into `out`, read in
+    /// place, and returns the mapping back to the full image. The caller checks that the
+    /// region fits the image ([`PixelRegion::fits`]).
+    pub fn run_region(
+        &mut self,
+        rgb: &[u8],
+        width: u32,
+        region: &PixelRegion,
+        input_size: u32,
+        out: &mut Vec<f32>,
+    ) -> Letterbox {
+        let lb = Letterbox::of_region(region, input_size);
+        let (full_w, x_off, y_off) = (width as usize, region.x as usize, region.y as usize);
+        let (width, height) = (region.width, region.height);
         let s = input_size as usize;
         let (nw, nh) = lb.inner_size();
         if self.key != Some((width, height, input_size)) {
@@ -133,6 +184,8 @@ impl Resampler {
         out.resize(3 * s * s, PAD_VALUE);
         let (px, py) = (lb.pad_x as usize, lb.pad_y as usize);
         let w = width as usize;
+        // Byte offset of the region's pixel (x, y) in `rgb`.
+        let at = |x: usize, y: usize| ((y + y_off) * full_w + x + x_off) * 3;
         let plane = s * s;
         let k = 1.0 / 255.0;
         if nw * 2 == w && nh * 2 == height as usize {
@@ -142,8 +195,8 @@ impl Resampler {
             let (rp, rest) = out.split_at_mut(plane);
             let (gp, bp) = rest.split_at_mut(plane);
             for oy in 0..nh {
-                let r0 = &rgb[2 * oy * w * 3..(2 * oy + 1) * w * 3];
-                let r1 = &rgb[(2 * oy + 1) * w * 3..(2 * oy + 2) * w * 3];
+                let r0 = &rgb[at(0, 2 * oy)..at(w, 2 * oy)];
+                let r1 = &rgb[at(0, 2 * oy + 1)..at(w, 2 * oy + 1)];
                 let base = (oy + py) * s + px;
                 let dst = (
                     &mut rp[base..base + nw],
@@ -173,8 +226,8 @@ impl Resampler {
             .zip(&self.ys.w1)
             .enumerate()
         {
-            let r0 = &rgb[y0 * w * 3..(y0 + 1) * w * 3];
-            let r1 = &rgb[y1 * w * 3..(y1 + 1) * w * 3];
+            let r0 = &rgb[at(0, y0)..at(w, y0)];
+            let r1 = &rgb[at(0, y1)..at(w, y1)];
             let base = (oy + py) * s + px;
             let (rp, rest) = out.split_at_mut(plane);
             let (gp, bp) = rest.split_at_mut(plane);
@@ -273,6 +326,81 @@ mod tests {
         }
         for (a, b) in fast.iter().zip(&slow) {
             assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn a_region_letterboxes_as_its_crop_and_maps_back_to_the_full_image() {
+        let (w, h) = (64u32, 48u32);
+        let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i * 53 % 241) as u8).collect();
+        let crop = |r: &PixelRegion| -> Vec<u8> {
+            (r.y..r.y + r.height)
+                .flat_map(|y| {
+                    let start = ((y * w + r.x) * 3) as usize;
+                    rgb[start..start + (r.width * 3) as usize].to_vec()
+                })
+                .collect()
+        };
+        // An odd region (bilinear path) and one halved exactly (the fast path).
+        for (region, input) in [
+            (
+                PixelRegion {
+                    x: 7,
+                    y: 5,
+                    width: 21,
+                    height: 30,
+                },
+                16u32,
+            ),
+            (
+                PixelRegion {
+                    x: 10,
+                    y: 4,
+                    width: 32,
+                    height: 24,
+                },
+                16,
+            ),
+        ] {
+            let (mut a, mut b) = (Vec::new(), Vec::new());
+            let in_place = Resampler::default().run_region(&rgb, w, &region, input, &mut a);
+            let copied = Resampler::default().run(
+                &crop(&region),
+                region.width,
+                region.height,
+                input,
+                &mut b,
+            );
+            assert_eq!(a, b, "{region:?}");
+            assert_eq!(
+                (in_place.scale, in_place.pad_x, in_place.pad_y),
+                (copied.scale, copied.pad_x, copied.pad_y)
+            );
+            // A box in the input maps to the crop's pixels plus the region's origin.
+            let input_box = BoundingBox::new(2.0, 3.0, 9.5, 12.0);
+            let full = in_place.to_image_unclipped(&input_box);
+            let local = copied.to_image_unclipped(&input_box);
+            let (ox, oy) = (f64::from(region.x), f64::from(region.y));
+            assert_eq!(
+                full,
+                BoundingBox::new(
+                    local.xmin + ox,
+                    local.ymin + oy,
+                    local.xmax + ox,
+                    local.ymax + oy
+                )
+            );
+            // Clipped to the region, not to the full image.
+            let past = in_place.to_image(&BoundingBox::new(-50.0, -50.0, 500.0, 500.0));
+            assert_eq!(
+                past,
+                BoundingBox::new(
+                    ox,
+                    oy,
+                    ox + f64::from(region.width),
+                    oy + f64::from(region.height)
+                )
+            );
         }
     }
 

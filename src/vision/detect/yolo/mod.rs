@@ -24,9 +24,9 @@ use ort::session::Session;
 use ort::session::builder::GraphOptimizationLevel;
 use ort::value::TensorRef;
 
-use super::{DetectError, Detection, Detector, DetectorStats, check_frame};
+use super::{DetectError, Detection, Detector, DetectorStats, check_region};
 use crate::vision::config::{MAX_RAW_LEVELS, YoloConfig};
-use crate::vision::frame::ImageFrame;
+use crate::vision::frame::{ImageFrame, PixelRegion};
 use decode::{DecodeParams, Dropped, Layout};
 use letterbox::Resampler;
 
@@ -339,18 +339,23 @@ impl YoloDetector {
     }
 }
 
-impl Detector for YoloDetector {
-    fn detect(&mut self, frame: &ImageFrame) -> Result<Vec<Detection>, DetectError> {
-        if let Err(e) = check_frame(frame) {
+impl YoloDetector {
+    /// Detection in `region` of `frame`, letterboxed in place; boxes in the full frame.
+    fn detect_in(
+        &mut self,
+        frame: &ImageFrame,
+        region: &PixelRegion,
+    ) -> Result<Vec<Detection>, DetectError> {
+        if let Err(e) = check_region(frame, region) {
             self.stats.bad_frames += 1;
             return Err(e);
         }
         self.stats.frames += 1;
         let t0 = Instant::now();
-        let lb = self.resampler.run(
+        let lb = self.resampler.run_region(
             &frame.data,
             frame.width,
-            frame.height,
+            region,
             self.input_size,
             &mut self.input,
         );
@@ -419,6 +424,20 @@ impl Detector for YoloDetector {
             post: t3 - t2,
         };
         Ok(dets)
+    }
+}
+
+impl Detector for YoloDetector {
+    fn detect(&mut self, frame: &ImageFrame) -> Result<Vec<Detection>, DetectError> {
+        self.detect_in(frame, &PixelRegion::whole(frame.width, frame.height))
+    }
+
+    fn detect_region(
+        &mut self,
+        frame: &ImageFrame,
+        region: &PixelRegion,
+    ) -> Result<Vec<Detection>, DetectError> {
+        self.detect_in(frame, region)
     }
 
     fn stats(&self) -> DetectorStats {
