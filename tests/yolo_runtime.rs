@@ -357,8 +357,12 @@ fn detection_in_a_region_maps_boxes_back_to_the_full_frame_exactly() {
         // frames; a much smaller region would show it objects larger than it learned).
         let b = label.bbox;
         let (cx, cy) = ((b.xmin + b.xmax) / 2.0, (b.ymin + b.ymax) / 2.0);
-        let x0 = (cx - 240.0).clamp(0.0, f64::from(frame.width) - 480.0).round();
-        let y0 = (cy - 180.0).clamp(0.0, f64::from(frame.height) - 360.0).round();
+        let x0 = (cx - 240.0)
+            .clamp(0.0, f64::from(frame.width) - 480.0)
+            .round();
+        let y0 = (cy - 180.0)
+            .clamp(0.0, f64::from(frame.height) - 360.0)
+            .round();
         let region = PixelRegion::covering(
             x0,
             y0,

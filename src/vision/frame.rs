@@ -118,7 +118,7 @@ impl PixelRegion {
         let y0 = (ymin - margin).floor().clamp(0.0, h);
         let x1 = (xmax + margin).ceil().clamp(0.0, w);
         let y1 = (ymax + margin).ceil().clamp(0.0, h);
-        (x1 > x0 && y1 > y0).then(|| PixelRegion {
+        (x1 > x0 && y1 > y0).then_some(PixelRegion {
             x: x0 as u32,
             y: y0 as u32,
             width: (x1 - x0) as u32,
