@@ -84,7 +84,7 @@ impl FailureReason {
     /// The reason behind a planner's abort message (`plan::conveyor`, `plan::pick_place`).
     pub fn of_planner_abort(why: &str) -> FailureReason {
         let has = |s: &str| why.contains(s);
-        if has("closed without") {
+        if has("closed without") || has("did not finish closing") {
             FailureReason::MissedGrasp
         } else if has("no meeting point") {
             FailureReason::NoMeetingPoint
@@ -163,6 +163,17 @@ mod tests {
     use crate::plan::conveyor::occluded_track;
     use crate::plan::task::ObjectTrack;
     use nalgebra::Vector3;
+
+    #[test]
+    fn a_hand_stuck_closing_counts_as_a_missed_grasp() {
+        assert_eq!(
+            FailureReason::of_planner_abort(
+                "the hand did not finish closing on the bottle within 3.0 s \
+                 (tasks.hand_timeout_s; still moving at 82 % of its stroke)"
+            ),
+            FailureReason::MissedGrasp
+        );
+    }
 
     #[test]
     fn an_object_pushed_off_its_predicted_path_counts_as_a_lost_track() {

@@ -35,6 +35,11 @@ pub struct TasksConfig {
     pub min_segment_s: f64,
     /// Pause after each step (s).
     pub settle_s: f64,
+    /// The longest the static plan waits for the hand to finish closing or opening (s);
+    /// a hand still moving then is stuck (the Franka Hand travels its 80 mm stroke in
+    /// 0.8 s at 50 mm/s per finger, datasheet) and the plan aborts and retreats instead of
+    /// waiting for ever.
+    pub hand_timeout_s: f64,
     /// Height above the object the top approach hovers at before descending (m).
     pub hover_m: f64,
     /// Peak speed of the top grasp's descent from the hover point to the grasp point
@@ -127,6 +132,7 @@ impl Default for TasksConfig {
             segment_angular_speed: 1.2,
             min_segment_s: 0.5,
             settle_s: 0.15,
+            hand_timeout_s: 3.0,
             hover_m: 0.10,
             descent_speed: 0.1,
             side_standoff_m: 0.12,
@@ -197,6 +203,7 @@ impl TasksConfig {
             ),
             ("tasks.min_segment_s", self.min_segment_s, 0.05, 10.0),
             ("tasks.settle_s", self.settle_s, 0.0, 5.0),
+            ("tasks.hand_timeout_s", self.hand_timeout_s, 0.5, 60.0),
             ("tasks.hover_m", self.hover_m, 0.0, 0.5),
             ("tasks.descent_speed", self.descent_speed, 0.01, 1.5),
             ("tasks.side_standoff_m", self.side_standoff_m, 0.0, 0.5),

@@ -511,6 +511,19 @@ impl TaskPlanner for PickPlace {
                     self.gripper_commanded = true;
                 }
                 self.runner.stream(now, 0.0, actions);
+                if input.gripper.moving && now - self.step_start > self.tasks.hand_timeout_s {
+                    return self.abort(
+                        now,
+                        format!(
+                            "the hand did not finish closing on the {} within {:.1} s \
+                             (tasks.hand_timeout_s; still moving at {:.0} % of its stroke)",
+                            self.class.name(),
+                            self.tasks.hand_timeout_s,
+                            100.0 * input.gripper.opening
+                        ),
+                        actions,
+                    );
+                }
                 // Closed: the fingers stopped, on the object (holding) or not (fully closed,
                 // or stopped on something else, e.g. a pad resting on the object's top: then
                 // the hand never reports holding and the plan would wait until the trial's
@@ -538,6 +551,23 @@ impl TaskPlanner for PickPlace {
                     self.gripper_commanded = true;
                 }
                 self.runner.stream(now, 0.0, actions);
+                if now - self.step_start > self.tasks.hand_timeout_s {
+                    return self.abort(
+                        now,
+                        format!(
+                            "the hand did not finish opening within {:.1} s \
+                             (tasks.hand_timeout_s; at {:.0} % of its stroke{})",
+                            self.tasks.hand_timeout_s,
+                            100.0 * input.gripper.opening,
+                            if input.gripper.moving {
+                                ", still moving"
+                            } else {
+                                ""
+                            }
+                        ),
+                        actions,
+                    );
+                }
                 if now - self.step_start > 0.05
                     && !input.gripper.moving
                     && input.gripper.opening >= 1.0
@@ -575,13 +605,14 @@ mod tests {
     /// The start pose of the shipped demos (Franka's ready posture's TCP).
     const HOME: [f64; 3] = [0.306_89, 0.0, 0.486_88];
 
-    /// A hand that closes in 0.3 s to `closed` (fraction of the stroke), holding or not,
-    /// and opens in 0.3 s.
+    /// A hand that closes in `motion_s.0` (0.3 s) to `closed` (fraction of the stroke),
+    /// holding or not, and opens in `motion_s.1` (0.3 s).
     struct Hand {
         state: GripperState,
         until: f64,
         target: f64,
         closed: (f64, bool),
+        motion_s: (f64, f64),
     }
 
     impl Hand {
@@ -589,7 +620,7 @@ mod tests {
             match a {
                 PlannerAction::CloseGripper => {
                     self.state.moving = true;
-                    self.until = now + 0.3;
+                    self.until = now + self.motion_s.0;
                     self.target = self.closed.0;
                 }
                 PlannerAction::OpenGripper => {
@@ -598,7 +629,7 @@ mod tests {
                         moving: true,
                         holding: false,
                     };
-                    self.until = now + 0.3;
+                    self.until = now + self.motion_s.1;
                     self.target = 1.0;
                 }
                 PlannerAction::Control(_) => {}
@@ -639,6 +670,19 @@ mod tests {
         max_s: f64,
         stop: impl Fn(&TaskStatus) -> bool,
     ) -> (TaskStatus, Commands) {
+        run_with_hand(plan, track, arm, closed, (0.3, 0.3), max_s, stop)
+    }
+
+    /// [`run_with_arm`] with a hand that closes in `motion_s.0` and opens in `motion_s.1`.
+    fn run_with_hand(
+        plan: &mut PickPlace,
+        track: impl Fn(f64, Step) -> Vector3<f64>,
+        arm: impl Fn(Step, Vector3<f64>) -> Vector3<f64>,
+        closed: (f64, bool),
+        motion_s: (f64, f64),
+        max_s: f64,
+        stop: impl Fn(&TaskStatus) -> bool,
+    ) -> (TaskStatus, Commands) {
         let class = plan.class;
         let mut pose = (
             Vector3::from(HOME),
@@ -653,6 +697,7 @@ mod tests {
             until: 0.0,
             target: 1.0,
             closed,
+            motion_s,
         };
         let mut commands = Vec::new();
         let mut actions = Vec::new();
@@ -760,6 +805,68 @@ mod tests {
         // It gave up right after the close, not after a time-out.
         let grasp_start = commands.iter().find(|(s, _)| *s == Step::Grasp).unwrap().1;
         assert!(p.log().last().unwrap().end_s - grasp_start.time_s < 0.5);
+    }
+
+    #[test]
+    fn a_hand_that_never_finishes_closing_or_opening_ends_the_plan_after_the_timeout() {
+        let orange = Vector3::new(0.6, 0.2, 0.0375);
+        let timeout = TasksConfig::default().hand_timeout_s;
+        let ended = |s: &TaskStatus| matches!(s, TaskStatus::Aborted(_) | TaskStatus::Done);
+        let waited_in = |p: &PickPlace, commands: &Commands, step: Step| {
+            let start = commands.iter().find(|(s, _)| *s == step).unwrap().1;
+            p.log().last().unwrap().end_s - start.time_s
+        };
+        // Closing: the hand reports moving for a minute (fingers squeezing a creeping
+        // object whose stop the hand never detects).
+        let mut p = plan(ObjectClass::Orange);
+        let (status, commands) = run_with_hand(
+            &mut p,
+            |_, _| orange,
+            |_, c| c,
+            (0.82, true),
+            (60.0, 0.3),
+            40.0,
+            ended,
+        );
+        let TaskStatus::Aborted(why) = status else {
+            panic!("the plan waited for the hand: {status:?}");
+        };
+        assert!(
+            why.contains("did not finish closing") && why.contains("orange"),
+            "{why}"
+        );
+        let waited = waited_in(&p, &commands, Step::Grasp);
+        assert!(
+            waited > timeout && waited < timeout + 0.1,
+            "aborted after {waited} s"
+        );
+        // Opening at the place: the same.
+        let mut p = plan(ObjectClass::Orange);
+        let (status, commands) = run_with_hand(
+            &mut p,
+            |_, _| orange,
+            |_, c| c,
+            (0.82, true),
+            (0.3, 60.0),
+            60.0,
+            ended,
+        );
+        let TaskStatus::Aborted(why) = status else {
+            panic!("the plan waited for the hand: {status:?}");
+        };
+        assert!(
+            why.contains("did not finish opening") && why.contains("still moving"),
+            "{why}"
+        );
+        let waited = waited_in(&p, &commands, Step::Release);
+        assert!(
+            waited > timeout && waited < timeout + 0.1,
+            "aborted after {waited} s"
+        );
+        // A hand that takes 0.3 s either way: the plan ends done, the timeout never fires.
+        let mut p = plan(ObjectClass::Orange);
+        let (status, _) = run(&mut p, |_, _| orange, (0.82, true), 60.0, ended);
+        assert_eq!(status, TaskStatus::Done);
     }
 
     #[test]
