@@ -110,6 +110,16 @@ pub struct TasksConfig {
     /// stop while carrying, and at 2 cm/s 5 of the first 35 failed (the closing fingers
     /// dragged the bowl across the belt, or the carry stopped), against none.
     pub conveyor_closing_axis: [f64; 2],
+    /// The belt's direction of travel `[x, y]` (base frame, either sense): objects ride
+    /// the belt, so a velocity across it is a passing push (or a young track's error), not
+    /// a motion that lasts. The conveyor plan's prediction over seconds keeps the velocity
+    /// along the belt and lets the one across it die out over `cross_belt_s`; `[0, 0]`:
+    /// no belt direction known, the whole velocity is extrapolated. Default base y, the
+    /// shipped belt's.
+    pub belt_direction: [f64; 2],
+    /// The time (s) over which a velocity across the belt dies out in the conveyor plan's
+    /// prediction: the object moves on across it by at most `v⊥ · cross_belt_s`.
+    pub cross_belt_s: f64,
     /// Meeting points must lie in this box (m, base frame): lower corner.
     pub reach_min: [f64; 3],
     /// Upper corner.
@@ -157,6 +167,8 @@ impl Default for TasksConfig {
             conveyor_wait: [0.45, 0.05, 0.30],
             approach_speed: 0.5,
             conveyor_closing_axis: [0.0, 0.0],
+            belt_direction: [0.0, 1.0],
+            cross_belt_s: 0.3,
             reach_min: [0.25, -0.5, 0.0],
             reach_max: [0.75, 0.55, 0.7],
             orange: ObjectTaskConfig::default(),
@@ -226,6 +238,7 @@ impl TasksConfig {
                 0.1,
             ),
             ("tasks.approach_speed", self.approach_speed, 0.01, 1.5),
+            ("tasks.cross_belt_s", self.cross_belt_s, 0.0, 10.0),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return Err(ConfigProblem::new(
@@ -255,6 +268,13 @@ impl TasksConfig {
             return Err(ConfigProblem::new(
                 "tasks.conveyor_closing_axis",
                 format!("is [{cx}, {cy}]; must be a finite horizontal direction, or [0, 0]"),
+            ));
+        }
+        let [bx, by] = self.belt_direction;
+        if !(bx.is_finite() && by.is_finite()) {
+            return Err(ConfigProblem::new(
+                "tasks.belt_direction",
+                format!("is [{bx}, {by}]; must be a finite horizontal direction, or [0, 0]"),
             ));
         }
         for i in 0..3 {
@@ -309,6 +329,20 @@ mod tests {
                     ..TasksConfig::default()
                 },
                 "tasks.conveyor_closing_axis",
+            ),
+            (
+                TasksConfig {
+                    belt_direction: [f64::NAN, 1.0],
+                    ..TasksConfig::default()
+                },
+                "tasks.belt_direction",
+            ),
+            (
+                TasksConfig {
+                    cross_belt_s: -0.1,
+                    ..TasksConfig::default()
+                },
+                "tasks.cross_belt_s",
             ),
             (
                 TasksConfig {

@@ -125,6 +125,47 @@ pub fn belt_predict(track: &ObjectTrack, t: f64) -> Vector3<f64> {
     )
 }
 
+/// The belt's motion model with the belt's direction known (`[tasks] belt_direction`,
+/// `cross_belt_s`): ahead in time the velocity along the belt is kept and the one across
+/// it dies out exponentially over `cross_s` (objects ride the belt; a push across it, or
+/// a young track's error, does not last); the height is held. Back in time, and with no
+/// direction known, it is [`belt_predict`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BeltModel {
+    /// Unit direction of travel in the belt plane, if known.
+    pub along: Option<Vector3<f64>>,
+    /// Time over which a velocity across the belt dies out (s); 0 = not extrapolated.
+    pub cross_s: f64,
+}
+
+impl BeltModel {
+    /// The model of `[tasks]`.
+    pub fn of(tasks: &TasksConfig) -> Self {
+        let [x, y] = tasks.belt_direction;
+        BeltModel {
+            along: Vector3::new(x, y, 0.0).try_normalize(1e-6),
+            cross_s: tasks.cross_belt_s.max(0.0),
+        }
+    }
+
+    /// Where the object of `track` is at `t`.
+    pub fn predict(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
+        let dt = t - track.t;
+        let Some(u) = self.along.filter(|_| dt > 0.0) else {
+            return belt_predict(track, t);
+        };
+        let v = Vector3::new(track.velocity.x, track.velocity.y, 0.0);
+        let along = u * v.dot(&u);
+        let across = v - along;
+        let fade = if self.cross_s > 0.0 {
+            self.cross_s * (1.0 - (-dt / self.cross_s).exp())
+        } else {
+            0.0
+        };
+        track.position + along * dt + across * fade
+    }
+}
+
 fn horizontal(d: &Vector3<f64>) -> f64 {
     d.x.hypot(d.y)
 }
@@ -162,22 +203,28 @@ pub fn explains_history(
 
 /// The track the approach and the descent follow during the planned occlusion (which
 /// ends at `blind_until`), from the `held` one and the newest `live` one, if any (see
-/// the module doc). `Err` = the track is lost: the reason, for the abort.
+/// the module doc), predicted with `belt`. A live velocity is taken only within
+/// [`VELOCITY_AGREEMENT_MPS`] of `planned`, the velocity of the estimate the approach
+/// was planned on (compared with the held one instead, a run of small steps could walk
+/// it anywhere: the boxes of an object the hand is covering are cut, and their centres
+/// drift away from the hand). `Err` = the track is lost: the reason, for the abort.
 pub fn occluded_track(
     held: &ObjectTrack,
+    planned: &Vector3<f64>,
     live: Option<&ObjectTrack>,
     now: f64,
     blind_until: f64,
     stale_s: f64,
+    belt: &BeltModel,
 ) -> Result<ObjectTrack, String> {
     if let Some(l) = live.filter(|l| l.t > held.t) {
-        let off = horizontal(&(belt_predict(held, l.t) - l.position));
+        let off = horizontal(&(belt.predict(held, l.t) - l.position));
         if !off.is_finite() || off > REACQUIRE_GATE_M {
             return Err(format!(
                 "the object's track was lost: a new estimate lies {off:.3} m off its predicted path"
             ));
         }
-        let velocity = if horizontal(&(l.velocity - held.velocity)) <= VELOCITY_AGREEMENT_MPS {
+        let velocity = if horizontal(&(l.velocity - planned)) <= VELOCITY_AGREEMENT_MPS {
             l.velocity
         } else {
             held.velocity
@@ -237,6 +284,10 @@ pub struct ConveyorGrasp {
     history: std::collections::VecDeque<(f64, Vector3<f64>)>,
     /// The track the approach and descent follow (see [`occluded_track`]).
     held: Option<ObjectTrack>,
+    /// The velocity of the estimate the approach was planned on.
+    planned_velocity: Vector3<f64>,
+    /// The prediction over seconds (`[tasks] belt_direction`, `cross_belt_s`).
+    belt: BeltModel,
     /// When the planned occlusion ends (s).
     blind_until: f64,
     abort_reason: String,
@@ -280,6 +331,8 @@ impl ConveyorGrasp {
             candidate: None,
             history: std::collections::VecDeque::with_capacity(HISTORY_LEN),
             held: None,
+            planned_velocity: Vector3::zeros(),
+            belt: BeltModel::of(tasks),
             blind_until: f64::NEG_INFINITY,
             abort_reason: String::new(),
             log: Vec::new(),
@@ -349,7 +402,8 @@ impl ConveyorGrasp {
                 .tasks
                 .min_segment_s
                 .max(1.875 * d / self.tasks.approach_speed);
-            (now + t_move + self.tasks.descend_s <= t).then(|| (t, belt_predict(track, t), hover))
+            (now + t_move + self.tasks.descend_s <= t)
+                .then(|| (t, self.belt.predict(track, t), hover))
         })
     }
 
@@ -365,7 +419,7 @@ impl ConveyorGrasp {
 
     /// Where the TCP grasps the object of `track` at time `t` (the bowl by its rim).
     fn grasp_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
-        let centre = belt_predict(track, t);
+        let centre = self.belt.predict(track, t);
         let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
         centre
             + self
@@ -384,7 +438,15 @@ impl ConveyorGrasp {
             .held
             .or(live.copied())
             .ok_or_else(|| "the object's track was lost: none held".to_string())?;
-        let t = occluded_track(&held, live, now, self.blind_until, self.tasks.stale_s)?;
+        let t = occluded_track(
+            &held,
+            &self.planned_velocity,
+            live,
+            now,
+            self.blind_until,
+            self.tasks.stale_s,
+            &self.belt,
+        )?;
         self.held = Some(t);
         Ok(t)
     }
@@ -564,12 +626,21 @@ impl TaskPlanner for ConveyorGrasp {
                     self.tasks.confirm_tolerance_m,
                 );
                 // Waiting for confidence must not lose the meeting: if a plan made one
-                // window later would leave the reachable box, go on the agreement alone.
+                // window later would leave the reachable box, go on the agreement alone;
+                // but not on a track younger than the window, whose velocity is not yet
+                // known (a filter's young velocity can be half the belt's speed off, and
+                // then any plan a window later looks out of reach).
+                let covered = self
+                    .history
+                    .front()
+                    .is_some_and(|(t0, _)| *t0 <= t.t - self.tasks.confirm_window_s);
                 let urgent = || {
-                    self.meeting(&t, now + self.tasks.confirm_window_s)
-                        .is_none_or(|(_, at, hover)| {
-                            !(self.inside_reach(&at) && self.inside_reach(&hover))
-                        })
+                    covered
+                        && self
+                            .meeting(&t, now + self.tasks.confirm_window_s)
+                            .is_none_or(|(_, at, hover)| {
+                                !(self.inside_reach(&at) && self.inside_reach(&hover))
+                            })
                 };
                 if confirmed && !confident && !urgent() {
                     self.candidate = Some(t);
@@ -582,11 +653,13 @@ impl TaskPlanner for ConveyorGrasp {
                     }
                     return TaskStatus::Waiting;
                 }
+                tracing::debug!(now, confident, t_m, ?at, ?hover, "the approach starts");
                 self.meet_t = t_m;
                 let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
                 self.rim = Some(grasp_offset(self.class, &q, &at));
                 self.blind_until = t_m + BLIND_MARGIN_S;
                 self.held = Some(t);
+                self.planned_velocity = t.velocity;
                 self.planned_meeting = Some((at, t_m));
                 let seg = self.segment_at(hover, self.tasks.approach_speed);
                 self.pose = Some(seg.end());
@@ -644,7 +717,7 @@ impl TaskPlanner for ConveyorGrasp {
                             actions,
                         );
                     }
-                    let centre = belt_predict(&t, now);
+                    let centre = self.belt.predict(&t, now);
                     self.hold = self.rim.unwrap_or_else(|| {
                         grasp_offset(self.class, &point.target.orientation, &centre)
                     });
@@ -737,6 +810,12 @@ mod tests {
     use crate::gripper::GripperState;
 
     const FRAME_S: f64 = 1.0 / 30.0;
+
+    /// The belt model without a known direction: constant velocity.
+    const PLAIN: BeltModel = BeltModel {
+        along: None,
+        cross_s: 0.0,
+    };
 
     /// A bowl on the belt at x = 0.5 m moving +y at 6 cm/s, seen at frame `k`.
     fn belt_track(k: u32) -> ObjectTrack {
@@ -884,19 +963,101 @@ mod tests {
     fn a_fast_object_near_the_end_of_reach_goes_on_agreement_alone() {
         let tasks = TasksConfig::default();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
-        // 14 cm/s: a plan made one confidence window later would be out of reach.
+        // 14 cm/s, the estimates jittering 5 mm across the belt (never confident): once
+        // the track is as old as the confidence window, a plan made one window later
+        // would be out of reach.
         let tracks: Vec<_> = (0..40)
             .map(|k| {
                 let mut t = belt_track(k);
-                t.position.y = 0.11 + 0.14 * (t.t - 1.0);
+                t.position.y = 0.0727 + 0.14 * (t.t - 1.0);
+                t.position.x += if k % 2 == 0 { 0.005 } else { -0.005 };
                 t.velocity.y = 0.14;
                 t
             })
             .collect();
-        let first_plan = tasks.min_detections as usize - 1;
-        assert_eq!(frame_of_approach(&mut plan, &tracks), Some(first_plan + 1));
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        assert!((15..=16).contains(&frame), "approach at frame {frame}");
         let (at, _) = plan.planned_meeting.expect("planned");
         assert!(at.y <= tasks.reach_max[1], "{at}");
+    }
+
+    #[test]
+    fn a_young_track_with_a_wild_velocity_waits_for_the_confidence_window() {
+        let tasks = TasksConfig::default();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        // The bowl moves at 10 cm/s; the young filter reports 30 cm/s for its first 12
+        // frames (trial 11 of `graspd sim --scenario conveyor --speeds 0.10 --seed 1`: a
+        // 0.27 s old track at 19 cm/s), so any plan a window later looks out of reach.
+        let tracks: Vec<_> = (0..40)
+            .map(|k| {
+                let mut t = belt_track(k);
+                t.position.y = 0.1 * (t.t - 1.0);
+                t.velocity.y = if k < 12 { 0.3 } else { 0.1 };
+                t
+            })
+            .collect();
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        assert!(frame >= 15, "went on the young track at frame {frame}");
+        let (at, t_m) = plan.planned_meeting.expect("planned");
+        let truth = 0.1 * (t_m - 1.0);
+        assert!((at.y - truth).abs() < 1e-6, "{at} against y = {truth}");
+    }
+
+    #[test]
+    fn the_belt_model_keeps_the_velocity_along_the_belt_and_lets_the_one_across_die_out() {
+        let belt = BeltModel::of(&TasksConfig::default());
+        let mut track = belt_track(0);
+        track.velocity = Vector3::new(0.05, 0.1, 0.01);
+        let p = belt.predict(&track, track.t + 2.0);
+        assert!((p.y - (track.position.y + 0.2)).abs() < 1e-12, "{p}");
+        // Across: at most v⊥ · cross_belt_s.
+        let across = 0.05 * 0.3 * (1.0 - (-2.0f64 / 0.3).exp());
+        assert!((p.x - (track.position.x + across)).abs() < 1e-12, "{p}");
+        assert_eq!(p.z, track.position.z);
+        // Back in time, and without a known direction: constant velocity.
+        let back = belt.predict(&track, track.t - 0.5);
+        assert_eq!(back, belt_predict(&track, track.t - 0.5));
+        let off = BeltModel::of(&TasksConfig {
+            belt_direction: [0.0, 0.0],
+            ..TasksConfig::default()
+        });
+        assert_eq!(
+            off.predict(&track, track.t + 2.0),
+            belt_predict(&track, track.t + 2.0)
+        );
+        // Either sense of the direction is the same belt.
+        let reversed = BeltModel::of(&TasksConfig {
+            belt_direction: [0.0, -2.0],
+            ..TasksConfig::default()
+        });
+        assert!((reversed.predict(&track, track.t + 2.0) - p).norm() < 1e-12);
+    }
+
+    #[test]
+    fn small_velocity_steps_during_the_occlusion_do_not_walk_away_from_the_plan() {
+        let planned = belt_track(0); // 6 cm/s along +y
+        let mut held = planned;
+        // Cut boxes: each estimate's velocity 1.5 cm/s beyond the previous one.
+        for k in 1..=4u32 {
+            let mut live = belt_track(k);
+            live.position = belt_predict(&held, live.t);
+            live.velocity.y = held.velocity.y + 0.015;
+            held = occluded_track(
+                &held,
+                &planned.velocity,
+                Some(&live),
+                live.t,
+                3.0,
+                0.4,
+                &PLAIN,
+            )
+            .expect("gated in");
+        }
+        assert!(
+            (held.velocity.y - planned.velocity.y).abs() <= VELOCITY_AGREEMENT_MPS,
+            "walked to {}",
+            held.velocity.y
+        );
     }
 
     #[test]
@@ -932,30 +1093,75 @@ mod tests {
         let held = belt_track(0); // t = 1.0 s, 6 cm/s along +y
         let (blind_until, stale_s) = (3.0, 0.4);
         // No estimate (the tracker lost the object under the hand): the held track goes on.
-        let t = occluded_track(&held, None, 2.9, blind_until, stale_s).expect("predicted");
+        let t = occluded_track(
+            &held,
+            &held.velocity,
+            None,
+            2.9,
+            blind_until,
+            stale_s,
+            &PLAIN,
+        )
+        .expect("predicted");
         assert_eq!(t, held);
         assert!((belt_predict(&t, 2.9).y - (-0.25 + 0.06 * 1.9)).abs() < 1e-12);
         // After the planned occlusion the same silence is a loss.
-        let lost = occluded_track(&held, None, 3.1, blind_until, stale_s).unwrap_err();
+        let lost = occluded_track(
+            &held,
+            &held.velocity,
+            None,
+            3.1,
+            blind_until,
+            stale_s,
+            &PLAIN,
+        )
+        .unwrap_err();
         assert!(lost.contains("track was lost"), "{lost}");
         // A fresh estimate within stale_s is fine after it, too.
-        assert!(occluded_track(&held, None, 1.3, 0.0, stale_s).is_ok());
+        assert!(occluded_track(&held, &held.velocity, None, 1.3, 0.0, stale_s, &PLAIN).is_ok());
         // A re-initialized track (velocity near zero) corrects the position only.
         let mut reinit = belt_track(30);
         reinit.position.x += 0.01;
         reinit.velocity = Vector3::new(0.0, 0.005, 0.0);
-        let t = occluded_track(&held, Some(&reinit), 2.1, blind_until, stale_s).expect("gated in");
+        let t = occluded_track(
+            &held,
+            &held.velocity,
+            Some(&reinit),
+            2.1,
+            blind_until,
+            stale_s,
+            &PLAIN,
+        )
+        .expect("gated in");
         assert_eq!((t.t, t.position), (reinit.t, reinit.position));
         assert_eq!(t.velocity, held.velocity);
         // A continuing track's velocity is taken.
         let mut cont = belt_track(30);
         cont.velocity.y = 0.065;
-        let t = occluded_track(&held, Some(&cont), 2.1, blind_until, stale_s).expect("gated in");
+        let t = occluded_track(
+            &held,
+            &held.velocity,
+            Some(&cont),
+            2.1,
+            blind_until,
+            stale_s,
+            &PLAIN,
+        )
+        .expect("gated in");
         assert_eq!(t.velocity, cont.velocity);
         // The object off its predicted path (pushed off the belt): lost, even in the window.
         let mut gone = belt_track(30);
         gone.position.x += 0.2;
-        let lost = occluded_track(&held, Some(&gone), 2.1, blind_until, stale_s).unwrap_err();
+        let lost = occluded_track(
+            &held,
+            &held.velocity,
+            Some(&gone),
+            2.1,
+            blind_until,
+            stale_s,
+            &PLAIN,
+        )
+        .unwrap_err();
         assert!(lost.contains("track was lost"), "{lost}");
         assert_eq!(
             crate::experiment::failure::FailureReason::of_planner_abort(&lost),
