@@ -161,7 +161,11 @@ impl Default for TasksConfig {
             rim_grasp_tilt_deg: 25.0,
             descend_s: 1.1,
             min_detections: 8,
-            confirm_window_s: 0.5,
+            // Measured, `graspd sim --scenario conveyor --speeds 0.10,0.14 --filters pf
+            // --trials 60 --seed 1`: 0.5 s 93.3 / 85.0 %, 1.0 s 98.3 / 86.7 % (a push
+            // passes before the plan; a fast object still goes on agreement, see
+            // `plan::conveyor::MIN_URGENT_AGE_S`).
+            confirm_window_s: 1.0,
             confirm_tolerance_m: 0.004,
             stale_s: 0.4,
             conveyor_wait: [0.45, 0.05, 0.30],

@@ -32,13 +32,16 @@
 //! **Through the occlusion.** From the approach on, the arm and then the hand hide the
 //! object from the top camera (the planned occlusion), so estimates stop or the tracker
 //! even declares the object lost. The approach and the descent follow the track held at
-//! the last estimate, predicted with the belt's motion model ([`belt_predict`]: constant
-//! velocity in the belt plane, the height held — the tracker's acceleration, extrapolated
-//! over seconds, would dominate and mislead), until the planned occlusion ends
+//! the last estimate, predicted with the belt's motion model ([`BeltModel`]: the velocity
+//! along the belt kept, the one across it dying out over `[tasks] cross_belt_s`, the
+//! height held — the tracker's acceleration, extrapolated over seconds, would dominate
+//! and mislead), until the planned occlusion ends
 //! ([`BLIND_MARGIN_S`] after the meeting time: the hand has closed). A newer estimate
 //! corrects the held track's position when it lies within [`REACQUIRE_GATE_M`] of the
-//! prediction (and its velocity when it agrees, else it comes from a re-initialized
-//! track); one further away means the object left its path ([`occluded_track`]).
+//! prediction (and its velocity when it agrees with the planned one, else it comes from
+//! a re-initialized track, or from the cut boxes of a bowl the hand is covering, whose
+//! centres drift away from the hand); one further away means the object left its path
+//! ([`occluded_track_with`]).
 //!
 //! **Abort.** The track lost (no estimate after the planned occlusion, or the object off
 //! its predicted path) stops the approach or the descent: the arm rises `hover_m` and the
@@ -111,6 +114,13 @@ pub const REACQUIRE_GATE_M: f64 = 0.075;
 /// During the planned occlusion a newer estimate's velocity replaces the held one only
 /// when within this (m/s) of it; a larger jump comes from a re-initialized track.
 pub const VELOCITY_AGREEMENT_MPS: f64 = 0.02;
+/// The youngest track (s, from its first estimate the plan kept) a plan may start on by
+/// agreement alone, when waiting for confidence would lose the meeting: a filter's young
+/// velocity can be half the belt's speed off, and then any plan later looks out of reach
+/// (seed 11 of `graspd sim --scenario conveyor --speeds 0.10 --seed 1`: a 0.27 s old
+/// track at 19 cm/s against 10). Independent of `confirm_window_s`, so that a longer
+/// confidence window does not hold a fast object until it is out of reach.
+pub const MIN_URGENT_AGE_S: f64 = 0.5;
 /// Estimates kept for the confidence test (30 fps × `confirm_window_s` ≤ 2 s, and more).
 const HISTORY_LEN: usize = 80;
 
@@ -203,12 +213,38 @@ pub fn explains_history(
 
 /// The track the approach and the descent follow during the planned occlusion (which
 /// ends at `blind_until`), from the `held` one and the newest `live` one, if any (see
+/// the module doc): [`occluded_track_with`] without a belt direction, a live velocity
+/// compared with the held one. `Err` = the track is lost: the reason, for the abort.
+pub fn occluded_track(
+    held: &ObjectTrack,
+    live: Option<&ObjectTrack>,
+    now: f64,
+    blind_until: f64,
+    stale_s: f64,
+) -> Result<ObjectTrack, String> {
+    let plain = BeltModel {
+        along: None,
+        cross_s: 0.0,
+    };
+    occluded_track_with(
+        held,
+        &held.velocity,
+        live,
+        now,
+        blind_until,
+        stale_s,
+        &plain,
+    )
+}
+
+/// The track the approach and the descent follow during the planned occlusion (which
+/// ends at `blind_until`), from the `held` one and the newest `live` one, if any (see
 /// the module doc), predicted with `belt`. A live velocity is taken only within
 /// [`VELOCITY_AGREEMENT_MPS`] of `planned`, the velocity of the estimate the approach
 /// was planned on (compared with the held one instead, a run of small steps could walk
 /// it anywhere: the boxes of an object the hand is covering are cut, and their centres
 /// drift away from the hand). `Err` = the track is lost: the reason, for the abort.
-pub fn occluded_track(
+pub fn occluded_track_with(
     held: &ObjectTrack,
     planned: &Vector3<f64>,
     live: Option<&ObjectTrack>,
@@ -438,7 +474,7 @@ impl ConveyorGrasp {
             .held
             .or(live.copied())
             .ok_or_else(|| "the object's track was lost: none held".to_string())?;
-        let t = occluded_track(
+        let t = occluded_track_with(
             &held,
             &self.planned_velocity,
             live,
@@ -627,13 +663,12 @@ impl TaskPlanner for ConveyorGrasp {
                 );
                 // Waiting for confidence must not lose the meeting: if a plan made one
                 // window later would leave the reachable box, go on the agreement alone;
-                // but not on a track younger than the window, whose velocity is not yet
-                // known (a filter's young velocity can be half the belt's speed off, and
-                // then any plan a window later looks out of reach).
+                // but not on a young track, whose velocity is not yet
+                // known ([`MIN_URGENT_AGE_S`]).
                 let covered = self
                     .history
                     .front()
-                    .is_some_and(|(t0, _)| *t0 <= t.t - self.tasks.confirm_window_s);
+                    .is_some_and(|(t0, _)| *t0 <= t.t - MIN_URGENT_AGE_S);
                 let urgent = || {
                     covered
                         && self
@@ -875,6 +910,14 @@ mod tests {
         None
     }
 
+    /// The tasks with a 0.5 s confidence window (the frame counts below are of it).
+    fn half_second_window() -> TasksConfig {
+        TasksConfig {
+            confirm_window_s: 0.5,
+            ..TasksConfig::default()
+        }
+    }
+
     /// The tasks with the confidence test off: only the two-estimate agreement.
     fn agreement_only() -> TasksConfig {
         TasksConfig {
@@ -928,7 +971,7 @@ mod tests {
 
     #[test]
     fn the_approach_waits_until_the_track_explains_its_recent_estimates() {
-        let tasks = TasksConfig::default();
+        let tasks = half_second_window();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         let tracks: Vec<_> = (0..40).map(belt_track).collect();
         // Frames of the confidence window (0.5 s at 30 fps = 15) must lie behind the track.
@@ -938,7 +981,7 @@ mod tests {
 
     #[test]
     fn a_track_being_pushed_waits_for_the_push_to_pass() {
-        let tasks = TasksConfig::default();
+        let tasks = half_second_window();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         // From frame 5 to 30 the belt pushes the bowl 3 cm across (a smooth step); the
         // track reports the belt's velocity (the lagging filter has not seen the push).
@@ -961,7 +1004,7 @@ mod tests {
 
     #[test]
     fn a_fast_object_near_the_end_of_reach_goes_on_agreement_alone() {
-        let tasks = TasksConfig::default();
+        let tasks = half_second_window();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         // 14 cm/s, the estimates jittering 5 mm across the belt (never confident): once
         // the track is as old as the confidence window, a plan made one window later
@@ -983,7 +1026,7 @@ mod tests {
 
     #[test]
     fn a_young_track_with_a_wild_velocity_waits_for_the_confidence_window() {
-        let tasks = TasksConfig::default();
+        let tasks = half_second_window();
         let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
         // The bowl moves at 10 cm/s; the young filter reports 30 cm/s for its first 12
         // frames (trial 11 of `graspd sim --scenario conveyor --speeds 0.10 --seed 1`: a
@@ -1042,7 +1085,7 @@ mod tests {
             let mut live = belt_track(k);
             live.position = belt_predict(&held, live.t);
             live.velocity.y = held.velocity.y + 0.015;
-            held = occluded_track(
+            held = occluded_track_with(
                 &held,
                 &planned.velocity,
                 Some(&live),
@@ -1093,75 +1136,30 @@ mod tests {
         let held = belt_track(0); // t = 1.0 s, 6 cm/s along +y
         let (blind_until, stale_s) = (3.0, 0.4);
         // No estimate (the tracker lost the object under the hand): the held track goes on.
-        let t = occluded_track(
-            &held,
-            &held.velocity,
-            None,
-            2.9,
-            blind_until,
-            stale_s,
-            &PLAIN,
-        )
-        .expect("predicted");
+        let t = occluded_track(&held, None, 2.9, blind_until, stale_s).expect("predicted");
         assert_eq!(t, held);
         assert!((belt_predict(&t, 2.9).y - (-0.25 + 0.06 * 1.9)).abs() < 1e-12);
         // After the planned occlusion the same silence is a loss.
-        let lost = occluded_track(
-            &held,
-            &held.velocity,
-            None,
-            3.1,
-            blind_until,
-            stale_s,
-            &PLAIN,
-        )
-        .unwrap_err();
+        let lost = occluded_track(&held, None, 3.1, blind_until, stale_s).unwrap_err();
         assert!(lost.contains("track was lost"), "{lost}");
         // A fresh estimate within stale_s is fine after it, too.
-        assert!(occluded_track(&held, &held.velocity, None, 1.3, 0.0, stale_s, &PLAIN).is_ok());
+        assert!(occluded_track(&held, None, 1.3, 0.0, stale_s).is_ok());
         // A re-initialized track (velocity near zero) corrects the position only.
         let mut reinit = belt_track(30);
         reinit.position.x += 0.01;
         reinit.velocity = Vector3::new(0.0, 0.005, 0.0);
-        let t = occluded_track(
-            &held,
-            &held.velocity,
-            Some(&reinit),
-            2.1,
-            blind_until,
-            stale_s,
-            &PLAIN,
-        )
-        .expect("gated in");
+        let t = occluded_track(&held, Some(&reinit), 2.1, blind_until, stale_s).expect("gated in");
         assert_eq!((t.t, t.position), (reinit.t, reinit.position));
         assert_eq!(t.velocity, held.velocity);
         // A continuing track's velocity is taken.
         let mut cont = belt_track(30);
         cont.velocity.y = 0.065;
-        let t = occluded_track(
-            &held,
-            &held.velocity,
-            Some(&cont),
-            2.1,
-            blind_until,
-            stale_s,
-            &PLAIN,
-        )
-        .expect("gated in");
+        let t = occluded_track(&held, Some(&cont), 2.1, blind_until, stale_s).expect("gated in");
         assert_eq!(t.velocity, cont.velocity);
         // The object off its predicted path (pushed off the belt): lost, even in the window.
         let mut gone = belt_track(30);
         gone.position.x += 0.2;
-        let lost = occluded_track(
-            &held,
-            &held.velocity,
-            Some(&gone),
-            2.1,
-            blind_until,
-            stale_s,
-            &PLAIN,
-        )
-        .unwrap_err();
+        let lost = occluded_track(&held, Some(&gone), 2.1, blind_until, stale_s).unwrap_err();
         assert!(lost.contains("track was lost"), "{lost}");
         assert_eq!(
             crate::experiment::failure::FailureReason::of_planner_abort(&lost),
