@@ -35,7 +35,7 @@ pub struct TasksConfig {
     pub min_segment_s: f64,
     /// Pause after each step (s).
     pub settle_s: f64,
-    /// The longest the static plan waits for the hand to finish closing or opening (s);
+    /// The longest the task plans wait for the hand to finish closing or opening (s);
     /// a hand still moving then is stuck (the Franka Hand travels its 80 mm stroke in
     /// 0.8 s at 50 mm/s per finger, datasheet) and the plan aborts and retreats instead of
     /// waiting for ever.

@@ -739,6 +739,22 @@ impl TaskPlanner for ConveyorGrasp {
                 let point = self.descent_point(&t, now);
                 self.pose = Some((point.target.position, point.target.orientation));
                 actions.push(PlannerAction::Control(ControlCommand::Follow(point)));
+                if self.close_sent
+                    && input.gripper.moving
+                    && now - close_at > self.tasks.hand_timeout_s
+                {
+                    return self.abort(
+                        now,
+                        format!(
+                            "the hand did not finish closing on the {} within {:.1} s \
+                             (tasks.hand_timeout_s; still moving at {:.0} % of its stroke)",
+                            self.class.name(),
+                            self.tasks.hand_timeout_s,
+                            100.0 * input.gripper.opening
+                        ),
+                        actions,
+                    );
+                }
                 // Closed: stopped on the object (holding) or fully closed.
                 if self.close_sent
                     && now > close_at + 0.05
@@ -809,6 +825,23 @@ impl TaskPlanner for ConveyorGrasp {
                     self.open_sent = true;
                 }
                 self.runner.stream(now, 0.0, actions);
+                if now - self.step_start > self.tasks.hand_timeout_s {
+                    return self.abort(
+                        now,
+                        format!(
+                            "the hand did not finish opening within {:.1} s \
+                             (tasks.hand_timeout_s; at {:.0} % of its stroke{})",
+                            self.tasks.hand_timeout_s,
+                            100.0 * input.gripper.opening,
+                            if input.gripper.moving {
+                                ", still moving"
+                            } else {
+                                ""
+                            }
+                        ),
+                        actions,
+                    );
+                }
                 if now - self.step_start > 0.05
                     && !input.gripper.moving
                     && input.gripper.opening >= 1.0
@@ -1217,6 +1250,53 @@ mod tests {
             "{seen:?}"
         );
         assert!(closed, "the hand closes at the meeting point");
+    }
+
+    #[test]
+    fn a_hand_that_never_finishes_closing_ends_the_plan_after_the_timeout() {
+        let tasks = agreement_only();
+        let mut plan = ConveyorGrasp::new(&tasks, ObjectClass::Bowl, Vector3::zeros());
+        let tracks: Vec<_> = (0..20).map(belt_track).collect();
+        let frame = frame_of_approach(&mut plan, &tracks).expect("approach");
+        let mut actions = Vec::new();
+        let (mut arm, mut closed_at) = (tasks.conveyor_wait, None);
+        let mut now = tracks[frame].t + FRAME_S;
+        let status = loop {
+            assert!(now < 30.0, "the plan waited for the hand");
+            let mut i = input(now, arm, None);
+            // After the close command the hand reports moving, at 60 %, for ever.
+            if closed_at.is_some() {
+                i.gripper.moving = true;
+                i.gripper.opening = 0.6;
+            }
+            actions.clear();
+            let status = plan.step(&i, &mut actions);
+            for a in &actions {
+                match a {
+                    PlannerAction::CloseGripper => closed_at = closed_at.or(Some(now)),
+                    PlannerAction::Control(ControlCommand::Follow(p)) => {
+                        arm = p.target.position.into()
+                    }
+                    _ => {}
+                }
+            }
+            if matches!(status, TaskStatus::Aborted(_) | TaskStatus::Done) {
+                break status;
+            }
+            now += 0.005;
+        };
+        let TaskStatus::Aborted(why) = status else {
+            panic!("{status:?}");
+        };
+        assert!(
+            why.contains("did not finish closing") && why.contains("60 %"),
+            "{why}"
+        );
+        let waited = now - closed_at.expect("the hand was told to close");
+        assert!(
+            (waited - tasks.hand_timeout_s).abs() < 0.01,
+            "aborted {waited} s after the close"
+        );
     }
 
     #[test]
