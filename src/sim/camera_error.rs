@@ -156,12 +156,14 @@ pub fn fit_box_errors(errors: &[f64]) -> Option<BoxErrorModel> {
     })
 }
 
-/// Fits the visible-fraction threshold of objects cut by the image border: from samples
-/// `(fraction of the object's outline inside the image, whether the detector found it)`,
+/// Fits a visible-fraction threshold (`border_min_visible` for objects cut by the image
+/// border, `occlusion_min_visible` for objects the arm or hand partly hides): from samples
+/// `(fraction of the object's outline inside the image / not hidden, whether the detector
+/// found it)`,
 /// the threshold `t` for which "detected iff fraction ≥ t" misclassifies the fewest
 /// samples (ties: the smallest such `t`). `None` without samples or with a non-finite
 /// fraction.
-pub fn fit_border_visibility(samples: &[(f64, bool)]) -> Option<f64> {
+pub fn fit_visibility_threshold(samples: &[(f64, bool)]) -> Option<f64> {
     if samples.is_empty() || samples.iter().any(|(f, _)| !f.is_finite()) {
         return None;
     }
@@ -182,6 +184,16 @@ pub fn fit_border_visibility(samples: &[(f64, bool)]) -> Option<f64> {
         }
     }
     Some(best.1.min(1.0))
+}
+
+/// Fits `occlusion_min_visible` from samples `(fraction of the object's outline visible
+/// past the arm's and hand's capsules, whether the detector found it in the render)`
+/// (`graspd sim-fit-boxes --occlusion-scenes`): [`fit_visibility_threshold`] over the
+/// views with part of the outline hidden (a clear view, fraction 1, says nothing about
+/// how much hiding the detector survives). `None` without a hidden view.
+pub fn fit_occlusion_visibility(samples: &[(f64, bool)]) -> Option<f64> {
+    let hidden: Vec<(f64, bool)> = samples.iter().copied().filter(|(f, _)| *f < 1.0).collect();
+    fit_visibility_threshold(&hidden)
 }
 
 /// `[world.perception.box_error]`: one model per class.
@@ -438,17 +450,38 @@ mod tests {
         let mut samples: Vec<(f64, bool)> =
             (0..50).map(|i| (f64::from(i) / 100.0, false)).collect();
         samples.extend((60..100).map(|i| (f64::from(i) / 100.0, true)));
-        assert_eq!(fit_border_visibility(&samples), Some(0.6));
+        assert_eq!(fit_visibility_threshold(&samples), Some(0.6));
         // One detection below and one miss above the boundary do not move it.
         samples.push((0.2, true));
         samples.push((0.9, false));
-        assert_eq!(fit_border_visibility(&samples), Some(0.6));
-        assert_eq!(fit_border_visibility(&[]), None);
-        assert_eq!(fit_border_visibility(&[(f64::NAN, true)]), None);
+        assert_eq!(fit_visibility_threshold(&samples), Some(0.6));
+        assert_eq!(fit_visibility_threshold(&[]), None);
+        assert_eq!(fit_visibility_threshold(&[(f64::NAN, true)]), None);
         // Nothing detected: no threshold below 1 explains it.
         assert_eq!(
-            fit_border_visibility(&[(0.3, false), (0.8, false)]),
+            fit_visibility_threshold(&[(0.3, false), (0.8, false)]),
             Some(1.0)
         );
+    }
+
+    #[test]
+    fn the_occlusion_threshold_is_fitted_on_the_hidden_views_only() {
+        // Detection falls off with the visible fraction: always found above 0.4, by a
+        // coin toss from 0.1 to 0.4 (more often the more is visible), never below 0.1.
+        let mut rng = SmallRng::seed_from_u64(3);
+        let mut samples: Vec<(f64, bool)> = (0..2000)
+            .map(|_| {
+                let f: f64 = rng.random_range(0.0..1.0);
+                let p = ((f - 0.1) / 0.3).clamp(0.0, 1.0);
+                (f, rng.random::<f64>() < p)
+            })
+            .collect();
+        // The fewest misclassified: where the detection probability crosses one half.
+        let t = fit_occlusion_visibility(&samples).expect("hidden views");
+        assert!((t - 0.25).abs() < 0.03, "{t}");
+        // Views with nothing hidden do not move it, however many were missed.
+        samples.extend((0..3000).map(|k| (1.0, k % 2 == 0)));
+        assert_eq!(fit_occlusion_visibility(&samples), Some(t));
+        assert_eq!(fit_occlusion_visibility(&[(1.0, true), (1.0, false)]), None);
     }
 }

@@ -134,6 +134,25 @@ pub fn fraction_in_image(camera: &CameraModel, points: &[Vector3<f64>]) -> f64 {
     inside as f64 / points.len().max(1) as f64
 }
 
+/// The points of `points` that `camera`'s centre sees past the arm's and hand's
+/// `capsules`, into `out` (cleared first); returns their fraction of `points`.
+pub fn visible_points(
+    camera: &CameraModel,
+    points: &[Vector3<f64>],
+    capsules: &[Capsule],
+    out: &mut Vec<Vector3<f64>>,
+) -> f64 {
+    let eye = camera.to_base(&Vector3::zeros());
+    out.clear();
+    out.extend(
+        points
+            .iter()
+            .filter(|p| !hidden(&eye, p, capsules))
+            .copied(),
+    );
+    out.len() as f64 / points.len().max(1) as f64
+}
+
 /// Which edges of `b` (left, top, right, bottom) lie outside `camera`'s image.
 fn cut_edges(camera: &CameraModel, b: &BoundingBox) -> [bool; 4] {
     let k = &camera.intrinsics;
@@ -243,15 +262,7 @@ impl PerceptionModel {
             return None;
         }
         let camera = &self.truth[i];
-        let eye = camera.to_base(&Vector3::zeros());
-        self.visible.clear();
-        self.visible.extend(
-            points
-                .iter()
-                .filter(|p| !hidden(&eye, p, capsules))
-                .copied(),
-        );
-        let seen = self.visible.len() as f64 / points.len().max(1) as f64;
+        let seen = visible_points(camera, points, capsules, &mut self.visible);
         if seen < self.config.occlusion_min_visible {
             self.stats.occluded += 1;
             return None;

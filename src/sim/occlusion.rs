@@ -24,7 +24,7 @@
 //! segment from the camera's centre to the point passes within `r` of a capsule's segment
 //! (closest points of two segments, Ericson, *Real-Time Collision Detection* §5.1.9).
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 use crate::model::{Frame, JointVector, PandaModel};
 use crate::sim::world::{PartShape, RobotPart};
@@ -183,6 +183,59 @@ pub fn hidden(eye: &Vector3<f64>, point: &Vector3<f64>, capsules: &[Capsule]) ->
         .any(|c| segment_distance_squared(eye, point, &c.a, &c.b) < c.radius * c.radius)
 }
 
+/// True when the segment from `eye` to `point` passes through the box of half-extents
+/// `half` centred at `centre` and rotated box → base by `orientation` (slab test).
+fn segment_hits_box(
+    eye: &Vector3<f64>,
+    point: &Vector3<f64>,
+    centre: &Vector3<f64>,
+    orientation: &UnitQuaternion<f64>,
+    half: &Vector3<f64>,
+) -> bool {
+    let inv = orientation.inverse();
+    let o = inv * (eye - centre);
+    let d = inv * (point - eye);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for k in 0..3 {
+        if d[k].abs() < 1e-15 {
+            if o[k].abs() > half[k] {
+                return false;
+            }
+            continue;
+        }
+        let a = (-half[k] - o[k]) / d[k];
+        let b = (half[k] - o[k]) / d[k];
+        lo = lo.max(a.min(b));
+        hi = hi.min(a.max(b));
+        if lo > hi {
+            return false;
+        }
+    }
+    true
+}
+
+/// True when one of the parts the renderer draws of the robot (link capsules, hand boxes)
+/// lies across the line of sight from `eye` to `point`.
+pub fn hidden_by_parts(eye: &Vector3<f64>, point: &Vector3<f64>, parts: &[RobotPart]) -> bool {
+    parts.iter().any(|p| match p.shape {
+        PartShape::Capsule { a, b, radius } => {
+            segment_distance_squared(eye, point, &Vector3::from(a), &Vector3::from(b))
+                < radius * radius
+        }
+        PartShape::Cuboid {
+            centre,
+            orientation,
+            half,
+        } => segment_hits_box(
+            eye,
+            point,
+            &Vector3::from(centre),
+            &crate::control::stats::unit_quaternion_xyzw(orientation),
+            &Vector3::from(half),
+        ),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -232,5 +285,42 @@ mod tests {
         // Seen from the side at the point's height, far from the arm: visible.
         let side = below + Vector3::new(0.0, 1.5, 0.0);
         assert!(!hidden(&side, &below, &caps));
+    }
+
+    #[test]
+    fn a_rendered_hand_box_hides_what_lies_behind_it_only() {
+        let eye = Vector3::new(0.0, 0.0, 1.0);
+        // A 4 x 2 x 1 cm box turned 90 deg about z (its long side along y), 0.5 m up.
+        let turned =
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let part = RobotPart {
+            shape: PartShape::Cuboid {
+                centre: [0.0, 0.0, 0.5],
+                orientation: [turned.i, turned.j, turned.k, turned.w],
+                half: [0.02, 0.01, 0.005],
+            },
+            colour: PANDA_WHITE,
+        };
+        let parts = [part];
+        let below = |x: f64, y: f64| Vector3::new(x, y, 0.0);
+        // Straight below the box: hidden.
+        assert!(hidden_by_parts(&eye, &below(0.0, 0.0), &parts));
+        // 3 cm off along y (within the turned box's 2 cm half-length at half the distance):
+        assert!(hidden_by_parts(&eye, &below(0.0, 0.03), &parts));
+        // 3 cm off along x (past its 1 cm half-width at half the distance): visible.
+        assert!(!hidden_by_parts(&eye, &below(0.03, 0.0), &parts));
+        // A point above the box is not hidden by it.
+        assert!(!hidden_by_parts(&eye, &Vector3::new(0.0, 0.0, 0.7), &parts));
+        // A capsule part as [`hidden`] treats it.
+        let bar = RobotPart {
+            shape: PartShape::Capsule {
+                a: [-1.0, 0.0, 0.5],
+                b: [1.0, 0.0, 0.5],
+                radius: 0.01,
+            },
+            colour: PANDA_WHITE,
+        };
+        assert!(hidden_by_parts(&eye, &below(0.5, 0.0), &[bar]));
+        assert!(!hidden_by_parts(&eye, &below(0.0, 0.05), &[bar]));
     }
 }
