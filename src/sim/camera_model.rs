@@ -469,4 +469,45 @@ mod tests {
         assert!(b.xmin > 0.0, "{b}");
         assert_eq!(model.stats.cut_by_border, 1);
     }
+
+    #[test]
+    fn an_object_the_arm_partly_hides_gives_a_truncated_box_down_to_occlusion_min_visible() {
+        let (mut model, top) = exact_model();
+        let min_visible = model.config.occlusion_min_visible;
+        // The fitted threshold (`sim-fit-boxes --occlusion-scenes`): the shipped detector
+        // still finds objects with a fifth of their outline visible past the capsules.
+        assert!((0.05..0.3).contains(&min_visible), "{min_visible}");
+        let centre = Vector3::new(top.position.x, top.position.y, 0.0375);
+        let points = orange_at(centre);
+        let (mut hidden_box, mut truncated, mut boxes) = (0, 0, 0);
+        let mut visible = Vec::new();
+        // A bar across the line of sight 0.3 m above the table, moved sideways.
+        for radius in [0.01, 0.02, 0.03, 0.045] {
+            for step in 0..30 {
+                let y = centre.y + 0.002 * f64::from(step);
+                let bar = Capsule {
+                    a: Vector3::new(centre.x - 0.3, y, 0.3),
+                    b: Vector3::new(centre.x + 0.3, y, 0.3),
+                    radius,
+                };
+                let seen = visible_points(&top, &points, &[bar], &mut visible);
+                let b = model.camera_box(0, ObjectClass::Orange, &points, &[bar]);
+                assert_eq!(b.is_some(), seen >= min_visible, "{seen} visible: {b:?}");
+                match b {
+                    None => hidden_box += 1,
+                    Some(_) if seen < 1.0 => {
+                        truncated += 1;
+                        if seen < 0.5 {
+                            boxes += 1;
+                        }
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+        assert!(hidden_box > 0 && truncated > 0, "{hidden_box} {truncated}");
+        assert!(boxes > 0, "no box with less than half the outline visible");
+        assert_eq!(model.stats.occluded, hidden_box);
+        assert_eq!(model.stats.truncated, truncated);
+    }
 }

@@ -96,7 +96,8 @@ pub struct PerceptionConfig {
     /// σ of each true camera's relative focal-length error.
     pub calibration_error_focal_fraction: f64,
     /// A camera gives no box when less than this fraction of the object's outline is
-    /// visible past the arm and hand.
+    /// visible past the arm's and hand's capsules (fitted to the shipped detector on renders
+    /// of the posed arm by `graspd sim-fit-boxes --occlusion-scenes 3000 --seed 1`).
     pub occlusion_min_visible: f64,
     /// An object cut by the image border is still detected when at least this fraction of
     /// its outline lies inside the image (fitted by `graspd sim-fit-boxes --border-scenes`);
@@ -120,7 +121,7 @@ impl Default for PerceptionConfig {
             calibration_error_position_m: 0.005,
             calibration_error_rotation_deg: 0.25,
             calibration_error_focal_fraction: 0.005,
-            occlusion_min_visible: 0.5,
+            occlusion_min_visible: 0.167,
             border_min_visible: 0.094,
             dropout: DropoutConfig::default(),
             box_error: DEFAULT_BOX_ERRORS,
