@@ -428,6 +428,9 @@ struct OcclusionSample {
     truncated_seen: Option<f64>,
 }
 
+/// One of the visible fractions of an [`OcclusionSample`].
+type Fraction = fn(&OcclusionSample) -> f64;
+
 /// The occlusion part of the measurement: samples of objects inside the image that the
 /// arm or hand may hide; prints the detection rate against the visible fraction, the
 /// fitted `occlusion_min_visible` and where the detected boxes lie.
@@ -523,7 +526,7 @@ fn measure_occlusion(
         clear.len(),
         clear.iter().filter(|s| s.found).count(),
     );
-    let fractions: [(&str, fn(&OcclusionSample) -> f64); 3] = [
+    let fractions: [(&str, Fraction); 3] = [
         ("outline past the model's capsules", |s| s.capsules),
         ("outline past the rendered parts", |s| s.parts),
         ("pixels the arm leaves visible", |s| s.pixels),
