@@ -134,6 +134,25 @@ pub fn fraction_in_image(camera: &CameraModel, points: &[Vector3<f64>]) -> f64 {
     inside as f64 / points.len().max(1) as f64
 }
 
+/// The points of `points` that `camera`'s centre sees past the arm's and hand's
+/// `capsules`, into `out` (cleared first); returns their fraction of `points`.
+pub fn visible_points(
+    camera: &CameraModel,
+    points: &[Vector3<f64>],
+    capsules: &[Capsule],
+    out: &mut Vec<Vector3<f64>>,
+) -> f64 {
+    let eye = camera.to_base(&Vector3::zeros());
+    out.clear();
+    out.extend(
+        points
+            .iter()
+            .filter(|p| !hidden(&eye, p, capsules))
+            .copied(),
+    );
+    out.len() as f64 / points.len().max(1) as f64
+}
+
 /// Which edges of `b` (left, top, right, bottom) lie outside `camera`'s image.
 fn cut_edges(camera: &CameraModel, b: &BoundingBox) -> [bool; 4] {
     let k = &camera.intrinsics;
@@ -243,15 +262,7 @@ impl PerceptionModel {
             return None;
         }
         let camera = &self.truth[i];
-        let eye = camera.to_base(&Vector3::zeros());
-        self.visible.clear();
-        self.visible.extend(
-            points
-                .iter()
-                .filter(|p| !hidden(&eye, p, capsules))
-                .copied(),
-        );
-        let seen = self.visible.len() as f64 / points.len().max(1) as f64;
+        let seen = visible_points(camera, points, capsules, &mut self.visible);
         if seen < self.config.occlusion_min_visible {
             self.stats.occluded += 1;
             return None;
@@ -457,5 +468,46 @@ mod tests {
             .expect("inside");
         assert!(b.xmin > 0.0, "{b}");
         assert_eq!(model.stats.cut_by_border, 1);
+    }
+
+    #[test]
+    fn an_object_the_arm_partly_hides_gives_a_truncated_box_down_to_occlusion_min_visible() {
+        let (mut model, top) = exact_model();
+        let min_visible = model.config.occlusion_min_visible;
+        // The fitted threshold (`sim-fit-boxes --occlusion-scenes`): the shipped detector
+        // still finds objects with a fifth of their outline visible past the capsules.
+        assert!((0.05..0.3).contains(&min_visible), "{min_visible}");
+        let centre = Vector3::new(top.position.x, top.position.y, 0.0375);
+        let points = orange_at(centre);
+        let (mut hidden_box, mut truncated, mut boxes) = (0, 0, 0);
+        let mut visible = Vec::new();
+        // A bar across the line of sight 0.3 m above the table, moved sideways.
+        for radius in [0.01, 0.02, 0.03, 0.045] {
+            for step in 0..30 {
+                let y = centre.y + 0.002 * f64::from(step);
+                let bar = Capsule {
+                    a: Vector3::new(centre.x - 0.3, y, 0.3),
+                    b: Vector3::new(centre.x + 0.3, y, 0.3),
+                    radius,
+                };
+                let seen = visible_points(&top, &points, &[bar], &mut visible);
+                let b = model.camera_box(0, ObjectClass::Orange, &points, &[bar]);
+                assert_eq!(b.is_some(), seen >= min_visible, "{seen} visible: {b:?}");
+                match b {
+                    None => hidden_box += 1,
+                    Some(_) if seen < 1.0 => {
+                        truncated += 1;
+                        if seen < 0.5 {
+                            boxes += 1;
+                        }
+                    }
+                    Some(_) => {}
+                }
+            }
+        }
+        assert!(hidden_box > 0 && truncated > 0, "{hidden_box} {truncated}");
+        assert!(boxes > 0, "no box with less than half the outline visible");
+        assert_eq!(model.stats.occluded, hidden_box);
+        assert_eq!(model.stats.truncated, truncated);
     }
 }
