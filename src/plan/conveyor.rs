@@ -424,6 +424,264 @@ impl ConveyorGrasp {
         (0..3).all(|i| p[i] >= self.tasks.reach_min[i] && p[i] <= self.tasks.reach_max[i])
     }
 
+    /// `go to the waiting pose`: the move there, turned to close along `conveyor_closing_axis`.
+    fn go_wait(
+        &mut self,
+        input: &PlannerInput,
+        now: f64,
+        actions: &mut Vec<PlannerAction>,
+    ) -> Option<TaskStatus> {
+        if self.home.is_none() {
+            return Some(TaskStatus::Waiting);
+        }
+        if !self.wait_started {
+            // Turned on the way so that the fingers close along
+            // `conveyor_closing_axis`.
+            let (p0, q0) = self.pose.unwrap_or_else(|| input.loop_stats.pose());
+            let [ax, ay] = self.tasks.conveyor_closing_axis;
+            let q = top_grasp_orientation(&q0, &Vector3::new(ax, ay, 0.0));
+            let wait = Vector3::from(self.tasks.conveyor_wait);
+            let seg = self
+                .tasks
+                .segment((p0, q0), (wait, q), self.tasks.segment_speed);
+            self.pose = Some(seg.end());
+            self.runner.start(Move::Segment(seg), now);
+            self.wait_started = true;
+        }
+        if self.runner.stream(now, 0.0, actions) {
+            self.enter(Step::WaitTrack, now);
+        }
+        None
+    }
+
+    /// `wait for the object`: plans the meeting point on each fresh estimate and starts the
+    /// approach once a plan is confirmed and confident (or urgent).
+    fn wait_track(
+        &mut self,
+        fresh: Option<ObjectTrack>,
+        now: f64,
+        actions: &mut Vec<PlannerAction>,
+    ) -> Option<TaskStatus> {
+        self.runner.stream(now, 0.0, actions);
+        let Some(t) = fresh else {
+            return Some(TaskStatus::Waiting);
+        };
+        if self.detections < self.tasks.min_detections || self.home.is_none() {
+            return Some(TaskStatus::Waiting);
+        }
+        tracing::debug!(now, track_t = t.t, position = ?t.position, velocity = ?t.velocity, "planning the meeting point");
+        // A plan that fails on one estimate (a young or disturbed track can show
+        // an implausible velocity) is retried on the next ones; the task gives up
+        // only when planning keeps failing for `PLAN_RETRY_S`.
+        let plan = self.plan_meeting(&t, now);
+        let (t_m, at, hover) = match plan {
+            Ok(p) => p,
+            Err(why) => {
+                self.candidate = None;
+                let since = *self.plan_failing_since.get_or_insert(now);
+                if now - since >= PLAN_RETRY_S {
+                    return Some(self.abort(now, why, actions));
+                }
+                return Some(TaskStatus::Waiting);
+            }
+        };
+        self.plan_failing_since = None;
+        let confirmed = self.candidate.is_some_and(|c| {
+            c.t < t.t && (c.predict(t.t) - t.position).norm() <= TRACK_AGREEMENT_M
+        });
+        let confident = explains_history(
+            &t,
+            self.history.iter().copied(),
+            self.tasks.confirm_window_s,
+            self.tasks.confirm_tolerance_m,
+        );
+        // Waiting for confidence must not lose the meeting: if a plan made one
+        // window later would leave the reachable box, go on the agreement alone;
+        // but not on a young track, whose velocity is not yet
+        // known ([`MIN_URGENT_AGE_S`]).
+        let covered = self
+            .history
+            .front()
+            .is_some_and(|(t0, _)| *t0 <= t.t - MIN_URGENT_AGE_S);
+        let urgent = || {
+            covered
+                && self
+                    .meeting(&t, now + self.tasks.confirm_window_s)
+                    .is_none_or(|(_, at, hover)| {
+                        !(self.inside_reach(&at) && self.inside_reach(&hover))
+                    })
+        };
+        if confirmed && !confident && !urgent() {
+            self.candidate = Some(t);
+            return Some(TaskStatus::Waiting);
+        }
+        if !confirmed {
+            // The first planned estimate of each frame is the one the next must match.
+            if self.candidate.is_none_or(|c| c.t < t.t) {
+                self.candidate = Some(t);
+            }
+            return Some(TaskStatus::Waiting);
+        }
+        tracing::debug!(now, confident, t_m, ?at, ?hover, "the approach starts");
+        self.meet_t = t_m;
+        let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
+        self.rim = Some(grasp_offset(self.class, &q, &at));
+        self.blind_until = t_m + BLIND_MARGIN_S;
+        self.held = Some(t);
+        self.planned_velocity = t.velocity;
+        self.planned_meeting = Some((at, t_m));
+        let seg = self.segment_at(hover, self.tasks.approach_speed);
+        self.pose = Some(seg.end());
+        self.runner.start(Move::Segment(seg), now);
+        self.enter(Step::Approach, now);
+        None
+    }
+
+    /// `descend`: follows the held track down through the planned occlusion, closes at the
+    /// meeting time and lifts once the hand holds the object.
+    fn descend(
+        &mut self,
+        input: &PlannerInput,
+        track: Option<&ObjectTrack>,
+        now: f64,
+        actions: &mut Vec<PlannerAction>,
+    ) -> Option<TaskStatus> {
+        // From the hover point down the hand covers the object in the top camera's
+        // view (issue 12: the arm occludes), so fresh estimates stop; the descent
+        // follows the held track through the planned occlusion.
+        let t = match self.follow_track(track, now) {
+            Ok(t) => t,
+            Err(why) => match self.held {
+                // Closing on it or holding it: the hand decides now.
+                Some(h) if input.gripper.holding || self.close_sent => h,
+                _ => return Some(self.abort(now, format!("{why} (descent)"), actions)),
+            },
+        };
+        let close_at = self.meet_t;
+        if !self.close_sent && now >= close_at {
+            actions.push(PlannerAction::CloseGripper);
+            self.close_sent = true;
+        }
+        let point = self.descent_point(&t, now);
+        self.pose = Some((point.target.position, point.target.orientation));
+        actions.push(PlannerAction::Control(ControlCommand::Follow(point)));
+        if self.close_sent && input.gripper.moving && now - close_at > self.tasks.hand_timeout_s {
+            return Some(self.abort(
+                now,
+                format!(
+                    "the hand did not finish closing on the {} within {:.1} s \
+                     (tasks.hand_timeout_s; still moving at {:.0} % of its stroke)",
+                    self.class.name(),
+                    self.tasks.hand_timeout_s,
+                    100.0 * input.gripper.opening
+                ),
+                actions,
+            ));
+        }
+        // Closed: stopped on the object (holding) or fully closed.
+        if self.close_sent
+            && now > close_at + 0.05
+            && !input.gripper.moving
+            && (input.gripper.holding || input.gripper.opening <= 0.0)
+        {
+            if !input.gripper.holding {
+                return Some(self.abort(
+                    now,
+                    format!("the hand closed without the {}", self.class.name()),
+                    actions,
+                ));
+            }
+            let centre = self.belt.predict(&t, now);
+            self.hold = self
+                .rim
+                .unwrap_or_else(|| grasp_offset(self.class, &point.target.orientation, &centre));
+            let seg =
+                self.segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
+            self.pose = Some(seg.end());
+            self.runner.start(Move::Segment(seg), now);
+            self.enter(Step::Lift, now);
+        }
+        None
+    }
+
+    /// `release`: opens the hand at the place and returns to the start pose once it is open.
+    fn release(
+        &mut self,
+        input: &PlannerInput,
+        now: f64,
+        actions: &mut Vec<PlannerAction>,
+    ) -> Option<TaskStatus> {
+        if !self.open_sent {
+            actions.push(PlannerAction::OpenGripper);
+            self.open_sent = true;
+        }
+        self.runner.stream(now, 0.0, actions);
+        if now - self.step_start > self.tasks.hand_timeout_s {
+            return Some(self.abort(
+                now,
+                format!(
+                    "the hand did not finish opening within {:.1} s \
+                     (tasks.hand_timeout_s; at {:.0} % of its stroke{})",
+                    self.tasks.hand_timeout_s,
+                    100.0 * input.gripper.opening,
+                    if input.gripper.moving {
+                        ", still moving"
+                    } else {
+                        ""
+                    }
+                ),
+                actions,
+            ));
+        }
+        if now - self.step_start > 0.05 && !input.gripper.moving && input.gripper.opening >= 1.0 {
+            if let Some(home) = self.home {
+                // Back to the start pose, its orientation too (the carry turned
+                // the hand to level the bowl).
+                let from = self.pose.unwrap_or(home);
+                let seg = self.tasks.segment(from, home, self.tasks.segment_speed);
+                self.pose = Some(seg.end());
+                self.runner.start(Move::Segment(seg), now);
+            }
+            self.enter(Step::Return, now);
+        }
+        None
+    }
+
+    /// The meeting time, point and hover point for the estimate `t`, or why there is none
+    /// (an implausible speed, no meeting within 6 s, a non-finite estimate, a point outside
+    /// `tasks.reach_min/max`).
+    fn plan_meeting(
+        &self,
+        t: &ObjectTrack,
+        now: f64,
+    ) -> Result<(f64, Vector3<f64>, Vector3<f64>), String> {
+        if t.velocity.norm() > MAX_OBJECT_SPEED {
+            Err(format!(
+                "the object's estimated speed {:.2} m/s is implausible for a belt",
+                t.velocity.norm()
+            ))
+        } else {
+            match self.meeting(t, now) {
+                None => Err(
+                    "no meeting point within 6 s: the object is faster than the arm".to_string(),
+                ),
+                Some((_, at, hover)) if !at.iter().chain(hover.iter()).all(|v| v.is_finite()) => {
+                    Err("the object's estimate is not finite".to_string())
+                }
+                Some((t_m, at, hover)) => {
+                    if self.inside_reach(&at) && self.inside_reach(&hover) {
+                        Ok((t_m, at, hover))
+                    } else {
+                        Err(format!(
+                            "meeting point ({:.3}, {:.3}, {:.3}) m at t = {t_m:.2} s is outside the reachable workspace",
+                            at.x, at.y, at.z
+                        ))
+                    }
+                }
+            }
+        }
+    }
+
     /// Solves for the meeting time and point from the arm's pose: the earliest `t` with
     /// `now + T(d(t)) + T_descend ≤ t`, searched in 10 ms steps over the next 6 s (a
     /// plain fixed-point iteration diverges when the object is fast). The prediction
@@ -579,127 +837,14 @@ impl TaskPlanner for ConveyorGrasp {
             Step::Done => return TaskStatus::Done,
             Step::Aborted => return TaskStatus::Aborted(self.abort_reason.clone()),
             Step::GoWait => {
-                if self.home.is_none() {
-                    return TaskStatus::Waiting;
-                }
-                if !self.wait_started {
-                    // Turned on the way so that the fingers close along
-                    // `conveyor_closing_axis`.
-                    let (p0, q0) = self.pose.unwrap_or_else(|| input.loop_stats.pose());
-                    let [ax, ay] = self.tasks.conveyor_closing_axis;
-                    let q = top_grasp_orientation(&q0, &Vector3::new(ax, ay, 0.0));
-                    let wait = Vector3::from(self.tasks.conveyor_wait);
-                    let seg = self
-                        .tasks
-                        .segment((p0, q0), (wait, q), self.tasks.segment_speed);
-                    self.pose = Some(seg.end());
-                    self.runner.start(Move::Segment(seg), now);
-                    self.wait_started = true;
-                }
-                if self.runner.stream(now, 0.0, actions) {
-                    self.enter(Step::WaitTrack, now);
+                if let Some(status) = self.go_wait(input, now, actions) {
+                    return status;
                 }
             }
             Step::WaitTrack => {
-                self.runner.stream(now, 0.0, actions);
-                let Some(t) = fresh else {
-                    return TaskStatus::Waiting;
-                };
-                if self.detections < self.tasks.min_detections || self.home.is_none() {
-                    return TaskStatus::Waiting;
+                if let Some(status) = self.wait_track(fresh, now, actions) {
+                    return status;
                 }
-                tracing::debug!(now, track_t = t.t, position = ?t.position, velocity = ?t.velocity, "planning the meeting point");
-                // A plan that fails on one estimate (a young or disturbed track can show
-                // an implausible velocity) is retried on the next ones; the task gives up
-                // only when planning keeps failing for `PLAN_RETRY_S`.
-                let plan = if t.velocity.norm() > MAX_OBJECT_SPEED {
-                    Err(format!(
-                        "the object's estimated speed {:.2} m/s is implausible for a belt",
-                        t.velocity.norm()
-                    ))
-                } else {
-                    match self.meeting(&t, now) {
-                        None => Err(
-                            "no meeting point within 6 s: the object is faster than the arm"
-                                .to_string(),
-                        ),
-                        Some((_, at, hover))
-                            if !at.iter().chain(hover.iter()).all(|v| v.is_finite()) =>
-                        {
-                            Err("the object's estimate is not finite".to_string())
-                        }
-                        Some((t_m, at, hover)) => {
-                            if self.inside_reach(&at) && self.inside_reach(&hover) {
-                                Ok((t_m, at, hover))
-                            } else {
-                                Err(format!(
-                                    "meeting point ({:.3}, {:.3}, {:.3}) m at t = {t_m:.2} s is outside the reachable workspace",
-                                    at.x, at.y, at.z
-                                ))
-                            }
-                        }
-                    }
-                };
-                let (t_m, at, hover) = match plan {
-                    Ok(p) => p,
-                    Err(why) => {
-                        self.candidate = None;
-                        let since = *self.plan_failing_since.get_or_insert(now);
-                        if now - since >= PLAN_RETRY_S {
-                            return self.abort(now, why, actions);
-                        }
-                        return TaskStatus::Waiting;
-                    }
-                };
-                self.plan_failing_since = None;
-                let confirmed = self.candidate.is_some_and(|c| {
-                    c.t < t.t && (c.predict(t.t) - t.position).norm() <= TRACK_AGREEMENT_M
-                });
-                let confident = explains_history(
-                    &t,
-                    self.history.iter().copied(),
-                    self.tasks.confirm_window_s,
-                    self.tasks.confirm_tolerance_m,
-                );
-                // Waiting for confidence must not lose the meeting: if a plan made one
-                // window later would leave the reachable box, go on the agreement alone;
-                // but not on a young track, whose velocity is not yet
-                // known ([`MIN_URGENT_AGE_S`]).
-                let covered = self
-                    .history
-                    .front()
-                    .is_some_and(|(t0, _)| *t0 <= t.t - MIN_URGENT_AGE_S);
-                let urgent = || {
-                    covered
-                        && self
-                            .meeting(&t, now + self.tasks.confirm_window_s)
-                            .is_none_or(|(_, at, hover)| {
-                                !(self.inside_reach(&at) && self.inside_reach(&hover))
-                            })
-                };
-                if confirmed && !confident && !urgent() {
-                    self.candidate = Some(t);
-                    return TaskStatus::Waiting;
-                }
-                if !confirmed {
-                    // The first planned estimate of each frame is the one the next must match.
-                    if self.candidate.is_none_or(|c| c.t < t.t) {
-                        self.candidate = Some(t);
-                    }
-                    return TaskStatus::Waiting;
-                }
-                tracing::debug!(now, confident, t_m, ?at, ?hover, "the approach starts");
-                self.meet_t = t_m;
-                let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
-                self.rim = Some(grasp_offset(self.class, &q, &at));
-                self.blind_until = t_m + BLIND_MARGIN_S;
-                self.held = Some(t);
-                self.planned_velocity = t.velocity;
-                self.planned_meeting = Some((at, t_m));
-                let seg = self.segment_at(hover, self.tasks.approach_speed);
-                self.pose = Some(seg.end());
-                self.runner.start(Move::Segment(seg), now);
-                self.enter(Step::Approach, now);
             }
             Step::Approach => {
                 let t = match self.follow_track(track.as_ref(), now) {
@@ -720,63 +865,8 @@ impl TaskPlanner for ConveyorGrasp {
                 }
             }
             Step::Descend => {
-                // From the hover point down the hand covers the object in the top camera's
-                // view (issue 12: the arm occludes), so fresh estimates stop; the descent
-                // follows the held track through the planned occlusion.
-                let t = match self.follow_track(track.as_ref(), now) {
-                    Ok(t) => t,
-                    Err(why) => match self.held {
-                        // Closing on it or holding it: the hand decides now.
-                        Some(h) if input.gripper.holding || self.close_sent => h,
-                        _ => return self.abort(now, format!("{why} (descent)"), actions),
-                    },
-                };
-                let close_at = self.meet_t;
-                if !self.close_sent && now >= close_at {
-                    actions.push(PlannerAction::CloseGripper);
-                    self.close_sent = true;
-                }
-                let point = self.descent_point(&t, now);
-                self.pose = Some((point.target.position, point.target.orientation));
-                actions.push(PlannerAction::Control(ControlCommand::Follow(point)));
-                if self.close_sent
-                    && input.gripper.moving
-                    && now - close_at > self.tasks.hand_timeout_s
-                {
-                    return self.abort(
-                        now,
-                        format!(
-                            "the hand did not finish closing on the {} within {:.1} s \
-                             (tasks.hand_timeout_s; still moving at {:.0} % of its stroke)",
-                            self.class.name(),
-                            self.tasks.hand_timeout_s,
-                            100.0 * input.gripper.opening
-                        ),
-                        actions,
-                    );
-                }
-                // Closed: stopped on the object (holding) or fully closed.
-                if self.close_sent
-                    && now > close_at + 0.05
-                    && !input.gripper.moving
-                    && (input.gripper.holding || input.gripper.opening <= 0.0)
-                {
-                    if !input.gripper.holding {
-                        return self.abort(
-                            now,
-                            format!("the hand closed without the {}", self.class.name()),
-                            actions,
-                        );
-                    }
-                    let centre = self.belt.predict(&t, now);
-                    self.hold = self.rim.unwrap_or_else(|| {
-                        grasp_offset(self.class, &point.target.orientation, &centre)
-                    });
-                    let seg = self
-                        .segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
-                    self.pose = Some(seg.end());
-                    self.runner.start(Move::Segment(seg), now);
-                    self.enter(Step::Lift, now);
+                if let Some(status) = self.descend(input, track.as_ref(), now, actions) {
+                    return status;
                 }
             }
             Step::Lift => {
@@ -820,41 +910,8 @@ impl TaskPlanner for ConveyorGrasp {
                 }
             }
             Step::Release => {
-                if !self.open_sent {
-                    actions.push(PlannerAction::OpenGripper);
-                    self.open_sent = true;
-                }
-                self.runner.stream(now, 0.0, actions);
-                if now - self.step_start > self.tasks.hand_timeout_s {
-                    return self.abort(
-                        now,
-                        format!(
-                            "the hand did not finish opening within {:.1} s \
-                             (tasks.hand_timeout_s; at {:.0} % of its stroke{})",
-                            self.tasks.hand_timeout_s,
-                            100.0 * input.gripper.opening,
-                            if input.gripper.moving {
-                                ", still moving"
-                            } else {
-                                ""
-                            }
-                        ),
-                        actions,
-                    );
-                }
-                if now - self.step_start > 0.05
-                    && !input.gripper.moving
-                    && input.gripper.opening >= 1.0
-                {
-                    if let Some(home) = self.home {
-                        // Back to the start pose, its orientation too (the carry turned
-                        // the hand to level the bowl).
-                        let from = self.pose.unwrap_or(home);
-                        let seg = self.tasks.segment(from, home, self.tasks.segment_speed);
-                        self.pose = Some(seg.end());
-                        self.runner.start(Move::Segment(seg), now);
-                    }
-                    self.enter(Step::Return, now);
+                if let Some(status) = self.release(input, now, actions) {
+                    return status;
                 }
             }
             Step::Return => {
