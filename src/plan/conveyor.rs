@@ -54,6 +54,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use super::TasksConfig;
 use super::grasp_point::{grasp_offset, levelling_orientation, top_grasp_orientation};
+use super::hand_wait::{closing_stuck, opening_stuck};
 use super::moves::Move;
 use super::pick_place::{MoveRunner, StepRecord};
 use super::segment::Segment;
@@ -568,13 +569,7 @@ impl ConveyorGrasp {
         if self.close_sent && input.gripper.moving && now - close_at > self.tasks.hand_timeout_s {
             return Some(self.abort(
                 now,
-                format!(
-                    "the hand did not finish closing on the {} within {:.1} s \
-                     (tasks.hand_timeout_s; still moving at {:.0} % of its stroke)",
-                    self.class.name(),
-                    self.tasks.hand_timeout_s,
-                    100.0 * input.gripper.opening
-                ),
+                closing_stuck(self.class, self.tasks.hand_timeout_s, &input.gripper),
                 actions,
             ));
         }
@@ -619,17 +614,7 @@ impl ConveyorGrasp {
         if now - self.step_start > self.tasks.hand_timeout_s {
             return Some(self.abort(
                 now,
-                format!(
-                    "the hand did not finish opening within {:.1} s \
-                     (tasks.hand_timeout_s; at {:.0} % of its stroke{})",
-                    self.tasks.hand_timeout_s,
-                    100.0 * input.gripper.opening,
-                    if input.gripper.moving {
-                        ", still moving"
-                    } else {
-                        ""
-                    }
-                ),
+                opening_stuck(self.tasks.hand_timeout_s, &input.gripper),
                 actions,
             ));
         }

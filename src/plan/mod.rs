@@ -5,6 +5,7 @@
 //! - [`pick_place`]: paper A's seven-step plan for static objects.
 //! - [`conveyor`]: paper B's grasp of a moving object at a predicted meeting point.
 //! - [`grasp_point`]: where the TCP grasps each object (the bowl by its rim).
+//! - [`hand_wait`]: the plans' time limit on the hand's close and open (a stuck hand).
 //! - [`segment`], [`moves`], [`stream`]: minimum-jerk segments, DMP rollouts, streaming.
 //! - [`sequencer`]: one plan after the other (re-arming, the return after an abort);
 //!   [`idle`]: the planner that does nothing.
@@ -12,6 +13,7 @@
 mod config;
 pub mod conveyor;
 pub mod grasp_point;
+pub mod hand_wait;
 pub mod idle;
 pub mod moves;
 pub mod pick_place;

@@ -27,6 +27,7 @@ use super::TasksConfig;
 use super::grasp_point::{
     blocked, grasp_offset, grasp_orientation, recentred, top_grasp_orientation,
 };
+use super::hand_wait::{closing_stuck, opening_stuck};
 use super::moves::{Move, NamedDmp, PlanError};
 use super::task::{
     CurrentMotion, PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward,
@@ -514,13 +515,7 @@ impl TaskPlanner for PickPlace {
                 if input.gripper.moving && now - self.step_start > self.tasks.hand_timeout_s {
                     return self.abort(
                         now,
-                        format!(
-                            "the hand did not finish closing on the {} within {:.1} s \
-                             (tasks.hand_timeout_s; still moving at {:.0} % of its stroke)",
-                            self.class.name(),
-                            self.tasks.hand_timeout_s,
-                            100.0 * input.gripper.opening
-                        ),
+                        closing_stuck(self.class, self.tasks.hand_timeout_s, &input.gripper),
                         actions,
                     );
                 }
@@ -554,17 +549,7 @@ impl TaskPlanner for PickPlace {
                 if now - self.step_start > self.tasks.hand_timeout_s {
                     return self.abort(
                         now,
-                        format!(
-                            "the hand did not finish opening within {:.1} s \
-                             (tasks.hand_timeout_s; at {:.0} % of its stroke{})",
-                            self.tasks.hand_timeout_s,
-                            100.0 * input.gripper.opening,
-                            if input.gripper.moving {
-                                ", still moving"
-                            } else {
-                                ""
-                            }
-                        ),
+                        opening_stuck(self.tasks.hand_timeout_s, &input.gripper),
                         actions,
                     );
                 }
