@@ -56,8 +56,9 @@ use super::TasksConfig;
 use super::grasp_point::{grasp_offset, levelling_orientation, top_grasp_orientation};
 use super::hand_wait::{closing_stuck, opening_stuck};
 use super::moves::Move;
-use super::pick_place::{MoveRunner, StepRecord};
+use super::pick_place::MoveRunner;
 use super::segment::Segment;
+use super::step_log::{PlanStep, StepLog, StepRecord};
 use super::task::{
     CurrentMotion, ObjectTrack, PlannerAction, PlannerInput, TaskPlanner, TaskStatus,
     retreat_upward,
@@ -80,7 +81,7 @@ enum Step {
     Aborted,
 }
 
-impl Step {
+impl PlanStep for Step {
     fn name(self) -> &'static str {
         match self {
             Step::GoWait => "go to the waiting pose",
@@ -293,8 +294,7 @@ pub struct ConveyorGrasp {
     tasks: TasksConfig,
     class: ObjectClass,
     place: Vector3<f64>,
-    step: Step,
-    step_start: f64,
+    steps: StepLog<Step>,
     runner: MoveRunner,
     pose: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
@@ -327,8 +327,6 @@ pub struct ConveyorGrasp {
     belt: BeltModel,
     /// When the planned occlusion ends (s).
     blind_until: f64,
-    abort_reason: String,
-    log: Vec<StepRecord>,
     /// The meeting point planned (m) and its time (s), for reports.
     pub planned_meeting: Option<(Vector3<f64>, f64)>,
 }
@@ -348,8 +346,7 @@ impl ConveyorGrasp {
             tasks: tasks.clone(),
             class,
             place,
-            step: Step::GoWait,
-            step_start: 0.0,
+            steps: StepLog::new(Step::GoWait),
             runner: MoveRunner::default(),
             pose: None,
             home: None,
@@ -371,30 +368,17 @@ impl ConveyorGrasp {
             planned_velocity: Vector3::zeros(),
             belt: BeltModel::of(tasks),
             blind_until: f64::NEG_INFINITY,
-            abort_reason: String::new(),
-            log: Vec::new(),
             planned_meeting: None,
         }
     }
 
     /// The steps done so far with their timing.
     pub fn log(&self) -> &[StepRecord] {
-        &self.log
+        self.steps.records()
     }
 
     fn enter(&mut self, step: Step, now: f64) {
-        self.log.push(StepRecord {
-            name: self.step.name(),
-            start_s: self.step_start,
-            end_s: now,
-        });
-        tracing::debug!(
-            step = self.step.name(),
-            took_s = now - self.step_start,
-            "step done"
-        );
-        self.step = step;
-        self.step_start = now;
+        self.steps.enter(step, now);
     }
 
     fn abort(&mut self, now: f64, why: String, actions: &mut Vec<PlannerAction>) -> TaskStatus {
@@ -407,7 +391,7 @@ impl ConveyorGrasp {
                 self.tasks.reach_max[2],
             ));
         }
-        self.abort_reason = why.clone();
+        self.steps.set_abort_reason(&why);
         self.enter(Step::Aborted, now);
         TaskStatus::Aborted(why)
     }
@@ -611,14 +595,14 @@ impl ConveyorGrasp {
             self.open_sent = true;
         }
         self.runner.stream(now, 0.0, actions);
-        if now - self.step_start > self.tasks.hand_timeout_s {
+        if now - self.steps.since > self.tasks.hand_timeout_s {
             return Some(self.abort(
                 now,
                 opening_stuck(self.tasks.hand_timeout_s, &input.gripper),
                 actions,
             ));
         }
-        if now - self.step_start > 0.05 && !input.gripper.moving && input.gripper.opening >= 1.0 {
+        if now - self.steps.since > 0.05 && !input.gripper.moving && input.gripper.opening >= 1.0 {
             if let Some(home) = self.home {
                 // Back to the start pose, its orientation too (the carry turned
                 // the hand to level the bowl).
@@ -740,7 +724,7 @@ impl ConveyorGrasp {
     /// the object, and it is above the grasp point well before it is low (a fade like the
     /// height's swept the open fingers through the rim of a fast bowl).
     fn descent_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
-        let tau = ((t - self.step_start) / self.tasks.descend_s).clamp(0.0, 1.0);
+        let tau = ((t - self.steps.since) / self.tasks.descend_s).clamp(0.0, 1.0);
         let fade = 1.0 - min_jerk(tau);
         let close = (1.0 - tau) * (1.0 - tau);
         self.grasp_target(track, t)
@@ -780,14 +764,14 @@ impl TaskPlanner for ConveyorGrasp {
     }
 
     fn meeting_point(&self) -> Option<Vector3<f64>> {
-        if !matches!(self.step, Step::Approach | Step::Descend) {
+        if !matches!(self.steps.step, Step::Approach | Step::Descend) {
             return None;
         }
         self.planned_meeting.map(|(p, _)| p)
     }
 
     fn planned_occlusion_until(&self) -> Option<f64> {
-        match self.step {
+        match self.steps.step {
             Step::Approach => Some(self.blind_until),
             // Closing on the object: the hand decides the grasp, however long it takes.
             Step::Descend if self.close_sent => Some(f64::INFINITY),
@@ -818,9 +802,9 @@ impl TaskPlanner for ConveyorGrasp {
             self.history.push_back((t.t, t.position));
         }
         let fresh = track.filter(|t| t.age(now) <= self.tasks.stale_s);
-        match self.step {
+        match self.steps.step {
             Step::Done => return TaskStatus::Done,
-            Step::Aborted => return TaskStatus::Aborted(self.abort_reason.clone()),
+            Step::Aborted => return TaskStatus::Aborted(self.steps.abort_reason().to_string()),
             Step::GoWait => {
                 if let Some(status) = self.go_wait(input, now, actions) {
                     return status;
@@ -905,9 +889,9 @@ impl TaskPlanner for ConveyorGrasp {
                 }
             }
         }
-        match self.step {
+        match self.steps.step {
             Step::Done => TaskStatus::Done,
-            Step::Aborted => TaskStatus::Aborted(self.abort_reason.clone()),
+            Step::Aborted => TaskStatus::Aborted(self.steps.abort_reason().to_string()),
             s => TaskStatus::Running(s.name()),
         }
     }
@@ -970,7 +954,7 @@ mod tests {
             plan.step(&input(now, wait, None), &mut actions);
             now += 0.01;
         }
-        assert_eq!(plan.step, Step::WaitTrack, "reached the waiting pose");
+        assert_eq!(plan.steps.step, Step::WaitTrack, "reached the waiting pose");
         for (i, track) in tracks.iter().enumerate() {
             for sub in 0..10 {
                 let now = track.t + 0.005 + sub as f64 * FRAME_S / 10.0;
@@ -1410,7 +1394,7 @@ mod tests {
             }
             now += 0.005;
         }
-        assert_eq!(plan.step, Step::Done, "the task finished");
+        assert_eq!(plan.steps.step, Step::Done, "the task finished");
         assert_eq!(plan.hold, rim, "held by the side chosen with the plan");
         // Grasped with the start orientation; set down turned by the slant, the TCP at
         // the level bowl's grip point over the place location.

@@ -5,6 +5,7 @@
 //! - [`pick_place`]: paper A's seven-step plan for static objects.
 //! - [`conveyor`]: paper B's grasp of a moving object at a predicted meeting point.
 //! - [`grasp_point`]: where the TCP grasps each object (the bowl by its rim).
+//! - [`step_log`]: the steps both plans record (current step, records, abort reason).
 //! - [`hand_wait`]: the plans' time limit on the hand's close and open (a stuck hand).
 //! - [`segment`], [`moves`], [`stream`]: minimum-jerk segments, DMP rollouts, streaming.
 //! - [`sequencer`]: one plan after the other (re-arming, the return after an abort);
@@ -19,6 +20,7 @@ pub mod moves;
 pub mod pick_place;
 pub mod segment;
 pub mod sequencer;
+pub mod step_log;
 pub mod stream;
 pub mod task;
 

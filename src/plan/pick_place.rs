@@ -29,6 +29,8 @@ use super::grasp_point::{
 };
 use super::hand_wait::{closing_stuck, opening_stuck};
 use super::moves::{Move, NamedDmp, PlanError};
+pub use super::step_log::StepRecord;
+use super::step_log::{PlanStep, StepLog};
 use super::task::{
     CurrentMotion, PlannerAction, PlannerInput, TaskPlanner, TaskStatus, retreat_upward,
 };
@@ -44,17 +46,6 @@ use crate::object::ObjectClass;
 const STILL_RAD_S: f64 = 0.02;
 /// … waiting for that at most this long (s) after the move in's settle time.
 const STILL_WAIT_S: f64 = 1.0;
-
-/// A step's record.
-#[derive(Debug, Clone, PartialEq)]
-pub struct StepRecord {
-    /// Step name.
-    pub name: &'static str,
-    /// Robot time it started (s).
-    pub start_s: f64,
-    /// Robot time it ended (s).
-    pub end_s: f64,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Step {
@@ -75,6 +66,12 @@ enum Step {
     Return,
     Done,
     Aborted,
+}
+
+impl PlanStep for Step {
+    fn name(self) -> &'static str {
+        Step::name(self)
+    }
 }
 
 impl Step {
@@ -179,8 +176,7 @@ pub struct PickPlace {
     place_dmp: NamedDmp,
     place: Vector3<f64>,
     workspace: ([f64; 3], [f64; 3]),
-    step: Step,
-    step_start: f64,
+    steps: StepLog<Step>,
     runner: MoveRunner,
     pose: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
     home: Option<(Vector3<f64>, UnitQuaternion<f64>)>,
@@ -200,8 +196,6 @@ pub struct PickPlace {
     regrasps: u32,
     /// When the current move ended (waiting for the arm to come to rest).
     move_done_at: Option<f64>,
-    abort_reason: String,
-    log: Vec<StepRecord>,
     gripper_commanded: bool,
 }
 
@@ -223,8 +217,7 @@ impl PickPlace {
             place_dmp,
             place,
             workspace,
-            step: Step::WaitObject,
-            step_start: 0.0,
+            steps: StepLog::new(Step::WaitObject),
             runner: MoveRunner::default(),
             pose: None,
             home: None,
@@ -237,15 +230,13 @@ impl PickPlace {
             correction: Vector3::zeros(),
             regrasps: 0,
             move_done_at: None,
-            abort_reason: String::new(),
-            log: Vec::new(),
             gripper_commanded: false,
         })
     }
 
     /// The steps done so far with their timing.
     pub fn log(&self) -> &[StepRecord] {
-        &self.log
+        self.steps.records()
     }
 
     fn segment(&self, to: Vector3<f64>, q: UnitQuaternion<f64>) -> Move {
@@ -259,20 +250,11 @@ impl PickPlace {
     }
 
     fn enter(&mut self, step: Step, now: f64) {
-        if self.step != Step::WaitObject || step != Step::WaitObject {
-            self.log.push(StepRecord {
-                name: self.step.name(),
-                start_s: self.step_start,
-                end_s: now,
-            });
-            tracing::debug!(
-                step = self.step.name(),
-                took_s = now - self.step_start,
-                "step done"
-            );
+        if self.steps.step != Step::WaitObject || step != Step::WaitObject {
+            self.steps.enter(step, now);
+        } else {
+            self.steps.restart(step, now);
         }
-        self.step = step;
-        self.step_start = now;
         self.gripper_commanded = false;
         self.move_done_at = None;
     }
@@ -286,7 +268,7 @@ impl PickPlace {
             actions.push(retreat_upward(arm, self.tasks.hover_m, self.workspace.1[2]));
         }
         actions.push(PlannerAction::OpenGripper);
-        self.abort_reason = why.clone();
+        self.steps.set_abort_reason(&why);
         self.enter(Step::Aborted, now);
         TaskStatus::Aborted(why)
     }
@@ -296,7 +278,7 @@ impl PickPlace {
         if !m.inside(&self.workspace.0, &self.workspace.1) {
             return Err(format!(
                 "step `{}` would leave the workspace box",
-                self.step.name()
+                self.steps.step.name()
             ));
         }
         self.pose = Some(m.end());
@@ -316,7 +298,7 @@ impl PickPlace {
         } else {
             self.tasks.hover_m
         };
-        let m = match self.step {
+        let m = match self.steps.step {
             Step::MoveX => self.segment(Vector3::new(obj.x, p.y, p.z), q),
             Step::PickOrientation => {
                 let t = self
@@ -426,7 +408,7 @@ impl PickPlace {
     /// the end of a move in, when the arm has come to rest ([`STILL_RAD_S`]) or waited
     /// [`STILL_WAIT_S`] for it.
     fn at_rest(&mut self, input: &PlannerInput, now: f64) -> bool {
-        if self.step != Step::MoveIn {
+        if self.steps.step != Step::MoveIn {
             return true;
         }
         let since = *self.move_done_at.get_or_insert(now);
@@ -438,7 +420,7 @@ impl PickPlace {
         let (Some((target, q)), Some((arm, _))) = (self.pose, self.arm) else {
             return false;
         };
-        self.step == Step::MoveIn
+        self.steps.step == Step::MoveIn
             && self.regrasps < self.tasks.regrasp_tries
             && blocked(&target, &arm, &(q * Vector3::z()), self.tasks.blocked_m)
     }
@@ -448,7 +430,7 @@ impl PickPlace {
             self.regrasps += 1;
             Step::Regrasp
         } else {
-            self.next_after(self.step)
+            self.next_after(self.steps.step)
         };
         self.enter(next, now);
         self.plan_step(now)
@@ -472,7 +454,7 @@ impl TaskPlanner for PickPlace {
         }
         // While the arm is out of the cameras' way, refine the object's position: the mean
         // of every fresh estimate since the plan started (see `Step::refines`).
-        if self.step.refines()
+        if self.steps.step.refines()
             && let Some(track) = input
                 .object
                 .filter(|t| t.class == self.class && t.age(now) <= self.tasks.stale_s)
@@ -483,9 +465,9 @@ impl TaskPlanner for PickPlace {
             self.refine.1 += 1;
             self.object = Some(self.refine.0 / f64::from(self.refine.1));
         }
-        match self.step {
+        match self.steps.step {
             Step::Done => return TaskStatus::Done,
-            Step::Aborted => return TaskStatus::Aborted(self.abort_reason.clone()),
+            Step::Aborted => return TaskStatus::Aborted(self.steps.abort_reason().to_string()),
             Step::WaitObject => {
                 let Some(track) = input.object.filter(|t| t.class == self.class) else {
                     return TaskStatus::Waiting;
@@ -512,7 +494,7 @@ impl TaskPlanner for PickPlace {
                     self.gripper_commanded = true;
                 }
                 self.runner.stream(now, 0.0, actions);
-                if input.gripper.moving && now - self.step_start > self.tasks.hand_timeout_s {
+                if input.gripper.moving && now - self.steps.since > self.tasks.hand_timeout_s {
                     return self.abort(
                         now,
                         closing_stuck(self.class, self.tasks.hand_timeout_s, &input.gripper),
@@ -523,7 +505,7 @@ impl TaskPlanner for PickPlace {
                 // or stopped on something else, e.g. a pad resting on the object's top: then
                 // the hand never reports holding and the plan would wait until the trial's
                 // time ran out).
-                if now - self.step_start > 0.05 && !input.gripper.moving {
+                if now - self.steps.since > 0.05 && !input.gripper.moving {
                     if !input.gripper.holding {
                         return self.abort(
                             now,
@@ -546,14 +528,14 @@ impl TaskPlanner for PickPlace {
                     self.gripper_commanded = true;
                 }
                 self.runner.stream(now, 0.0, actions);
-                if now - self.step_start > self.tasks.hand_timeout_s {
+                if now - self.steps.since > self.tasks.hand_timeout_s {
                     return self.abort(
                         now,
                         opening_stuck(self.tasks.hand_timeout_s, &input.gripper),
                         actions,
                     );
                 }
-                if now - self.step_start > 0.05
+                if now - self.steps.since > 0.05
                     && !input.gripper.moving
                     && input.gripper.opening >= 1.0
                     && let Err(e) = self.advance(now)
@@ -570,9 +552,9 @@ impl TaskPlanner for PickPlace {
                 }
             }
         }
-        match self.step {
+        match self.steps.step {
             Step::Done => TaskStatus::Done,
-            Step::Aborted => TaskStatus::Aborted(self.abort_reason.clone()),
+            Step::Aborted => TaskStatus::Aborted(self.steps.abort_reason().to_string()),
             s => TaskStatus::Running(s.name()),
         }
     }
@@ -696,7 +678,7 @@ mod tests {
                 now_s: now,
                 loop_stats: LoopStats {
                     ticks: 1,
-                    position: arm(plan.step, pose.0).into(),
+                    position: arm(plan.steps.step, pose.0).into(),
                     orientation: [q.x, q.y, q.z, q.w],
                     ..LoopStats::default()
                 },
@@ -704,7 +686,7 @@ mod tests {
                 object: Some(ObjectTrack {
                     class,
                     t: frame_t,
-                    position: track(frame_t, plan.step),
+                    position: track(frame_t, plan.steps.step),
                     velocity: Vector3::zeros(),
                     acceleration: Vector3::zeros(),
                 }),
@@ -715,7 +697,7 @@ mod tests {
                 hand.act(a, now);
                 if let PlannerAction::Control(ControlCommand::Follow(p)) = a {
                     pose = (p.target.position, p.target.orientation);
-                    commands.push((plan.step, *p));
+                    commands.push((plan.steps.step, *p));
                 }
             }
             if stop(&status) {
