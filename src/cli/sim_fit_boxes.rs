@@ -38,7 +38,6 @@ use anyhow::{Result, bail};
 use std::ops::Range;
 
 use graspd::control::impedance::pose_error;
-use graspd::control::stats::unit_quaternion_xyzw;
 use graspd::model::{Frame, JointVector, PandaModel};
 use graspd::object::ObjectClass;
 use graspd::sim::camera_error::{
@@ -261,13 +260,7 @@ fn measure_border(
         let Some(object) = world.objects.first() else {
             continue;
         };
-        graspd::object::surface_points(
-            object.class,
-            &Vector3::from(object.position),
-            &unit_quaternion_xyzw(object.orientation),
-            object.size,
-            &mut points,
-        );
+        object.surface_points(&mut points);
         for (r, m) in renderers.iter_mut().zip(models) {
             let (img, labs) = render_labelled(r, &world, k as u64, &options);
             let Some(label) = labs.first() else {
@@ -465,13 +458,7 @@ fn measure_occlusion(
             noise_std: sim_noise as f32,
             seed: scene_seed,
         };
-        graspd::object::surface_points(
-            object.class,
-            &Vector3::from(object.position),
-            &unit_quaternion_xyzw(object.orientation),
-            object.size,
-            &mut points,
-        );
+        object.surface_points(&mut points);
         for (r, m) in renderers.iter_mut().zip(models) {
             if fraction_in_image(m, &points) < 1.0 {
                 continue;

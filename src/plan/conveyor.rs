@@ -217,7 +217,9 @@ pub fn explains_history(
 /// ends at `blind_until`), from the `held` one and the newest `live` one, if any (see
 /// the module doc): [`occluded_track_with`] without a belt direction, a live velocity
 /// compared with the held one. `Err` = the track is lost: the reason, for the abort.
-pub fn occluded_track(
+/// (The plan uses [`occluded_track_with`]; this plain form serves the tests.)
+#[cfg(test)]
+pub(crate) fn occluded_track(
     held: &ObjectTrack,
     live: Option<&ObjectTrack>,
     now: f64,
@@ -319,7 +321,7 @@ pub struct ConveyorGrasp {
     candidate: Option<ObjectTrack>,
     /// The newest estimates `(t, position)`, oldest first, for the confidence test.
     history: std::collections::VecDeque<(f64, Vector3<f64>)>,
-    /// The track the approach and descent follow (see [`occluded_track`]).
+    /// The track the approach and descent follow (see [`occluded_track_with`]).
     held: Option<ObjectTrack>,
     /// The velocity of the estimate the approach was planned on.
     planned_velocity: Vector3<f64>,
@@ -377,10 +379,6 @@ impl ConveyorGrasp {
         self.steps.records()
     }
 
-    fn enter(&mut self, step: Step, now: f64) {
-        self.steps.enter(step, now);
-    }
-
     fn abort(&mut self, now: f64, why: String, actions: &mut Vec<PlannerAction>) -> TaskStatus {
         tracing::debug!(reason = %why, "conveyor task aborted");
         // Retreat: rise from where the arm is, away from the belt.
@@ -392,7 +390,7 @@ impl ConveyorGrasp {
             ));
         }
         self.steps.set_abort_reason(&why);
-        self.enter(Step::Aborted, now);
+        self.steps.enter(Step::Aborted, now);
         TaskStatus::Aborted(why)
     }
 
@@ -434,7 +432,7 @@ impl ConveyorGrasp {
             self.wait_started = true;
         }
         if self.runner.stream(now, 0.0, actions) {
-            self.enter(Step::WaitTrack, now);
+            self.steps.enter(Step::WaitTrack, now);
         }
         None
     }
@@ -518,7 +516,7 @@ impl ConveyorGrasp {
         let seg = self.segment_at(hover, self.tasks.approach_speed);
         self.pose = Some(seg.end());
         self.runner.start(Move::Segment(seg), now);
-        self.enter(Step::Approach, now);
+        self.steps.enter(Step::Approach, now);
         None
     }
 
@@ -578,7 +576,7 @@ impl ConveyorGrasp {
                 self.segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
             self.pose = Some(seg.end());
             self.runner.start(Move::Segment(seg), now);
-            self.enter(Step::Lift, now);
+            self.steps.enter(Step::Lift, now);
         }
         None
     }
@@ -611,7 +609,7 @@ impl ConveyorGrasp {
                 self.pose = Some(seg.end());
                 self.runner.start(Move::Segment(seg), now);
             }
-            self.enter(Step::Return, now);
+            self.steps.enter(Step::Return, now);
         }
         None
     }
@@ -690,7 +688,7 @@ impl ConveyorGrasp {
                 .unwrap_or_else(|| grasp_offset(self.class, &q, &centre))
     }
 
-    /// The track to follow in the approach and the descent ([`occluded_track`]); updates
+    /// The track to follow in the approach and the descent ([`occluded_track_with`]); updates
     /// the held one.
     fn follow_track(
         &mut self,
@@ -826,7 +824,7 @@ impl TaskPlanner for ConveyorGrasp {
                     self.close_sent = true;
                 }
                 if self.runner.stream(now, 0.0, actions) {
-                    self.enter(Step::Descend, now);
+                    self.steps.enter(Step::Descend, now);
                     self.descend_from = self.pose.map_or(Vector3::zeros(), |p| p.0);
                     let live_hover =
                         self.grasp_target(&t, now) + Vector3::new(0.0, 0.0, self.tasks.hover_m);
@@ -855,7 +853,7 @@ impl TaskPlanner for ConveyorGrasp {
                         .segment((p0, q0), (above, q), self.tasks.segment_speed);
                     self.pose = Some(seg.end());
                     self.runner.start(Move::Segment(seg), now);
-                    self.enter(Step::Carry, now);
+                    self.steps.enter(Step::Carry, now);
                 }
             }
             Step::Carry => {
@@ -866,7 +864,7 @@ impl TaskPlanner for ConveyorGrasp {
                     let lower = Move::set_down(from, (self.place + self.hold, from.1), &self.tasks);
                     self.pose = Some(lower.end());
                     self.runner.start(lower, now);
-                    self.enter(Step::Lower, now);
+                    self.steps.enter(Step::Lower, now);
                 }
             }
             Step::Lower => {
@@ -875,7 +873,7 @@ impl TaskPlanner for ConveyorGrasp {
                     .runner
                     .stream_set_down(now, self.tasks.settle_s, tcp_z, actions)
                 {
-                    self.enter(Step::Release, now);
+                    self.steps.enter(Step::Release, now);
                 }
             }
             Step::Release => {
@@ -885,7 +883,7 @@ impl TaskPlanner for ConveyorGrasp {
             }
             Step::Return => {
                 if self.runner.stream(now, 0.0, actions) {
-                    self.enter(Step::Done, now);
+                    self.steps.enter(Step::Done, now);
                 }
             }
         }

@@ -779,56 +779,42 @@ mod tests {
         let orange = Vector3::new(0.6, 0.2, 0.0375);
         let timeout = TasksConfig::default().hand_timeout_s;
         let ended = |s: &TaskStatus| matches!(s, TaskStatus::Aborted(_) | TaskStatus::Done);
-        let waited_in = |p: &PickPlace, commands: &Commands, step: Step| {
+        // The plan's abort reason with a hand that closes and opens in `motion_s`, after
+        // checking it gave up `hand_timeout_s` into `step`.
+        let stuck_in = |step: Step, motion_s: (f64, f64), max_s: f64| -> String {
+            let mut p = plan(ObjectClass::Orange);
+            let (status, commands) = run_with_hand(
+                &mut p,
+                |_, _| orange,
+                |_, c| c,
+                (0.82, true),
+                motion_s,
+                max_s,
+                ended,
+            );
+            let TaskStatus::Aborted(why) = status else {
+                panic!("the plan waited for the hand: {status:?}");
+            };
             let start = commands.iter().find(|(s, _)| *s == step).unwrap().1;
-            p.log().last().unwrap().end_s - start.time_s
+            let waited = p.log().last().unwrap().end_s - start.time_s;
+            assert!(
+                waited > timeout && waited < timeout + 0.1,
+                "aborted after {waited} s"
+            );
+            why
         };
         // Closing: the hand reports moving for a minute (fingers squeezing a creeping
         // object whose stop the hand never detects).
-        let mut p = plan(ObjectClass::Orange);
-        let (status, commands) = run_with_hand(
-            &mut p,
-            |_, _| orange,
-            |_, c| c,
-            (0.82, true),
-            (60.0, 0.3),
-            40.0,
-            ended,
-        );
-        let TaskStatus::Aborted(why) = status else {
-            panic!("the plan waited for the hand: {status:?}");
-        };
+        let why = stuck_in(Step::Grasp, (60.0, 0.3), 40.0);
         assert!(
             why.contains("did not finish closing") && why.contains("orange"),
             "{why}"
         );
-        let waited = waited_in(&p, &commands, Step::Grasp);
-        assert!(
-            waited > timeout && waited < timeout + 0.1,
-            "aborted after {waited} s"
-        );
         // Opening at the place: the same.
-        let mut p = plan(ObjectClass::Orange);
-        let (status, commands) = run_with_hand(
-            &mut p,
-            |_, _| orange,
-            |_, c| c,
-            (0.82, true),
-            (0.3, 60.0),
-            60.0,
-            ended,
-        );
-        let TaskStatus::Aborted(why) = status else {
-            panic!("the plan waited for the hand: {status:?}");
-        };
+        let why = stuck_in(Step::Release, (0.3, 60.0), 60.0);
         assert!(
             why.contains("did not finish opening") && why.contains("still moving"),
             "{why}"
-        );
-        let waited = waited_in(&p, &commands, Step::Release);
-        assert!(
-            waited > timeout && waited < timeout + 0.1,
-            "aborted after {waited} s"
         );
         // A hand that takes 0.3 s either way: the plan ends done, the timeout never fires.
         let mut p = plan(ObjectClass::Orange);

@@ -25,6 +25,18 @@ pub struct SimObject {
 }
 
 impl SimObject {
+    /// Points on its outline in the base frame, into `out` (cleared first):
+    /// [`crate::object::surface_points`] of its class, pose and size.
+    pub fn surface_points(&self, out: &mut Vec<nalgebra::Vector3<f64>>) {
+        crate::object::surface_points(
+            self.class,
+            &nalgebra::Vector3::from(self.position),
+            &crate::control::stats::unit_quaternion_xyzw(self.orientation),
+            self.size,
+            out,
+        );
+    }
+
     /// An upright object of typical size and colour standing on a surface at height `z`.
     pub fn standing(class: ObjectClass, x: f64, y: f64, z: f64) -> Self {
         let size = class.typical_size();
