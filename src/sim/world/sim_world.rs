@@ -107,8 +107,54 @@ pub const REST_S: f64 = 0.1;
 pub const REST_TIMEOUT_S: f64 = 3.0;
 /// Fingers whose opening changes slower than this (m/s) …
 const FINGER_STOPPED_MPS: f64 = 0.002;
-/// … for this long (s) have stopped.
+/// … over this long (s) have stopped: the opening's spread over the window, not its rate
+/// at each step. Pads squeezing a slanted bowl wall chatter at ±2–6 mm/s from one 1 ms step
+/// to the next while the opening stays within 0.02 mm (`graspd sim --scenario conveyor
+/// --speeds 0.06 --filters pf --trials 1 --seed 30`, all four pad contacts on the wall from
+/// t = 10.88 s): a rate test never saw them still and the hand "closed" until the plan's
+/// timeout with the bowl lifted between the pads.
 const FINGER_STOPPED_S: f64 = 0.03;
+/// The openings kept for [`FINGER_STOPPED_S`]: one per physics step, both ends included.
+const STILL_SAMPLES: usize = (FINGER_STOPPED_S / DT + 0.5) as usize + 1;
+
+/// The fingers' opening over the last [`FINGER_STOPPED_S`], for the stop test.
+#[derive(Debug, Clone, Copy)]
+struct OpeningWindow {
+    openings: [f64; STILL_SAMPLES],
+    len: usize,
+    next: usize,
+}
+
+impl OpeningWindow {
+    fn new() -> Self {
+        OpeningWindow {
+            openings: [0.0; STILL_SAMPLES],
+            len: 0,
+            next: 0,
+        }
+    }
+
+    fn push(&mut self, opening: f64) {
+        self.openings[self.next] = opening;
+        self.next = (self.next + 1) % STILL_SAMPLES;
+        self.len = (self.len + 1).min(STILL_SAMPLES);
+    }
+
+    /// True once the window is full and the opening moved less than
+    /// `FINGER_STOPPED_MPS · FINGER_STOPPED_S` within it.
+    fn still(&self) -> bool {
+        if self.len < STILL_SAMPLES {
+            return false;
+        }
+        let (lo, hi) = self
+            .openings
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &o| {
+                (lo.min(o), hi.max(o))
+            });
+        hi - lo < FINGER_STOPPED_MPS * FINGER_STOPPED_S
+    }
+}
 /// Physics steps are skipped only while the hand is this much farther (m) from the
 /// object and its support than it can reach; the arm moves < 1 mm per step.
 pub const COAST_MARGIN_M: f64 = 0.02;
@@ -157,7 +203,7 @@ pub struct SimWorld {
     placed: bool,
     fell_off: bool,
     closes: u32,
-    finger_still_s: f64,
+    finger_window: OpeningWindow,
     motion_s: f64,
     failure: Option<WorldFailure>,
     tcp: Isometry3<f64>,
@@ -306,7 +352,7 @@ impl SimWorld {
             placed: false,
             fell_off: false,
             closes: 0,
-            finger_still_s: 0.0,
+            finger_window: OpeningWindow::new(),
             motion_s: 0.0,
             failure: None,
             tcp,
@@ -494,12 +540,8 @@ impl SimWorld {
         } else {
             self.motion_s = 0.0;
         }
-        if self.physics.opening_rate().abs() < FINGER_STOPPED_MPS {
-            self.finger_still_s += DT;
-        } else {
-            self.finger_still_s = 0.0;
-        }
-        let stopped = self.motion_s > 0.05 && self.finger_still_s >= FINGER_STOPPED_S;
+        self.finger_window.push(opening);
+        let stopped = self.motion_s > 0.05 && self.finger_window.still();
         let mut outcome = None;
         match motion {
             Some(Motion::Closing) if stopped => {
@@ -706,6 +748,33 @@ mod tests {
     use crate::config::Config;
     use crate::gripper::Gripper;
     use rand::SeedableRng;
+
+    #[test]
+    fn fingers_chattering_in_place_have_stopped_and_closing_ones_have_not() {
+        // Pads on a wall: the step-to-step rate swings ±6 mm/s, the opening stays within
+        // 0.012 mm (the probe of seed 30 at 6 cm/s).
+        let mut w = OpeningWindow::new();
+        for k in 0..STILL_SAMPLES {
+            let chatter = if k % 2 == 0 { 0.000_006 } else { -0.000_006 };
+            w.push(0.0072 + chatter - 0.000_000_5 * k as f64);
+            assert_eq!(w.still(), k + 1 == STILL_SAMPLES, "sample {k}");
+        }
+        // Closing at the hand's 0.1 m/s: 0.1 mm per step.
+        let mut w = OpeningWindow::new();
+        for k in 0..3 * STILL_SAMPLES {
+            w.push(0.08 - 0.0001 * k as f64);
+            assert!(!w.still());
+        }
+        // A slow creep just above the threshold over the window is still moving; one just
+        // below has stopped.
+        for (rate, still) in [(0.0021, false), (0.0019, true)] {
+            let mut w = OpeningWindow::new();
+            for k in 0..STILL_SAMPLES {
+                w.push(0.03 - rate * DT * k as f64);
+            }
+            assert_eq!(w.still(), still, "{rate} m/s");
+        }
+    }
 
     /// Steps the world with the TCP moving in a straight line from `from` to `to` at
     /// `speed` (m/s), keeping its orientation; `each` sees the world after every step.
