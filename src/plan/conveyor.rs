@@ -213,6 +213,45 @@ pub fn explains_history(
     covered && inside >= 2
 }
 
+/// The least-squares velocity in the belt plane of the estimates `(t, position)` of
+/// `history` from the last `window_s` up to `track`'s time, when they span at least
+/// `min_span_s` (at least 3 of them); `None` otherwise. On a belt the object moves at a
+/// constant velocity between pushes, and a filter's velocity state can stay off the slope
+/// of its own position estimates for seconds after a wrong start (seed 38 of `graspd sim
+/// --scenario conveyor --speeds 0.14 --filters pf --seed 1`: 0.17 m/s for 3 s while its
+/// positions moved at 0.136 m/s, every meeting point then past the reach).
+pub fn history_velocity(
+    track: &ObjectTrack,
+    history: impl IntoIterator<Item = (f64, Vector3<f64>)>,
+    window_s: f64,
+    min_span_s: f64,
+) -> Option<Vector3<f64>> {
+    let start = track.t - window_s;
+    let (mut n, mut st, mut stt) = (0.0, 0.0, 0.0);
+    let (mut sp, mut stp) = (Vector3::zeros(), Vector3::zeros());
+    let (mut t_min, mut t_max) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (t, p) in history {
+        if t > track.t || t < start || !p.iter().all(|v| v.is_finite()) {
+            continue;
+        }
+        // Times relative to the track's, for a well-conditioned sum.
+        let u = t - track.t;
+        n += 1.0;
+        st += u;
+        stt += u * u;
+        sp += p;
+        stp += p * u;
+        t_min = t_min.min(t);
+        t_max = t_max.max(t);
+    }
+    let den = n * stt - st * st;
+    if n < 3.0 || t_max - t_min < min_span_s || den <= 0.0 {
+        return None;
+    }
+    let v = (stp * n - sp * st) / den;
+    Some(Vector3::new(v.x, v.y, 0.0)).filter(|v| v.iter().all(|c| c.is_finite()))
+}
+
 /// The track the approach and the descent follow during the planned occlusion (which
 /// ends at `blind_until`), from the `held` one and the newest `live` one, if any (see
 /// the module doc): [`occluded_track_with`] without a belt direction, a live velocity
@@ -455,14 +494,36 @@ impl ConveyorGrasp {
         tracing::debug!(now, track_t = t.t, position = ?t.position, velocity = ?t.velocity, "planning the meeting point");
         // A plan that fails on one estimate (a young or disturbed track can show
         // an implausible velocity) is retried on the next ones; the task gives up
-        // only when planning keeps failing for `PLAN_RETRY_S`.
+        // only when planning keeps failing for `PLAN_RETRY_S` and the object is no
+        // longer inside the reachable box: while it is, a young track's velocity
+        // (too fast, so every meeting point looks past the reach) may still settle.
+        // The speed along the belt planned with: the slope of the recent estimates
+        // once they span `MIN_URGENT_AGE_S` ([`history_velocity`]), the filter's before
+        // and across the belt (a push across it is the filter's to see, and dies out).
+        let fitted = history_velocity(
+            &t,
+            self.history.iter().copied(),
+            self.tasks.confirm_window_s.max(MIN_URGENT_AGE_S),
+            MIN_URGENT_AGE_S,
+        );
+        let t = match (self.belt.along, fitted) {
+            (Some(u), Some(v)) => ObjectTrack {
+                velocity: t.velocity + u * (v - t.velocity).dot(&u),
+                acceleration: Vector3::zeros(),
+                ..t
+            },
+            _ => t,
+        };
         let plan = self.plan_meeting(&t, now);
         let (t_m, at, hover) = match plan {
             Ok(p) => p,
             Err(why) => {
                 self.candidate = None;
                 let since = *self.plan_failing_since.get_or_insert(now);
-                if now - since >= PLAN_RETRY_S {
+                let here = self.belt.predict(&t, now);
+                if now - since >= PLAN_RETRY_S
+                    && !(here.iter().all(|v| v.is_finite()) && self.inside_reach(&here))
+                {
                     return Some(self.abort(now, why, actions));
                 }
                 return Some(TaskStatus::Waiting);
@@ -1158,6 +1219,44 @@ mod tests {
             "walked to {}",
             held.velocity.y
         );
+    }
+
+    #[test]
+    fn the_history_velocity_is_the_slope_of_the_recent_estimates() {
+        // Estimates moving at 0.136 m/s along y with ±3 mm alternating noise; the
+        // filter's track claims 0.17 m/s.
+        let history: Vec<_> = (0..40)
+            .map(|k| {
+                let t = 1.0 + k as f64 / 30.0;
+                let noise = if k % 2 == 0 { 0.003 } else { -0.003 };
+                (t, Vector3::new(0.5, 0.136 * t + noise, 0.09))
+            })
+            .collect();
+        let now = ObjectTrack {
+            t: history[39].0,
+            velocity: Vector3::new(0.0, 0.17, 0.0),
+            ..belt_track(0)
+        };
+        let v = history_velocity(&now, history.iter().copied(), 1.0, 0.5).unwrap();
+        assert!((v.y - 0.136).abs() < 0.003, "{v}");
+        assert!(v.x.abs() < 1e-9 && v.z == 0.0, "{v}");
+        // Only the window counts: a different older motion does not bend the slope.
+        let mut bent = history.clone();
+        for (t, p) in bent.iter_mut().take(5) {
+            p.y = 0.3 * *t;
+        }
+        let w = history_velocity(&now, bent.iter().copied(), 1.0, 0.5).unwrap();
+        assert!((w.y - 0.136).abs() < 0.003, "{w}");
+        // Too short a span, too few estimates, or estimates only after the track: none.
+        assert!(history_velocity(&now, history[30..].iter().copied(), 1.0, 0.5).is_none());
+        assert!(history_velocity(&now, history[..2].iter().copied(), 5.0, 0.0).is_none());
+        let early = ObjectTrack { t: 0.5, ..now };
+        assert!(history_velocity(&early, history.iter().copied(), 1.0, 0.5).is_none());
+        // A non-finite estimate is left out.
+        let mut nan = history.clone();
+        nan[35].1.y = f64::NAN;
+        let u = history_velocity(&now, nan.iter().copied(), 1.0, 0.5).unwrap();
+        assert!((u.y - 0.136).abs() < 0.003, "{u}");
     }
 
     #[test]
