@@ -1,7 +1,9 @@
 //! Wall-clock and CPU time per frame of the particle filter on x and y at N = 32768 (update +
 //! resample + 1 s prediction), the same configurations as `tools/pf_numpy_bench.py` (which
 //! runs this for its side-by-side figure). CPU time is the thread's own, so it stays
-//! meaningful on a loaded machine. `cargo run --release --example pf_timing [FRAMES [default|paper]]`
+//! meaningful on a loaded machine. `cargo run --release --example pf_timing [FRAMES [default|paper|all [N]]]`
+//! (N: particles per axis, 32768 by default; a smaller N that fits the L2 cache shows how
+//! much of the time is memory traffic).
 
 use std::hint::black_box;
 use std::time::Instant;
@@ -32,12 +34,19 @@ fn main() {
         ..default.clone()
     };
     // An optional second argument runs one configuration only (e.g. under callgrind).
-    let only = std::env::args().nth(2);
+    let only = std::env::args().nth(2).filter(|o| o != "all");
+    let particles: usize = std::env::args()
+        .nth(3)
+        .and_then(|a| a.parse().ok())
+        .unwrap_or(default.particles);
     for (name, config) in [("default", default), ("paper", paper)] {
         if only.as_deref().is_some_and(|o| o != name) {
             continue;
         }
-        let p = PfParams::from_config(&config);
+        let p = PfParams {
+            particles,
+            ..PfParams::from_config(&config)
+        };
         let (mut fx, mut fy) = (ParticleFilter::new(p, 1), ParticleFilter::new(p, 2));
         fx.init(0.0, 0.1, config.r);
         fy.init(0.0, 0.4, config.r);

@@ -22,7 +22,11 @@
 //! 5. **Resampling** (eq. 25) when `ESS = 1/Σ w_i² < ess_threshold · N`: multinomial (the
 //!    paper's: N uniform draws, each located in the cumulative weights `c_i = c_{i-1} + w_i` by
 //!    binary search, O(N log N)) or systematic (one uniform offset `u_0 ∈ [0, 1/N)`, pointers
-//!    `u_0 + j/N`, one pass, O(N), lower variance; the default).
+//!    `u_0 + j/N`, O(N), lower variance; the default). Systematic resampling is two passes
+//!    without a branch on the weights: particle `i` is the pick of the pointers
+//!    `m_{i-1} .. m_i`, `m_i = ⌈N c_i − u_0 N⌉` (clamped to [0, N]), so it is marked at
+//!    pointer `m_{i-1}`, and the running maximum of the marks over the pointers is the pick
+//!    of each (`systematic_starts`).
 //! 6. **Prediction** (eqs. 27–28): `x_pre = H F(Δt) x_out`, which equals the paper's
 //!    `H F(dt)^m x_out` with `m = Δt/dt` for this model.
 //!
@@ -45,9 +49,17 @@
 //!
 //! All buffers are allocated in [`ParticleFilter::new`]; an update allocates nothing (the
 //! test `tests/tracking_alloc.rs` counts). Random numbers come from one `SmallRng` per axis
-//! seeded from the configuration: the same seed gives the same bits. Normal samples come
-//! from the crate's own ziggurat ([`super::ziggurat`]), drawn for all particles in one
-//! tight loop before the particle pass (`ParticleFilter::pass`).
+//! seeded from the configuration: the same seed gives the same bits, on every CPU. Normal
+//! samples come from the crate's own ziggurat ([`super::ziggurat`]).
+//!
+//! **Speed** (issue 16: ≤ 0.5 ms per frame for x and y at N = 32768). The pass of steps 1–4
+//! runs over blocks of 256 particles: the block's normal draws in one tight loop (they stay
+//! in the L1 cache), then the state update and the new weights element by element, then the
+//! sums with four partial sums per sum (particle `i` of a block adds to partial sum `i mod
+//! 4`; they are added up pairwise at the end), so that no addition waits for the previous
+//! particle's and the compiler uses SIMD instructions for all three loops. On x86 the whole
+//! update is also compiled with AVX2 (256-bit registers, no FMA: the same rounding, the
+//! same bits as the SSE2 code; tested) and chosen at run time where the CPU has it.
 
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -121,8 +133,8 @@ pub struct ParticleFilter {
     s: Vec<f64>,
     v: Vec<f64>,
     a: Vec<f64>,
-    /// This update's normal draws: one per particle (marginalized) or three (bootstrap:
-    /// position, velocity, acceleration, particle after particle).
+    /// The normal draws of one block of the pass: one per particle (marginalized) or three
+    /// (bootstrap: the block's position draws, then its velocity and acceleration draws).
     noise: Vec<f64>,
     /// Resampling targets, swapped with `s`, `v`, `a`.
     s2: Vec<f64>,
@@ -136,6 +148,8 @@ pub struct ParticleFilter {
     cdf: Vec<f64>,
     draws: Vec<f64>,
     idx: Vec<usize>,
+    /// Systematic resampling's marks (N + 1 entries, all 0 between updates).
+    marks: Vec<u32>,
     /// All weights equal, 1/N (after initialization or resampling).
     uniform: bool,
     /// Marginalized variant: the covariance `[P_vv, P_va, P_aa]` of (v, a) given a particle's
@@ -188,6 +202,122 @@ impl Sums {
     /// Usable for normalization: positive, finite, not so small that 1/Σw overflows.
     fn usable(&self) -> bool {
         self.w.is_finite() && self.w > 1e-290 && self.ws.is_finite()
+    }
+}
+
+/// Particles per block of the pass: their normal draws (at most 3 · 256 · 8 B = 6 KB) are
+/// drawn just before the block is updated and read from the L1 cache.
+const BLOCK: usize = 256;
+
+/// Accumulator lanes of the pass: particle `i` of a block adds to lane `i mod LANES`.
+const LANES: usize = 4;
+
+/// The sums of one pass, one partial sum per lane.
+#[derive(Debug, Clone, Copy)]
+struct LaneSums {
+    w: [f64; LANES],
+    w2: [f64; LANES],
+    ws: [f64; LANES],
+    wv: [f64; LANES],
+    wa: [f64; LANES],
+    d2_min: [f64; LANES],
+}
+
+impl LaneSums {
+    fn new() -> Self {
+        LaneSums {
+            w: [0.0; LANES],
+            w2: [0.0; LANES],
+            ws: [0.0; LANES],
+            wv: [0.0; LANES],
+            wa: [0.0; LANES],
+            d2_min: [f64::INFINITY; LANES],
+        }
+    }
+
+    #[inline(always)]
+    fn add(&mut self, lane: usize, w: f64, s: f64, v: f64, a: f64, d2: f64) {
+        self.w[lane] += w;
+        self.w2[lane] += w * w;
+        self.ws[lane] += w * s;
+        self.wv[lane] += w * v;
+        self.wa[lane] += w * a;
+        // (a NaN distance is skipped, as f64::min skips it)
+        if d2 < self.d2_min[lane] {
+            self.d2_min[lane] = d2;
+        }
+    }
+
+    /// The lanes added up, pairwise.
+    fn total(&self) -> Sums {
+        let sum = |x: [f64; LANES]| (x[0] + x[1]) + (x[2] + x[3]);
+        Sums {
+            w: sum(self.w),
+            w2: sum(self.w2),
+            ws: sum(self.ws),
+            wv: sum(self.wv),
+            wa: sum(self.wa),
+            d2_min: self.d2_min.iter().copied().fold(f64::INFINITY, f64::min),
+        }
+    }
+}
+
+/// One block of the pass: its particles, their weights and normal draws (all as long as the
+/// block, the draws `D` times as long).
+struct Block<'a> {
+    noise: &'a [f64],
+    s: &'a mut [f64],
+    v: &'a mut [f64],
+    a: &'a mut [f64],
+    wn: &'a mut [f64],
+    w: &'a [f64],
+}
+
+impl Block<'_> {
+    /// State update, weights and sums of every particle of the block, in two loops that the
+    /// compiler turns into SIMD instructions: the state update and the new weights (element
+    /// by element), then the sums, [`LANES`] particles at a time into the lanes (the block is
+    /// in the L1 cache by then).
+    #[inline(always)]
+    fn run<const D: usize, const UNIFORM: bool>(
+        self,
+        z: f64,
+        lik: impl Fn(f64) -> f64 + Copy,
+        step: impl Fn(&mut f64, &mut f64, &mut f64, [f64; 3]) + Copy,
+        lanes: &mut LaneSums,
+    ) {
+        let len = self.s.len();
+        let (s, v, a, wn, w) = (self.s, self.v, self.a, self.wn, self.w);
+        // The D rows of the block's draws (D = 1: the one row three times, two unused).
+        let row = |d: usize| &self.noise[(d % D) * len..][..len];
+        let draws = row(0).iter().zip(row(1)).zip(row(2));
+        let particles = s.iter_mut().zip(v.iter_mut()).zip(a.iter_mut());
+        for (((((s, v), a), wn), &w), ((&n0, &n1), &n2)) in
+            particles.zip(wn.iter_mut()).zip(w).zip(draws)
+        {
+            step(s, v, a, [n0, n1, n2]);
+            let d = z - *s;
+            let l = lik(d * d);
+            *wn = if UNIFORM { l } else { l * w };
+        }
+        let mut acc = *lanes;
+        let (s, v, a, wn) = (&s[..len], &v[..len], &a[..len], &wn[..len]);
+        let groups = s
+            .chunks_exact(LANES)
+            .zip(v.chunks_exact(LANES))
+            .zip(a.chunks_exact(LANES))
+            .zip(wn.chunks_exact(LANES));
+        for (((s, v), a), wn) in groups {
+            for k in 0..LANES {
+                let d = z - s[k];
+                acc.add(k, wn[k], s[k], v[k], a[k], d * d);
+            }
+        }
+        for i in len - len % LANES..len {
+            let d = z - s[i];
+            acc.add(0, wn[i], s[i], v[i], a[i], d * d);
+        }
+        *lanes = acc;
     }
 }
 
@@ -261,10 +391,7 @@ impl ParticleFilter {
             },
             rng: SmallRng::seed_from_u64(seed),
             zig: Ziggurat::new(),
-            noise: match params.variant {
-                PfVariant::Marginalized => buf(),
-                PfVariant::Bootstrap => vec![0.0; 3 * n],
-            },
+            noise: vec![0.0; 3 * BLOCK],
             s: buf(),
             v: buf(),
             a: buf(),
@@ -276,6 +403,11 @@ impl ParticleFilter {
             cdf: if multinomial { buf() } else { Vec::new() },
             draws: if multinomial { buf() } else { Vec::new() },
             idx: if multinomial { vec![0; n] } else { Vec::new() },
+            marks: if multinomial {
+                Vec::new()
+            } else {
+                vec![0; n + 1]
+            },
             uniform: true,
             lin_cov: [0.0; 3],
             t: 0.0,
@@ -322,6 +454,7 @@ impl ParticleFilter {
 
     /// One pass: `x_i ← F(dt) x_i + noise` (eq. 19) and the new weight `w_i · p(z | x_i)`
     /// (eqs. 22–23) into `wn`, without shift (fast; may underflow, checked by the caller).
+    #[inline(always)]
     fn propagate_and_weigh(&mut self, dt: f64, z: f64, lik: Lik) -> Sums {
         // One monomorphized loop per likelihood: no per-particle dispatch.
         match lik {
@@ -336,61 +469,135 @@ impl ParticleFilter {
         }
     }
 
-    /// Three loops over the particles, each simple enough for the CPU to overlap its
-    /// iterations: the normal draws into `noise` ([`Ziggurat::fill`]: the same numbers in
-    /// the same order as one draw per particle and axis of noise inside the loop), then the
-    /// state update and the new weights (no dependency between particles), then the sums
-    /// in particle order. The result is bit for bit that of one fused loop (the sums are
-    /// added in the same order), at about 3/4 of its time (`benches/tracking.rs`).
+    /// The pass over the particles in blocks of [`BLOCK`]: the block's normal draws into
+    /// `noise` ([`Ziggurat::fill`], so they stay in the L1 cache), then for each particle of
+    /// the block the state update, the new weight and its terms of the sums, in groups of
+    /// [`LANES`] particles with one accumulator per lane (no dependency from one particle to
+    /// the next: the compiler keeps the lanes in SIMD registers). The random stream is that
+    /// of one draw per particle (bootstrap: per block, the position draws of its particles,
+    /// then the velocity draws, then the acceleration draws).
     #[inline(always)]
-    fn pass(&mut self, dt: f64, z: f64, lik: impl Fn(f64) -> f64) -> Sums {
-        let uniform = self.uniform;
+    fn pass(&mut self, dt: f64, z: f64, lik: impl Fn(f64) -> f64 + Copy) -> Sums {
         let scale = (dt / self.p.frame_period_s).max(0.0);
-        let marginal =
-            (self.p.variant == PfVariant::Marginalized).then(|| self.marginal_step(dt, scale));
-        self.zig.fill(&mut self.rng, &mut self.noise);
-        let weigh = |s: f64, wn: &mut f64, w: f64| {
-            let d = z - s;
-            let l = lik(d * d);
-            *wn = if uniform { l } else { l * w };
-        };
-        let state = self
-            .s
-            .iter_mut()
-            .zip(self.v.iter_mut())
-            .zip(self.a.iter_mut());
-        let weights = self.wn.iter_mut().zip(&self.w);
-        match marginal {
-            None => {
-                let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
-                let half_dt2 = 0.5 * dt * dt;
-                for (((s, v), a), ((wn, &w), n)) in
-                    state.zip(weights.zip(self.noise.chunks_exact(3)))
-                {
-                    *s += *v * dt + *a * half_dt2 + sd1 * n[0];
-                    *v += *a * dt + sd2 * n[1];
-                    *a += sd3 * n[2];
-                    weigh(*s, wn, w);
-                }
-            }
-            Some((an, k, sd)) => {
-                for (((s, v), a), ((wn, &w), &n)) in state.zip(weights.zip(&self.noise)) {
-                    let e = sd * n;
+        match self.p.variant {
+            PfVariant::Marginalized => {
+                let (an, k, sd) = self.marginal_step(dt, scale);
+                let step = move |s: &mut f64, v: &mut f64, a: &mut f64, n: [f64; 3]| {
+                    let e = sd * n[0];
                     *s += an[0] * *v + an[1] * *a + e;
                     let va = *a + k[1] * e;
                     *v += k[0] * e + dt * va;
                     *a = va;
-                    weigh(*s, wn, w);
-                }
+                };
+                self.pass_with::<1>(z, lik, step)
+            }
+            PfVariant::Bootstrap => {
+                let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
+                let half_dt2 = 0.5 * dt * dt;
+                let step = move |s: &mut f64, v: &mut f64, a: &mut f64, n: [f64; 3]| {
+                    *s += *v * dt + *a * half_dt2 + sd1 * n[0];
+                    *v += *a * dt + sd2 * n[1];
+                    *a += sd3 * n[2];
+                };
+                self.pass_with::<3>(z, lik, step)
             }
         }
-        let mut sums = Sums::default();
-        for (((&wn, &s), &v), &a) in self.wn.iter().zip(&self.s).zip(&self.v).zip(&self.a) {
-            let d = z - s;
-            sums.d2_min = sums.d2_min.min(d * d);
-            sums.add(wn, s, v, a);
+    }
+
+    /// [`ParticleFilter::pass`] with `D` normal draws per particle and the state update
+    /// `step(s, v, a, draws)`, one loop for uniform prior weights and one for uneven ones.
+    #[inline(always)]
+    fn pass_with<const D: usize>(
+        &mut self,
+        z: f64,
+        lik: impl Fn(f64) -> f64 + Copy,
+        step: impl Fn(&mut f64, &mut f64, &mut f64, [f64; 3]) + Copy,
+    ) -> Sums {
+        if self.uniform {
+            self.blocks::<D, true>(z, lik, step)
+        } else {
+            self.blocks::<D, false>(z, lik, step)
         }
-        sums
+    }
+
+    #[inline(always)]
+    fn blocks<const D: usize, const UNIFORM: bool>(
+        &mut self,
+        z: f64,
+        lik: impl Fn(f64) -> f64 + Copy,
+        step: impl Fn(&mut f64, &mut f64, &mut f64, [f64; 3]) + Copy,
+    ) -> Sums {
+        let n = self.p.particles;
+        let mut lanes = LaneSums::new();
+        let mut start = 0;
+        while start < n {
+            let len = BLOCK.min(n - start);
+            let noise = &mut self.noise[..D * len];
+            self.zig.fill(&mut self.rng, noise);
+            Block {
+                noise: &self.noise[..D * len],
+                s: &mut self.s[start..][..len],
+                v: &mut self.v[start..][..len],
+                a: &mut self.a[start..][..len],
+                wn: &mut self.wn[start..][..len],
+                w: &self.w[start..][..len],
+            }
+            .run::<D, UNIFORM>(z, lik, step, &mut lanes);
+            start += len;
+        }
+        lanes.total()
+    }
+
+    /// [`AxisFilter::update`] compiled for the target's baseline (x86-64: SSE2).
+    #[inline(always)]
+    fn update_portable(&mut self, t: f64, z: f64, r: f64) -> bool {
+        let dt = t - self.t;
+        let lik = Lik::new(&self.p, r);
+        let mut sums = self.propagate_and_weigh(dt, z, lik);
+        if !sums.usable() {
+            sums = self.weigh_log_domain(z, lik);
+        }
+        if !sums.usable() {
+            self.init(t, z, r);
+            return false;
+        }
+        let gate = self.p.divergence_gate_sigma;
+        if sums.d2_min > gate * gate * r {
+            self.far_frames += 1;
+            if self.far_frames >= self.p.divergence_frames {
+                self.init(t, z, r);
+                return false;
+            }
+        } else {
+            self.far_frames = 0;
+        }
+        std::mem::swap(&mut self.w, &mut self.wn);
+        let inv = 1.0 / sums.w;
+        self.est = AxisState {
+            s: sums.ws * inv,
+            v: sums.wv * inv,
+            a: sums.wa * inv,
+        };
+        self.ess = sums.w * sums.w / sums.w2;
+        self.t = t;
+        let n = self.p.particles as f64;
+        if self.p.ess_threshold >= 1.0 || self.ess < self.p.ess_threshold * n {
+            self.resample(sums.w);
+        } else {
+            self.w.iter_mut().for_each(|w| *w *= inv);
+            self.uniform = false;
+        }
+        true
+    }
+
+    /// [`ParticleFilter::update_portable`] compiled with AVX2 as well, chosen at run time
+    /// where the CPU has it: the pass's lanes fill 256-bit registers. No FMA (the compiler
+    /// does not contract a multiply and an add unless told to, and AVX2 does not tell it):
+    /// every operation rounds as in the portable code, so both give the same bits (tested).
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    fn update_avx2(&mut self, t: f64, z: f64, r: f64) -> bool {
+        self.update_portable(t, z, r)
     }
 
     /// The marginalized variant's shared quantities for a step of `dt` (module doc):
@@ -446,15 +653,15 @@ impl ParticleFilter {
         sums
     }
 
+    #[inline(always)]
     fn resample(&mut self, total: f64) {
         let (s, v, a) = (&self.s[..], &self.v[..], &self.a[..]);
         let (s2, v2, a2) = (&mut self.s2[..], &mut self.v2[..], &mut self.a2[..]);
         match self.p.resampling {
             Resampling::Systematic => {
-                // Search and copy in one pass (no index buffer), the same pointers and
-                // search as `systematic_indices` (tested equal).
+                // The picks of `systematic_indices` (tested equal), copied as they are found.
                 let u0: f64 = self.rng.random::<f64>();
-                systematic_copy(&self.w, total, u0, [s, v, a], [s2, v2, a2]);
+                systematic_copy(&self.w, total, u0, [s, v, a], [s2, v2, a2], &mut self.marks);
             }
             Resampling::Multinomial => {
                 let mut c = 0.0;
@@ -492,79 +699,107 @@ impl ParticleFilter {
 /// (`u0 ∈ [0, 1)`, `total = Σ weights`) and for each the index `i` with
 /// `c_{i-1} ≤ u_j < c_i` in the cumulative weights (the first `i` with `c_i > u_j`, as
 /// [`multinomial_indices`] finds it); a rounding shortfall at the end maps to the last particle.
+/// Computed without a data-dependent branch as [`systematic_starts`] describes.
 pub fn systematic_indices(weights: &[f64], total: f64, u0: f64, out: &mut [usize]) {
     let n = out.len();
-    for (o, i) in out
-        .iter_mut()
-        .zip(SystematicSearch::new(weights, total, u0, n))
-    {
-        *o = i;
+    out.fill(0);
+    systematic_starts(weights, total, u0, n, |start, i| {
+        if let Some(o) = out.get_mut(start) {
+            *o = i;
+        }
+    });
+    let mut r = 0;
+    for o in out.iter_mut() {
+        r = r.max(*o);
+        *o = r;
     }
 }
 
-/// The indices of [`systematic_indices`] one pointer at a time (empty for no weights).
-struct SystematicSearch<'a> {
-    weights: &'a [f64],
+/// The first pointer of each particle's copies, for `n` pointers: calls `mark(m_{i-1}, i)` for
+/// every particle `i` in order, where `m_i = #{j < n : u_j < c_i} = clamp(⌈c_i · N/total − u0⌉,
+/// 0, N)` counts the pointers below `c_i` (`m_{-1} = 0`), so that particle `i` is the pick
+/// of pointers `m_{i-1} .. m_i`. Marking `i` at `m_{i-1}` (a later particle with no copies
+/// overwrites the mark at the same place) and then taking the running maximum of the marks
+/// over the pointers gives every pointer `j` the first `i` with `m_i > j`, or the last
+/// particle when rounding leaves `m_{N-1} ≤ j`: two passes with no branch on the weights
+/// (a search that steps from particle to particle mispredicts a branch on about every
+/// other particle). `mark` sees `m_{i-1} = n` when the pointers have run out before `i`.
+#[inline(always)]
+fn systematic_starts(
+    weights: &[f64],
+    total: f64,
     u0: f64,
-    step: f64,
-    /// The next pointer's number `j` (as f64: exact up to 2⁵³).
-    j: f64,
-    i: usize,
-    /// `c_i`, the cumulative weight up to and including `i`.
-    c: f64,
-}
-
-impl<'a> SystematicSearch<'a> {
-    fn new(weights: &'a [f64], total: f64, u0: f64, n: usize) -> Self {
-        SystematicSearch {
-            weights,
-            u0,
-            step: total / n.max(1) as f64,
-            j: 0.0,
-            i: 0,
-            c: weights.first().copied().unwrap_or(0.0),
+    n: usize,
+    mut mark: impl FnMut(usize, usize),
+) {
+    // Adding 2⁵² rounds a number in [0, 2⁵¹) to an integer, found in the low mantissa bits.
+    const ROUND: f64 = 4_503_599_627_370_496.0;
+    let (scale, nf) = (n as f64 / total, n as f64);
+    // ⌈c · N/total − u0⌉ for the cumulative weight c, clamped to [0, N]: the nearest
+    // integer r of y, plus one when r < y.
+    let count = |c: f64| {
+        let y = (c * scale - u0).max(0.0).min(nf);
+        let big = y + ROUND;
+        let r = (big.to_bits() - ROUND.to_bits()) as usize;
+        r + usize::from(big - ROUND < y)
+    };
+    // The cumulative weights four at a time, `c + w0`, `c + (w0 + w1)`, …: one addition per
+    // four weights depends on the previous group (a running sum waits for each addition
+    // in turn), and they still never decrease.
+    let mut c = 0.0;
+    let mut start = 0;
+    let groups = weights.chunks_exact(4);
+    let rest = groups.remainder();
+    for (g, w) in groups.enumerate() {
+        let t1 = w[0] + w[1];
+        let t2 = t1 + w[2];
+        let t3 = t2 + w[3];
+        let m = [c + w[0], c + t1, c + t2, c + t3].map(count);
+        c += t3;
+        for (k, &mk) in m.iter().enumerate() {
+            mark(start, 4 * g + k);
+            start = mk;
         }
     }
-}
-
-impl Iterator for SystematicSearch<'_> {
-    type Item = usize;
-
-    #[inline(always)]
-    fn next(&mut self) -> Option<usize> {
-        let last = self.weights.len().checked_sub(1)?;
-        let u = (self.u0 + self.j) * self.step;
-        self.j += 1.0;
-        while u >= self.c && self.i < last {
-            self.i += 1;
-            self.c += self.weights[self.i];
-        }
-        Some(self.i)
+    for (k, &w) in rest.iter().enumerate() {
+        mark(start, weights.len() - rest.len() + k);
+        c += w;
+        start = count(c);
     }
 }
 
 /// [`systematic_indices`] fused with the copy `dst[k][j] = src[k][i]` of the three state
-/// arrays (all as long as `weights`): the resampling step of the default filter, one pass,
-/// no index buffer.
-fn systematic_copy(weights: &[f64], total: f64, u0: f64, src: [&[f64]; 3], dst: [&mut [f64]; 3]) {
+/// arrays (all as long as `weights`): the resampling step of the default filter. `marks`
+/// (N + 1 entries, all 0, and left so) holds the marks of [`systematic_starts`].
+#[inline(always)]
+fn systematic_copy(
+    weights: &[f64],
+    total: f64,
+    u0: f64,
+    src: [&[f64]; 3],
+    dst: [&mut [f64]; 3],
+    marks: &mut [u32],
+) {
     let n = weights.len();
-    if src.iter().any(|x| x.len() != n) || dst.iter().any(|x| x.len() != n) {
+    if src.iter().any(|x| x.len() != n) || dst.iter().any(|x| x.len() != n) || marks.len() != n + 1
+    {
         return;
     }
+    // n ≤ MAX_PARTICLES < 2³²: the indices fit in u32.
+    systematic_starts(weights, total, u0, n, |start, i| marks[start] = i as u32);
     let [s, v, a] = src;
     let [s2, v2, a2] = dst;
-    let search = SystematicSearch::new(weights, total, u0, n);
-    for (((s2, v2), a2), i) in s2
-        .iter_mut()
-        .zip(v2.iter_mut())
-        .zip(a2.iter_mut())
-        .zip(search)
-    {
-        // i < n, the length of each source.
-        *s2 = s[i];
-        *v2 = v[i];
-        *a2 = a[i];
+    let mut r = 0;
+    for (j, m) in marks[..n].iter_mut().enumerate() {
+        r = r.max(*m);
+        *m = 0;
+        // r < n: a particle index.
+        let i = r as usize;
+        s2[j] = s[i];
+        v2[j] = v[i];
+        a2[j] = a[i];
     }
+    marks[n] = 0;
 }
 
 /// Multinomial resampling as paper B does it: each draw `u ∈ [0, c_N)` is located by binary
@@ -693,43 +928,12 @@ impl AxisFilter for ParticleFilter {
     }
 
     fn update(&mut self, t: f64, z: f64, r: f64) -> bool {
-        let dt = t - self.t;
-        let lik = Lik::new(&self.p, r);
-        let mut sums = self.propagate_and_weigh(dt, z, lik);
-        if !sums.usable() {
-            sums = self.weigh_log_domain(z, lik);
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: this CPU has AVX2 (checked just above).
+            return unsafe { self.update_avx2(t, z, r) };
         }
-        if !sums.usable() {
-            self.init(t, z, r);
-            return false;
-        }
-        let gate = self.p.divergence_gate_sigma;
-        if sums.d2_min > gate * gate * r {
-            self.far_frames += 1;
-            if self.far_frames >= self.p.divergence_frames {
-                self.init(t, z, r);
-                return false;
-            }
-        } else {
-            self.far_frames = 0;
-        }
-        std::mem::swap(&mut self.w, &mut self.wn);
-        let inv = 1.0 / sums.w;
-        self.est = AxisState {
-            s: sums.ws * inv,
-            v: sums.wv * inv,
-            a: sums.wa * inv,
-        };
-        self.ess = sums.w * sums.w / sums.w2;
-        self.t = t;
-        let n = self.p.particles as f64;
-        if self.p.ess_threshold >= 1.0 || self.ess < self.p.ess_threshold * n {
-            self.resample(sums.w);
-        } else {
-            self.w.iter_mut().for_each(|w| *w *= inv);
-            self.uniform = false;
-        }
-        true
+        self.update_portable(t, z, r)
     }
 
     fn estimate(&self) -> (f64, AxisState) {
@@ -835,7 +1039,10 @@ mod tests {
         systematic_indices(&w, total, 0.37, &mut idx);
         let mut dst = [vec![0.0; 97], vec![0.0; 97], vec![0.0; 97]];
         let [d0, d1, d2] = &mut dst;
-        systematic_copy(&w, total, 0.37, [&src[0], &src[1], &src[2]], [d0, d1, d2]);
+        let mut marks = vec![0; 98];
+        let src_refs = [&src[0][..], &src[1], &src[2]];
+        systematic_copy(&w, total, 0.37, src_refs, [d0, d1, d2], &mut marks);
+        assert!(marks.iter().all(|&m| m == 0), "the marks are left at 0");
         for (j, &i) in idx.iter().enumerate() {
             assert_eq!(
                 [dst[0][j], dst[1][j], dst[2][j]],
@@ -843,6 +1050,47 @@ mod tests {
             );
         }
         assert!(idx.windows(2).all(|p| p[0] <= p[1]) && idx.iter().any(|&i| i != idx[0]));
+    }
+
+    #[test]
+    fn the_avx2_update_gives_the_bits_of_the_portable_one() {
+        #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            for (variant, likelihood, ess_threshold) in [
+                (PfVariant::Marginalized, Likelihood::StudentT, 1.0),
+                (PfVariant::Marginalized, Likelihood::Mixture, 0.5),
+                (PfVariant::Bootstrap, Likelihood::Gaussian, 0.5),
+            ] {
+                // Not a multiple of the block or of the lanes.
+                let mut p = params(1003, Resampling::Systematic);
+                (p.variant, p.likelihood, p.ess_threshold) = (variant, likelihood, ess_threshold);
+                let (mut portable, mut avx2) =
+                    (ParticleFilter::new(p, 4), ParticleFilter::new(p, 4));
+                portable.init(0.0, 0.1, 1e-4);
+                avx2.init(0.0, 0.1, 1e-4);
+                for k in 1..60 {
+                    let t = f64::from(k) / 30.0;
+                    let z = 0.1 + 0.05 * t + 0.002 * (f64::from(k) * 1.7).sin();
+                    // SAFETY: the CPU has AVX2 (checked above).
+                    let kept = unsafe { avx2.update_avx2(t, z, 1e-4) };
+                    assert_eq!(portable.update_portable(t, z, 1e-4), kept);
+                    let bits = |f: &ParticleFilter| {
+                        let (_, x) = f.estimate();
+                        let (s, v, a) = f.particles();
+                        let all = s.iter().chain(v).chain(a).chain(f.weights().unwrap_or(&[]));
+                        (
+                            [x.s, x.v, x.a].map(f64::to_bits),
+                            all.map(|x| x.to_bits()).collect::<Vec<_>>(),
+                        )
+                    };
+                    assert!(
+                        bits(&portable) == bits(&avx2),
+                        "{variant:?} {likelihood:?} frame {k}"
+                    );
+                }
+                assert!(portable.resamples() > 0);
+            }
+        }
     }
 
     #[test]
