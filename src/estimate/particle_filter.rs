@@ -50,7 +50,8 @@
 //! All buffers are allocated in [`ParticleFilter::new`]; an update allocates nothing (the
 //! test `tests/tracking_alloc.rs` counts). Random numbers come from one `SmallRng` per axis
 //! seeded from the configuration: the same seed gives the same bits, on every CPU. Normal
-//! samples come from the crate's own ziggurat ([`super::ziggurat`]).
+//! samples come from the crate's own ziggurat ([`super::ziggurat`]), two from each 64-bit
+//! draw of the generator (`Ziggurat::fill32`).
 //!
 //! **Speed** (issue 16: ≤ 0.5 ms per frame for x and y at N = 32768). The pass of steps 1–4
 //! runs over blocks of 256 particles: the block's normal draws in one tight loop (they stay
@@ -470,7 +471,7 @@ impl ParticleFilter {
     }
 
     /// The pass over the particles in blocks of [`BLOCK`]: the block's normal draws into
-    /// `noise` ([`Ziggurat::fill`], so they stay in the L1 cache), then for each particle of
+    /// `noise` ([`Ziggurat::fill32`], so they stay in the L1 cache), then for each particle of
     /// the block the state update, the new weight and its terms of the sums, in groups of
     /// [`LANES`] particles with one accumulator per lane (no dependency from one particle to
     /// the next: the compiler keeps the lanes in SIMD registers). The random stream is that
@@ -533,7 +534,7 @@ impl ParticleFilter {
         while start < n {
             let len = BLOCK.min(n - start);
             let noise = &mut self.noise[..D * len];
-            self.zig.fill(&mut self.rng, noise);
+            self.zig.fill32(&mut self.rng, noise);
             Block {
                 noise: &self.noise[..D * len],
                 s: &mut self.s[start..][..len],

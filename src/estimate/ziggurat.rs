@@ -13,7 +13,9 @@
 //! `2b > a²`, return `r + a`) and the others test the wedge against `f` itself. Exact in
 //! distribution; the fast path is a table load, a multiply and a compare, where
 //! `rand_distr`'s `StandardNormal` (not inlined across crates) took ~56 instructions per
-//! sample in the particle filter's loop (callgrind).
+//! sample in the particle filter's loop (callgrind). [`Ziggurat::fill32`], the particle
+//! filter's, takes two samples from each 64-bit draw (layer, sign and a 23-bit `u` from each
+//! half): the generator, a third of the fast path's work, runs half as often.
 
 use std::sync::OnceLock;
 
@@ -125,12 +127,54 @@ impl Ziggurat {
         *rng = r;
     }
 
+    /// Fills `out` with N(0, 1) samples, two from each 64-bit draw: each 32-bit half gives
+    /// the layer (bits 0–7), the sign (bit 8) and `u` (bits 9–31, a resolution of 2⁻²³ of
+    /// the layer's width instead of 2⁻⁵³), so the generator runs half as often. The slow
+    /// path is [`Ziggurat::sample`]'s. The particle filter's draws; a different stream from
+    /// [`Ziggurat::fill`]'s.
+    pub fn fill32<G: RngCore + Clone>(&self, rng: &mut G, out: &mut [f64]) {
+        let mut r = rng.clone();
+        let mut k = 0;
+        while k < out.len() {
+            let bits = r.next_u64();
+            for half in [bits & 0xffff_ffff, bits >> 32] {
+                let Some(o) = out.get_mut(k) else { break };
+                match self.fast32(half) {
+                    Ok(x) => {
+                        *o = x;
+                        k += 1;
+                    }
+                    Err((i, x)) => {
+                        let (back, y) = self.slow_owned(r, i, x);
+                        r = back;
+                        if let Some(y) = y {
+                            *o = with_sign(y, half);
+                            k += 1;
+                        }
+                    }
+                }
+            }
+        }
+        *rng = r;
+    }
+
+    /// [`Ziggurat::fast`] for a 32-bit draw (in the low bits of `bits`): `u` from bits 9–31.
+    #[inline(always)]
+    fn fast32(&self, bits: u64) -> Result<f64, (usize, f64)> {
+        self.in_layer(bits, (bits >> 9) as f64 * (1.0 / (1u64 << 23) as f64))
+    }
+
     /// The fast path of one draw `bits`: the signed sample when it lies inside its layer's
     /// inner rectangle (≈ 99 %), else the layer and the unsigned candidate for the slow path.
     #[inline(always)]
     fn fast(&self, bits: u64) -> Result<f64, (usize, f64)> {
+        self.in_layer(bits, (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64))
+    }
+
+    /// The candidate `u · x_i` of layer `i` (bits 0–7 of `bits`, the sign in bit 8), `u ∈ [0, 1)`.
+    #[inline(always)]
+    fn in_layer(&self, bits: u64, u: f64) -> Result<f64, (usize, f64)> {
         let i = (bits & 0xff) as usize;
-        let u = (bits >> 11) as f64 * (1.0 / (1u64 << 53) as f64);
         // `i + 1 ≤ 256`: both indices are inside the 257-entry tables.
         let x = u * self.t.x[i];
         if x < self.t.x[i + 1] {
@@ -209,8 +253,24 @@ mod tests {
     fn samples_are_standard_normal() {
         let z = Ziggurat::new();
         let mut rng = SmallRng::seed_from_u64(42);
-        let n = 1_000_000;
-        let mut xs: Vec<f64> = (0..n).map(|_| z.sample(&mut rng)).collect();
+        assert_standard_normal((0..1_000_000).map(|_| z.sample(&mut rng)).collect());
+    }
+
+    #[test]
+    fn samples_of_fill32_are_standard_normal() {
+        let z = Ziggurat::new();
+        let mut rng = SmallRng::seed_from_u64(42);
+        let mut xs = vec![0.0; 1_000_000];
+        // In pieces of odd lengths, as the particle filter's blocks may be.
+        for piece in xs.chunks_mut(333) {
+            z.fill32(&mut rng, piece);
+        }
+        assert_standard_normal(xs);
+    }
+
+    /// Moments, tails and the Kolmogorov–Smirnov distance of 10⁶ samples.
+    fn assert_standard_normal(mut xs: Vec<f64>) {
+        let n = xs.len();
         let mean = xs.iter().sum::<f64>() / n as f64;
         let var = xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64;
         let kurt = xs.iter().map(|x| (x - mean).powi(4)).sum::<f64>() / n as f64 / (var * var);
