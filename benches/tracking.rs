@@ -1,6 +1,8 @@
 //! One particle-filter frame at N = 32768 (issue 5): update (propagate, weigh, normalize,
 //! resample) + 1 s prediction, for x and y; and the whole 3-axis tracker.
-//! Target: ≤ 1 ms per frame (30 FPS leaves 33 ms). Run: `cargo bench --bench tracking`.
+//! Target: ≤ 0.5 ms per frame for the default filter on x and y (issue 16; ≤ 1 ms in issue
+//! 5; 30 FPS leaves 33 ms). Run: `cargo bench --bench tracking`, or one of them with a short
+//! measurement: `cargo bench --bench tracking -- --measurement-time 5 pf_frame_xy_32768_default`.
 
 use std::hint::black_box;
 

@@ -137,7 +137,18 @@ impl Ziggurat {
         let mut k = 0;
         while k < out.len() {
             let bits = r.next_u64();
-            for half in [bits & 0xffff_ffff, bits >> 32] {
+            let halves = [bits & 0xffff_ffff, bits >> 32];
+            // Both halves inside their rectangles (≈ 98 %): two samples, one branch.
+            if let (Some(pair), Ok(x), Ok(y)) = (
+                out.get_mut(k..k + 2),
+                self.fast32(halves[0]),
+                self.fast32(halves[1]),
+            ) {
+                pair.copy_from_slice(&[x, y]);
+                k += 2;
+                continue;
+            }
+            for half in halves {
                 let Some(o) = out.get_mut(k) else { break };
                 match self.fast32(half) {
                     Ok(x) => {
