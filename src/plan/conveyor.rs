@@ -4,7 +4,15 @@
 //! model `T(d) = max(T_min, 1.875 d / v_max)` (a minimum-jerk segment of length `d`),
 //! iterate `t_m ← now + T(|x̂(t_m) + h − p_arm|) + T_descend` (a fixed point: where will
 //! the object be when the arm can get there). The meeting point must lie in
-//! `[tasks] reach_min..reach_max`, else the task aborts and the arm stays clear.
+//! `[tasks] reach_min..reach_max`; a plan that fails is retried on the next estimates,
+//! and the task aborts (the arm stays clear) once planning has failed for
+//! [`PLAN_RETRY_S`] and the object itself is outside that box.
+//! **Speed along the belt.** With the belt's direction known (`[tasks] belt_direction`)
+//! the plan's speed along it is the least-squares slope of the track's own estimates
+//! over the confidence window once they span [`MIN_URGENT_AGE_S`]
+//! ([`history_velocity`]); the filter's velocity before that and across the belt. A
+//! filter started on wrong boxes kept a velocity state 25 % above the slope of its own
+//! positions for seconds, and every meeting point looked out of reach.
 //! The arm starts only when the estimate is confident: the track's constant-velocity
 //! motion explains its own estimates of the last `[tasks] confirm_window_s` within
 //! `confirm_tolerance_m` ([`explains_history`]: a young track, or one a disturbance is
