@@ -450,6 +450,12 @@ impl ConveyorGrasp {
         self.tasks.segment((p0, q0), (to, q0), speed)
     }
 
+    /// Starts the move along `seg`; the plan's pose is its end.
+    fn start_segment(&mut self, seg: Segment, now: f64) {
+        self.pose = Some(seg.end());
+        self.runner.start(Move::Segment(seg), now);
+    }
+
     fn inside_reach(&self, p: &Vector3<f64>) -> bool {
         (0..3).all(|i| p[i] >= self.tasks.reach_min[i] && p[i] <= self.tasks.reach_max[i])
     }
@@ -474,8 +480,7 @@ impl ConveyorGrasp {
             let seg = self
                 .tasks
                 .segment((p0, q0), (wait, q), self.tasks.segment_speed);
-            self.pose = Some(seg.end());
-            self.runner.start(Move::Segment(seg), now);
+            self.start_segment(seg, now);
             self.wait_started = true;
         }
         if self.runner.stream(now, 0.0, actions) {
@@ -500,11 +505,6 @@ impl ConveyorGrasp {
             return Some(TaskStatus::Waiting);
         }
         tracing::debug!(now, track_t = t.t, position = ?t.position, velocity = ?t.velocity, "planning the meeting point");
-        // A plan that fails on one estimate (a young or disturbed track can show
-        // an implausible velocity) is retried on the next ones; the task gives up
-        // only when planning keeps failing for `PLAN_RETRY_S` and the object is no
-        // longer inside the reachable box: while it is, a young track's velocity
-        // (too fast, so every meeting point looks past the reach) may still settle.
         // The speed along the belt planned with: the slope of the recent estimates
         // once they span `MIN_URGENT_AGE_S` ([`history_velocity`]), the filter's before
         // and across the belt (a push across it is the filter's to see, and dies out).
@@ -522,16 +522,18 @@ impl ConveyorGrasp {
             },
             _ => t,
         };
+        // A plan that fails on one estimate (a young or disturbed track can show
+        // an implausible velocity) is retried on the next ones; the task gives up
+        // only when planning keeps failing for `PLAN_RETRY_S` and the object is no
+        // longer inside the reachable box (a non-finite position is not inside it):
+        // while it is, a young track's velocity may still settle.
         let plan = self.plan_meeting(&t, now);
         let (t_m, at, hover) = match plan {
             Ok(p) => p,
             Err(why) => {
                 self.candidate = None;
                 let since = *self.plan_failing_since.get_or_insert(now);
-                let here = self.belt.predict(&t, now);
-                if now - since >= PLAN_RETRY_S
-                    && !(here.iter().all(|v| v.is_finite()) && self.inside_reach(&here))
-                {
+                if now - since >= PLAN_RETRY_S && !self.inside_reach(&self.belt.predict(&t, now)) {
                     return Some(self.abort(now, why, actions));
                 }
                 return Some(TaskStatus::Waiting);
@@ -583,8 +585,7 @@ impl ConveyorGrasp {
         self.planned_velocity = t.velocity;
         self.planned_meeting = Some((at, t_m));
         let seg = self.segment_at(hover, self.tasks.approach_speed);
-        self.pose = Some(seg.end());
-        self.runner.start(Move::Segment(seg), now);
+        self.start_segment(seg, now);
         self.steps.enter(Step::Approach, now);
         None
     }
@@ -643,8 +644,7 @@ impl ConveyorGrasp {
                 .unwrap_or_else(|| grasp_offset(self.class, &point.target.orientation, &centre));
             let seg =
                 self.segment(point.target.position + Vector3::new(0.0, 0.0, self.tasks.lift_m));
-            self.pose = Some(seg.end());
-            self.runner.start(Move::Segment(seg), now);
+            self.start_segment(seg, now);
             self.steps.enter(Step::Lift, now);
         }
         None
@@ -675,8 +675,7 @@ impl ConveyorGrasp {
                 // the hand to level the bowl).
                 let from = self.pose.unwrap_or(home);
                 let seg = self.tasks.segment(from, home, self.tasks.segment_speed);
-                self.pose = Some(seg.end());
-                self.runner.start(Move::Segment(seg), now);
+                self.start_segment(seg, now);
             }
             self.steps.enter(Step::Return, now);
         }
@@ -920,8 +919,7 @@ impl TaskPlanner for ConveyorGrasp {
                     let seg = self
                         .tasks
                         .segment((p0, q0), (above, q), self.tasks.segment_speed);
-                    self.pose = Some(seg.end());
-                    self.runner.start(Move::Segment(seg), now);
+                    self.start_segment(seg, now);
                     self.steps.enter(Step::Carry, now);
                 }
             }

@@ -136,7 +136,6 @@ pub struct ContactWorld {
     belt_joints: Option<([i32; 2], [i32; 2])>,
     noslip: bool,
     finger_qpos: i32,
-    finger_dof: i32,
     fingers: i32,
     belt: Option<(i32, i32)>,
     target: f64,
@@ -188,7 +187,6 @@ impl ContactWorld {
         let finger_joint = sim.id(Kind::Joint, "finger_l")?;
         let right_joint = sim.id(Kind::Joint, "finger_r")?;
         let finger_qpos = sim.joint_qpos_address(finger_joint);
-        let finger_dof = sim.joint_dof_address(finger_joint);
         let fingers = sim.id(Kind::Actuator, "fingers")?;
         let belt = if spec.belt.is_some() {
             Some((
@@ -233,7 +231,6 @@ impl ContactWorld {
             belt_joints,
             noslip: false,
             finger_qpos,
-            finger_dof,
             fingers,
             belt,
             target: spec.hand.max_opening_m,
@@ -499,11 +496,6 @@ impl ContactWorld {
     /// The opening between the pad faces (m).
     pub fn opening(&self) -> f64 {
         2.0 * self.sim.qpos(self.finger_qpos)
-    }
-
-    /// The opening's rate of change (m/s).
-    pub fn opening_rate(&self) -> f64 {
-        2.0 * self.sim.qvel(self.finger_dof)
     }
 
     /// The fingers' servo target (m).
