@@ -88,6 +88,11 @@ pub struct TasksConfig {
     pub rim_grasp_tilt_deg: f64,
     /// Duration of the final descent onto a moving object (s).
     pub descend_s: f64,
+    /// The shortest descent onto a moving object (s): when no meeting at `descend_s` and
+    /// `approach_speed` lies in reach (a fast belt), the conveyor plan tries quicker gaits
+    /// in even steps down to this descent and up to `approach_speed_max`
+    /// (`plan::conveyor::Gait`); equal to `descend_s` = never quicker.
+    pub descend_min_s: f64,
     /// Detections the estimate must have before a plan starts.
     pub min_detections: u32,
     /// The conveyor approach starts only once the track's constant-velocity motion explains
@@ -106,6 +111,9 @@ pub struct TasksConfig {
     pub conveyor_wait: [f64; 3],
     /// Peak speed of the approach to a moving object (m/s).
     pub approach_speed: f64,
+    /// Peak speed of the quickest approach (m/s), for objects too fast for
+    /// `approach_speed` (see `descend_min_s`); equal to `approach_speed` = never quicker.
+    pub approach_speed_max: f64,
     /// The horizontal direction `[x, y]` (base frame, either sense) the fingers close along
     /// in the conveyor plan: on the way to the waiting pose the hand turns about the
     /// vertical to it (`plan::grasp_point::top_grasp_orientation`); `[0, 0]` (the default)
@@ -166,6 +174,11 @@ impl Default for TasksConfig {
             touchdown_contact_m: 0.005,
             rim_grasp_tilt_deg: 25.0,
             descend_s: 1.1,
+            // With approach_speed_max 0.8, measured `graspd sim --scenario conveyor
+            // --speeds 0.20 --filters pf --trials 100 --seed 1` (0.5 / 1.1 alone: 4 %):
+            // 0.6 s 100 %, 0.7 s 100 %; with 1.0 m/s, 0.6 s 100 %, 0.8 s 99 % (a joint 4
+            // velocity stop).
+            descend_min_s: 0.6,
             min_detections: 8,
             // Measured, `graspd sim --scenario conveyor --speeds 0.10,0.14 --filters pf
             // --trials 60 --seed 1`: 0.5 s 93.3 / 85.0 %, 1.0 s 98.3 / 86.7 % (a push
@@ -176,6 +189,7 @@ impl Default for TasksConfig {
             stale_s: 0.4,
             conveyor_wait: [0.45, 0.05, 0.30],
             approach_speed: 0.5,
+            approach_speed_max: 0.8,
             conveyor_closing_axis: [0.0, 0.0],
             belt_direction: [0.0, 1.0],
             cross_belt_s: 0.3,
@@ -249,6 +263,13 @@ impl TasksConfig {
                 0.1,
             ),
             ("tasks.approach_speed", self.approach_speed, 0.01, 1.5),
+            (
+                "tasks.approach_speed_max",
+                self.approach_speed_max,
+                0.01,
+                1.5,
+            ),
+            ("tasks.descend_min_s", self.descend_min_s, 0.1, 5.0),
             ("tasks.cross_belt_s", self.cross_belt_s, 0.0, 10.0),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
@@ -257,6 +278,24 @@ impl TasksConfig {
                     format!("is {v}; allowed {lo} to {hi}"),
                 ));
             }
+        }
+        if self.approach_speed_max < self.approach_speed {
+            return Err(ConfigProblem::new(
+                "tasks.approach_speed_max",
+                format!(
+                    "is {}; must be at least tasks.approach_speed = {}",
+                    self.approach_speed_max, self.approach_speed
+                ),
+            ));
+        }
+        if self.descend_min_s > self.descend_s {
+            return Err(ConfigProblem::new(
+                "tasks.descend_min_s",
+                format!(
+                    "is {}; must be at most tasks.descend_s = {}",
+                    self.descend_min_s, self.descend_s
+                ),
+            ));
         }
         if self.regrasp_tries > MAX_REGRASP_TRIES {
             return Err(ConfigProblem::new(
@@ -361,6 +400,20 @@ mod tests {
                     ..TasksConfig::default()
                 },
                 "tasks.rim_grasp_tilt_deg",
+            ),
+            (
+                TasksConfig {
+                    approach_speed_max: 0.4,
+                    ..TasksConfig::default()
+                },
+                "tasks.approach_speed_max",
+            ),
+            (
+                TasksConfig {
+                    descend_min_s: 1.2,
+                    ..TasksConfig::default()
+                },
+                "tasks.descend_min_s",
             ),
             (
                 TasksConfig {

@@ -133,6 +133,51 @@ pub const VELOCITY_AGREEMENT_MPS: f64 = 0.02;
 pub const MIN_URGENT_AGE_S: f64 = 0.5;
 /// Estimates kept for the confidence test (30 fps × `confirm_window_s` ≤ 2 s, and more).
 const HISTORY_LEN: usize = 80;
+/// Gaits from the nominal to the quickest ([`Gait::ladder`]): the nominal and three
+/// quicker ones in even steps.
+pub const GAIT_STEPS: usize = 4;
+
+/// How quickly the arm goes for one meeting: the approach's peak speed and the descent's
+/// duration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gait {
+    /// Peak speed of the approach segment to the hover point (m/s).
+    pub approach_speed: f64,
+    /// Duration of the descent from the hover point onto the object (s).
+    pub descend_s: f64,
+}
+
+impl Gait {
+    /// `[tasks] approach_speed`, `descend_s`.
+    pub fn nominal(tasks: &TasksConfig) -> Self {
+        Gait {
+            approach_speed: tasks.approach_speed,
+            descend_s: tasks.descend_s,
+        }
+    }
+
+    /// The gaits a plan tries, gentlest first: from the nominal in [`GAIT_STEPS`] even steps
+    /// to `approach_speed_max` and `descend_min_s`; the nominal alone when those equal it.
+    pub fn ladder(tasks: &TasksConfig) -> impl Iterator<Item = Gait> {
+        let nominal = Gait::nominal(tasks);
+        let quickest = Gait {
+            approach_speed: tasks.approach_speed_max,
+            descend_s: tasks.descend_min_s,
+        };
+        let steps = if quickest == nominal { 1 } else { GAIT_STEPS };
+        (0..steps).map(move |k| {
+            if k == 0 {
+                return nominal;
+            }
+            let f = k as f64 / (steps - 1) as f64;
+            Gait {
+                approach_speed: nominal.approach_speed
+                    + f * (quickest.approach_speed - nominal.approach_speed),
+                descend_s: nominal.descend_s + f * (quickest.descend_s - nominal.descend_s),
+            }
+        })
+    }
+}
 
 /// The belt's motion model over seconds: constant velocity in the belt plane, the height
 /// of the estimate held (the belt is horizontal).
@@ -374,6 +419,8 @@ pub struct ConveyorGrasp {
     planned_velocity: Vector3<f64>,
     /// The prediction over seconds (`[tasks] belt_direction`, `cross_belt_s`).
     belt: BeltModel,
+    /// How quickly the planned approach and descent go ([`Gait::ladder`]).
+    gait: Gait,
     /// When the planned occlusion ends (s).
     blind_until: f64,
     /// The meeting point planned (m) and its time (s), for reports.
@@ -416,6 +463,7 @@ impl ConveyorGrasp {
             held: None,
             planned_velocity: Vector3::zeros(),
             belt: BeltModel::of(tasks),
+            gait: Gait::nominal(tasks),
             blind_until: f64::NEG_INFINITY,
             planned_meeting: None,
         }
@@ -528,7 +576,7 @@ impl ConveyorGrasp {
         // longer inside the reachable box (a non-finite position is not inside it):
         // while it is, a young track's velocity may still settle.
         let plan = self.plan_meeting(&t, now);
-        let (t_m, at, hover) = match plan {
+        let (t_m, at, hover, gait) = match plan {
             Ok(p) => p,
             Err(why) => {
                 self.candidate = None;
@@ -557,10 +605,16 @@ impl ConveyorGrasp {
             .history
             .front()
             .is_some_and(|(t0, _)| *t0 <= t.t - MIN_URGENT_AGE_S);
+        // (At the nominal gait: a plan that would have to go quicker after the wait
+        // goes now, gently, on the agreement.)
         let urgent = || {
             covered
                 && self
-                    .meeting(&t, now + self.tasks.confirm_window_s)
+                    .meeting(
+                        &t,
+                        now + self.tasks.confirm_window_s,
+                        Gait::nominal(&self.tasks),
+                    )
                     .is_none_or(|(_, at, hover)| {
                         !(self.inside_reach(&at) && self.inside_reach(&hover))
                     })
@@ -576,15 +630,24 @@ impl ConveyorGrasp {
             }
             return Some(TaskStatus::Waiting);
         }
-        tracing::debug!(now, confident, t_m, ?at, ?hover, "the approach starts");
+        tracing::debug!(
+            now,
+            confident,
+            t_m,
+            ?at,
+            ?hover,
+            ?gait,
+            "the approach starts"
+        );
         self.meet_t = t_m;
+        self.gait = gait;
         let q = self.pose.map_or(UnitQuaternion::identity(), |x| x.1);
         self.rim = Some(grasp_offset(self.class, &q, &at));
         self.blind_until = t_m + BLIND_MARGIN_S;
         self.held = Some(t);
         self.planned_velocity = t.velocity;
         self.planned_meeting = Some((at, t_m));
-        let seg = self.segment_at(hover, self.tasks.approach_speed);
+        let seg = self.segment_at(hover, gait.approach_speed);
         self.start_segment(seg, now);
         self.steps.enter(Step::Approach, now);
         None
@@ -682,13 +745,51 @@ impl ConveyorGrasp {
         None
     }
 
-    /// The meeting time, point and hover point for the estimate `t`, or why there is none
-    /// (an implausible speed, no meeting within 6 s, a non-finite estimate, a point outside
-    /// `tasks.reach_min/max`).
+    /// The meeting time, point, hover point and gait for the estimate `t`, or why there is
+    /// none (an implausible speed, no meeting within 6 s, a non-finite estimate, a point
+    /// outside `tasks.reach_min/max`).
+    ///
+    /// The gentlest gait of [`Gait::ladder`] whose meeting and hover point lie in reach and
+    /// whose object is still in reach when the hand has closed ([`BLIND_MARGIN_S`] after
+    /// the meeting: the hand follows it while closing). Failing that, of the gaits whose
+    /// meeting and hover point lie in reach the one that meets earliest (the close runs
+    /// out of the box the least; the hand often holds the object sooner than the margin);
+    /// the nominal gait's reason when none does.
     fn plan_meeting(
         &self,
         t: &ObjectTrack,
         now: f64,
+    ) -> Result<(f64, Vector3<f64>, Vector3<f64>, Gait), String> {
+        let mut earliest: Option<(f64, Vector3<f64>, Vector3<f64>, Gait)> = None;
+        let mut nominal_failure = None;
+        for gait in Gait::ladder(&self.tasks) {
+            match self.plan_meeting_at(t, now, gait) {
+                Ok((t_m, at, hover)) => {
+                    if self.inside_reach(&self.belt.predict(t, t_m + BLIND_MARGIN_S)) {
+                        return Ok((t_m, at, hover, gait));
+                    }
+                    if earliest.is_none_or(|e| t_m < e.0) {
+                        earliest = Some((t_m, at, hover, gait));
+                    }
+                }
+                Err(why) => {
+                    nominal_failure.get_or_insert(why);
+                }
+            }
+        }
+        match (earliest, nominal_failure) {
+            (Some(plan), _) => Ok(plan),
+            (None, Some(why)) => Err(why),
+            (None, None) => Err("no gait to plan with".to_string()),
+        }
+    }
+
+    /// [`plan_meeting`](ConveyorGrasp::plan_meeting) at one gait.
+    fn plan_meeting_at(
+        &self,
+        t: &ObjectTrack,
+        now: f64,
+        gait: Gait,
     ) -> Result<(f64, Vector3<f64>, Vector3<f64>), String> {
         if t.velocity.norm() > MAX_OBJECT_SPEED {
             Err(format!(
@@ -696,7 +797,7 @@ impl ConveyorGrasp {
                 t.velocity.norm()
             ))
         } else {
-            match self.meeting(t, now) {
+            match self.meeting(t, now, gait) {
                 None => Err(
                     "no meeting point within 6 s: the object is faster than the arm".to_string(),
                 ),
@@ -722,17 +823,21 @@ impl ConveyorGrasp {
     /// plain fixed-point iteration diverges when the object is fast). The prediction
     /// here is constant-velocity: over seconds, the tracker's acceleration estimate
     /// would dominate and mislead.
-    fn meeting(&self, track: &ObjectTrack, now: f64) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
+    fn meeting(
+        &self,
+        track: &ObjectTrack,
+        now: f64,
+        gait: Gait,
+    ) -> Option<(f64, Vector3<f64>, Vector3<f64>)> {
         let (p, _) = self.pose?;
         (1..=600).map(|k| now + 0.01 * k as f64).find_map(|t| {
-            let hover = self.hover_point(track, t);
+            let hover = self.hover_point(track, t, gait.descend_s);
             let d = (hover - p).norm();
             let t_move = self
                 .tasks
                 .min_segment_s
-                .max(1.875 * d / self.tasks.approach_speed);
-            (now + t_move + self.tasks.descend_s <= t)
-                .then(|| (t, self.belt.predict(track, t), hover))
+                .max(1.875 * d / gait.approach_speed);
+            (now + t_move + gait.descend_s <= t).then(|| (t, self.belt.predict(track, t), hover))
         })
     }
 
@@ -741,9 +846,8 @@ impl ConveyorGrasp {
     /// at rest and ends moving with the object without swinging back over it.
     ///
     /// [`descent_target`]: ConveyorGrasp::descent_target
-    fn hover_point(&self, track: &ObjectTrack, t_m: f64) -> Vector3<f64> {
-        self.grasp_target(track, t_m - 0.5 * self.tasks.descend_s)
-            + Vector3::new(0.0, 0.0, self.tasks.hover_m)
+    fn hover_point(&self, track: &ObjectTrack, t_m: f64, descend_s: f64) -> Vector3<f64> {
+        self.grasp_target(track, t_m - 0.5 * descend_s) + Vector3::new(0.0, 0.0, self.tasks.hover_m)
     }
 
     /// Where the TCP grasps the object of `track` at time `t` (the bowl by its rim).
@@ -790,7 +894,7 @@ impl ConveyorGrasp {
     /// the object, and it is above the grasp point well before it is low (a fade like the
     /// height's swept the open fingers through the rim of a fast bowl).
     fn descent_target(&self, track: &ObjectTrack, t: f64) -> Vector3<f64> {
-        let tau = ((t - self.steps.since) / self.tasks.descend_s).clamp(0.0, 1.0);
+        let tau = ((t - self.steps.since) / self.gait.descend_s).clamp(0.0, 1.0);
         let fade = 1.0 - min_jerk(tau);
         let close = (1.0 - tau) * (1.0 - tau);
         self.grasp_target(track, t)
@@ -1048,6 +1152,102 @@ mod tests {
             confirm_window_s: 0.0,
             ..TasksConfig::default()
         }
+    }
+
+    #[test]
+    fn the_gait_ladder_runs_evenly_from_the_nominal_to_the_quickest() {
+        let nominal_only = TasksConfig {
+            approach_speed_max: 0.5,
+            descend_min_s: 1.1,
+            ..TasksConfig::default()
+        };
+        let only = Gait::ladder(&nominal_only).collect::<Vec<_>>();
+        assert_eq!(only, vec![Gait::nominal(&nominal_only)]);
+        let tasks = TasksConfig {
+            approach_speed: 0.5,
+            approach_speed_max: 0.8,
+            descend_s: 1.1,
+            descend_min_s: 0.5,
+            ..TasksConfig::default()
+        };
+        let ladder = Gait::ladder(&tasks).collect::<Vec<_>>();
+        assert_eq!(ladder.len(), GAIT_STEPS);
+        assert_eq!(ladder[0], Gait::nominal(&tasks));
+        for (k, g) in ladder.iter().enumerate() {
+            assert!(
+                (g.approach_speed - (0.5 + 0.1 * k as f64)).abs() < 1e-12,
+                "{g:?}"
+            );
+            assert!(
+                (g.descend_s - (1.1 - 0.2 * k as f64)).abs() < 1e-12,
+                "{g:?}"
+            );
+        }
+    }
+
+    /// The plan at its waiting pose (`[tasks] conveyor_wait`), at rest.
+    fn waiting(tasks: &TasksConfig) -> ConveyorGrasp {
+        let mut plan = ConveyorGrasp::new(tasks, ObjectClass::Bowl, Vector3::new(0.4, -0.3, 0.05));
+        plan.pose = Some((
+            Vector3::from(tasks.conveyor_wait),
+            UnitQuaternion::identity(),
+        ));
+        plan
+    }
+
+    #[test]
+    fn a_belt_too_fast_for_the_nominal_gait_is_met_at_a_quicker_one() {
+        // 20 cm/s, already 10 cm past the waiting pose (y = 0.05) when it is planned:
+        // the nominal approach (0.5 m/s peak, 0.27 m/s on average) cannot catch it up
+        // within reach.
+        let now = 1.3;
+        let fast = ObjectTrack {
+            class: ObjectClass::Bowl,
+            t: now,
+            position: Vector3::new(0.45, 0.15, 0.09),
+            velocity: Vector3::new(0.0, 0.2, 0.0),
+            acceleration: Vector3::zeros(),
+        };
+        let nominal = waiting(&TasksConfig {
+            approach_speed_max: TasksConfig::default().approach_speed,
+            descend_min_s: TasksConfig::default().descend_s,
+            ..TasksConfig::default()
+        });
+        assert!(nominal.plan_meeting(&fast, now).is_err());
+        let tasks = TasksConfig {
+            approach_speed_max: 0.8,
+            descend_min_s: 0.6,
+            ..TasksConfig::default()
+        };
+        let quick = waiting(&tasks);
+        let (t_m, at, hover, gait) = quick.plan_meeting(&fast, now).expect("a quicker gait");
+        assert_ne!(gait, Gait::nominal(&tasks));
+        assert!(Gait::ladder(&tasks).any(|g| g == gait));
+        assert!(quick.inside_reach(&at) && quick.inside_reach(&hover));
+        // The meeting is where the object is then, and the arm has the time to get there:
+        // its approach (minimum jerk at the gait's peak speed) and descent.
+        assert!((at - belt_predict(&fast, t_m)).norm() < 1e-9);
+        let (p, _) = quick.pose.unwrap();
+        let approach = tasks
+            .min_segment_s
+            .max(1.875 * (hover - p).norm() / gait.approach_speed);
+        assert!(now + approach + gait.descend_s <= t_m + 1e-9);
+        // Gentler gaits of the ladder than the one chosen find no meeting that lies in
+        // reach and lets the hand close there.
+        for g in Gait::ladder(&tasks).take_while(|g| *g != gait) {
+            let closes_in_reach = quick.plan_meeting_at(&fast, now, g).is_ok_and(|(t, _, _)| {
+                quick.inside_reach(&quick.belt.predict(&fast, t + BLIND_MARGIN_S))
+            });
+            assert!(!closes_in_reach, "{g:?} would have done");
+        }
+        // A slow bowl still coming is met at the nominal gait.
+        let slow = ObjectTrack {
+            position: Vector3::new(0.45, -0.1, 0.09),
+            velocity: Vector3::new(0.0, 0.06, 0.0),
+            ..fast
+        };
+        let (_, _, _, gait) = quick.plan_meeting(&slow, now).expect("a plan");
+        assert_eq!(gait, Gait::nominal(&tasks));
     }
 
     #[test]
