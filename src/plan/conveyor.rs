@@ -7,6 +7,12 @@
 //! `[tasks] reach_min..reach_max`; a plan that fails is retried on the next estimates,
 //! and the task aborts (the arm stays clear) once planning has failed for
 //! [`PLAN_RETRY_S`] and the object itself is outside that box.
+//! **Gait.** `T_descend` and the approach's `v_max` are the plan's gait
+//! ([`Gait::ladder`]): the nominal `[tasks] descend_s`, `approach_speed` first, then
+//! quicker ones in even steps down to `descend_min_s` and up to `approach_speed_max`;
+//! the gentlest whose meeting lies in reach and whose object is still in reach when the
+//! hand has closed wins (failing that, the one in reach that meets earliest). A bowl on a 20 cm/s belt is past the waiting pose when it is
+//! first planned, and the nominal approach (0.27 m/s on average) cannot catch it in reach.
 //! **Speed along the belt.** With the belt's direction known (`[tasks] belt_direction`)
 //! the plan's speed along it is the least-squares slope of the track's own estimates
 //! over the confidence window once they span [`MIN_URGENT_AGE_S`]
