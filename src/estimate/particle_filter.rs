@@ -22,11 +22,13 @@
 //! 5. **Resampling** (eq. 25) when `ESS = 1/Σ w_i² < ess_threshold · N`: multinomial (the
 //!    paper's: N uniform draws, each located in the cumulative weights `c_i = c_{i-1} + w_i` by
 //!    binary search, O(N log N)) or systematic (one uniform offset `u_0 ∈ [0, 1/N)`, pointers
-//!    `u_0 + j/N`, O(N), lower variance; the default). Systematic resampling is two passes
-//!    without a branch on the weights: particle `i` is the pick of the pointers
-//!    `m_{i-1} .. m_i`, `m_i = ⌈N c_i − u_0 N⌉` (clamped to [0, N]), so it is marked at
-//!    pointer `m_{i-1}`, and the running maximum of the marks over the pointers is the pick
-//!    of each (`systematic_starts`).
+//!    `u_0 + j/N`, O(N), lower variance; the default). Systematic resampling is one pass
+//!    over the particles without a branch on the weights that goes either way often:
+//!    particle `i` is the pick of the pointers `m_{i-1} .. m_i`, `m_i = ⌈N c_i − u_0 N⌉`
+//!    (clamped to [0, N]; `systematic_counts`, a block of 256 at a time), so it is copied to
+//!    the pointers `m_{i-1}` and `m_{i-1} + 1` with one 16-byte store per array (a later
+//!    particle overwrites the second when `i` has one copy; one with more copies, rare once
+//!    the ESS is near N, is copied one by one) (`systematic_fill`).
 //! 6. **Prediction** (eqs. 27–28): `x_pre = H F(Δt) x_out`, which equals the paper's
 //!    `H F(dt)^m x_out` with `m = Δt/dt` for this model.
 //!
@@ -53,14 +55,18 @@
 //! samples come from the crate's own ziggurat ([`super::ziggurat`]), two from each 64-bit
 //! draw of the generator (`Ziggurat::fill32`).
 //!
-//! **Speed** (issue 16: ≤ 0.5 ms per frame for x and y at N = 32768). The pass of steps 1–4
-//! runs over blocks of 256 particles: the block's normal draws in one tight loop (they stay
-//! in the L1 cache), then the state update and the new weights element by element, then the
-//! sums with four partial sums per sum (particle `i` of a block adds to partial sum `i mod
-//! 4`; they are added up pairwise at the end), so that no addition waits for the previous
-//! particle's and the compiler uses SIMD instructions for all three loops. On x86 the whole
-//! update is also compiled with AVX2 (256-bit registers, no FMA: the same rounding, the
-//! same bits as the SSE2 code; tested) and chosen at run time where the CPU has it.
+//! **Speed** (issue 16: ≤ 0.5 ms per frame for x and y at N = 32768). A frame streams the
+//! particles twice: the pass of steps 1–4 and the resampling pass of step 5 (the estimate of
+//! step 4 and the ESS are sums taken in the first). The first runs over blocks of 256
+//! particles: the block's normal draws in one tight loop (they stay in the L1 cache), then
+//! the state update and the new weights element by element, then the sums with four partial
+//! sums per sum (particle `i` of a block adds to partial sum `i mod 4`; they are added up
+//! pairwise at the end), so that no addition waits for the previous particle's and the
+//! compiler uses SIMD instructions for all three loops. The resampling pass computes a
+//! block's pointer counts in one SIMD loop, then copies the block's particles (above). On
+//! x86 the whole update is also compiled with AVX2 (256-bit registers, no FMA: the same
+//! rounding, the same bits as the SSE2 code; tested) and chosen at run time where the CPU
+//! has it.
 
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -149,8 +155,6 @@ pub struct ParticleFilter {
     cdf: Vec<f64>,
     draws: Vec<f64>,
     idx: Vec<usize>,
-    /// Systematic resampling's marks (N + 1 entries, all 0 between updates).
-    marks: Vec<u32>,
     /// All weights equal, 1/N (after initialization or resampling).
     uniform: bool,
     /// Marginalized variant: the covariance `[P_vv, P_va, P_aa]` of (v, a) given a particle's
@@ -404,11 +408,6 @@ impl ParticleFilter {
             cdf: if multinomial { buf() } else { Vec::new() },
             draws: if multinomial { buf() } else { Vec::new() },
             idx: if multinomial { vec![0; n] } else { Vec::new() },
-            marks: if multinomial {
-                Vec::new()
-            } else {
-                vec![0; n + 1]
-            },
             uniform: true,
             lin_cov: [0.0; 3],
             t: 0.0,
@@ -662,7 +661,7 @@ impl ParticleFilter {
             Resampling::Systematic => {
                 // The picks of `systematic_indices` (tested equal), copied as they are found.
                 let u0: f64 = self.rng.random::<f64>();
-                systematic_copy(&self.w, total, u0, [s, v, a], [s2, v2, a2], &mut self.marks);
+                systematic_fill(&self.w, total, u0, [s, v, a], [s2, v2, a2]);
             }
             Resampling::Multinomial => {
                 let mut c = 0.0;
@@ -700,13 +699,21 @@ impl ParticleFilter {
 /// (`u0 ∈ [0, 1)`, `total = Σ weights`) and for each the index `i` with
 /// `c_{i-1} ≤ u_j < c_i` in the cumulative weights (the first `i` with `c_i > u_j`, as
 /// [`multinomial_indices`] finds it); a rounding shortfall at the end maps to the last particle.
-/// Computed without a data-dependent branch as [`systematic_starts`] describes.
+/// Computed without a data-dependent branch: each particle `i` is marked at the first pointer
+/// of its copies `m_{i-1}` ([`systematic_counts`]; a later particle with no copies
+/// overwrites the mark at the same place), and the running maximum of the marks over the
+/// pointers gives every pointer `j` the first `i` with `m_i > j`, or the last particle when
+/// rounding leaves `m_{N-1} ≤ j`. (The reference that the filter's [`systematic_fill`] is
+/// tested against.)
 pub fn systematic_indices(weights: &[f64], total: f64, u0: f64, out: &mut [usize]) {
     let n = out.len();
     out.fill(0);
-    systematic_starts(weights, total, u0, n, |start, i| {
-        if let Some(o) = out.get_mut(start) {
-            *o = i;
+    systematic_counts(weights, total, u0, n, |first, mut from, m| {
+        for (i, &to) in (first..).zip(m) {
+            if let Some(o) = out.get_mut(from) {
+                *o = i;
+            }
+            from = to;
         }
     });
     let mut r = 0;
@@ -716,22 +723,18 @@ pub fn systematic_indices(weights: &[f64], total: f64, u0: f64, out: &mut [usize
     }
 }
 
-/// The first pointer of each particle's copies, for `n` pointers: calls `mark(m_{i-1}, i)` for
-/// every particle `i` in order, where `m_i = #{j < n : u_j < c_i} = clamp(⌈c_i · N/total − u0⌉,
-/// 0, N)` counts the pointers below `c_i` (`m_{-1} = 0`), so that particle `i` is the pick
-/// of pointers `m_{i-1} .. m_i`. Marking `i` at `m_{i-1}` (a later particle with no copies
-/// overwrites the mark at the same place) and then taking the running maximum of the marks
-/// over the pointers gives every pointer `j` the first `i` with `m_i > j`, or the last
-/// particle when rounding leaves `m_{N-1} ≤ j`: two passes with no branch on the weights
-/// (a search that steps from particle to particle mispredicts a branch on about every
-/// other particle). `mark` sees `m_{i-1} = n` when the pointers have run out before `i`.
+/// The pointer counts `m_i = #{j < n : u_j < c_i} = clamp(⌈c_i · N/total − u0⌉, 0, N)` of
+/// the particles, for `n` pointers: particle `i` is the pick of pointers `m_{i-1} .. m_i`
+/// (`m_{-1} = 0`; non-decreasing, `m_{N-1} < n` only by rounding). Computed [`BLOCK`]
+/// particles at a time into a buffer (one loop that the compiler turns into SIMD
+/// instructions), handed to `f(first particle of the block, m_{first-1}, the block's m_i)`.
 #[inline(always)]
-fn systematic_starts(
+fn systematic_counts(
     weights: &[f64],
     total: f64,
     u0: f64,
     n: usize,
-    mut mark: impl FnMut(usize, usize),
+    mut f: impl FnMut(usize, usize, &[usize]),
 ) {
     // Adding 2⁵² rounds a number in [0, 2⁵¹) to an integer, found in the low mantissa bits.
     const ROUND: f64 = 4_503_599_627_370_496.0;
@@ -744,35 +747,110 @@ fn systematic_starts(
         let r = (big.to_bits() - ROUND.to_bits()) as usize;
         r + usize::from(big - ROUND < y)
     };
+    let mut m = [0; BLOCK];
     // The cumulative weights four at a time, `c + w0`, `c + (w0 + w1)`, …: one addition per
     // four weights depends on the previous group (a running sum waits for each addition
-    // in turn), and they still never decrease.
+    // in turn), and they still never decrease. (BLOCK is a multiple of 4: the groups are
+    // those of the whole array, the last block's remainder its remainder.)
     let mut c = 0.0;
-    let mut start = 0;
-    let groups = weights.chunks_exact(4);
-    let rest = groups.remainder();
-    for (g, w) in groups.enumerate() {
-        let t1 = w[0] + w[1];
-        let t2 = t1 + w[2];
-        let t3 = t2 + w[3];
-        let m = [c + w[0], c + t1, c + t2, c + t3].map(count);
-        c += t3;
-        for (k, &mk) in m.iter().enumerate() {
-            mark(start, 4 * g + k);
-            start = mk;
+    let mut from = 0;
+    for (b, block) in weights.chunks(BLOCK).enumerate() {
+        let m = &mut m[..block.len()];
+        let groups = block.chunks_exact(4);
+        let rest = groups.remainder();
+        for (w, m) in groups.zip(m.chunks_exact_mut(4)) {
+            let t1 = w[0] + w[1];
+            let t2 = t1 + w[2];
+            let t3 = t2 + w[3];
+            m.copy_from_slice(&[c + w[0], c + t1, c + t2, c + t3].map(count));
+            c += t3;
         }
-    }
-    for (k, &w) in rest.iter().enumerate() {
-        mark(start, weights.len() - rest.len() + k);
-        c += w;
-        start = count(c);
+        let tail = block.len() - rest.len();
+        for (&w, m) in rest.iter().zip(&mut m[tail..]) {
+            c += w;
+            *m = count(c);
+        }
+        f(b * BLOCK, from, m);
+        from = m.last().copied().unwrap_or(from);
     }
 }
 
-/// [`systematic_indices`] fused with the copy `dst[k][j] = src[k][i]` of the three state
-/// arrays (all as long as `weights`): the resampling step of the default filter. `marks`
-/// (N + 1 entries, all 0, and left so) holds the marks of [`systematic_starts`].
+/// Copies of a particle that [`systematic_fill`] writes with one store per array: after the
+/// first frames nearly every particle has at most two (the default filter's ESS stays near N).
+const COPIES: usize = 2;
+
+/// `pair = [x, x]` with one 16-byte store (left to itself, the compiler makes two 8-byte
+/// stores of it, and the resampling step is bound by its stores).
 #[inline(always)]
+fn store_pair(pair: &mut [f64], x: f64) {
+    #[cfg(target_arch = "x86_64")]
+    if let Ok(pair) = <&mut [f64; 2]>::try_from(&mut *pair) {
+        use std::arch::x86_64::{_mm_set1_pd, _mm_storeu_pd};
+        // SAFETY: `pair` is 16 writable bytes (`storeu`: no alignment needed); SSE2, all
+        // that these two need, is part of x86-64.
+        unsafe { _mm_storeu_pd(pair.as_mut_ptr(), _mm_set1_pd(x)) };
+        return;
+    }
+    pair.fill(x);
+}
+
+/// [`systematic_indices`] fused with the copy `dst[k][j] = src[k][i]` of the three state
+/// arrays (all as long as `weights`): the resampling step of the default filter, one pass
+/// over the particles in order. Particle `i`, the pick of the pointers `m_{i-1} .. m_i`
+/// ([`systematic_counts`]), is written to `dst[k][m_{i-1} .. m_{i-1} + COPIES]` with one
+/// [`COPIES`]-wide store per array when it has at most that many copies and the store stays
+/// inside the arrays (nearly always); the entries from `m_i` on belong to later particles,
+/// which overwrite them (their ranges start at `m_i` or later and they are written after
+/// it), or, from `m_{N-1}` on, to the rounding shortfall, filled with the last particle at
+/// the end. Otherwise the copies are written one by one. No branch on the weights that
+/// goes either way often, and no second pass over the pointers.
+#[inline(always)]
+fn systematic_fill(weights: &[f64], total: f64, u0: f64, src: [&[f64]; 3], dst: [&mut [f64]; 3]) {
+    let n = weights.len();
+    if n == 0 || src.iter().any(|x| x.len() != n) || dst.iter().any(|x| x.len() != n) {
+        return;
+    }
+    let [s, v, a] = src;
+    let [s2, v2, a2] = dst;
+    let mut end = 0;
+    // (inline(always): left to itself, the compiler made a call per block of it)
+    systematic_counts(
+        weights,
+        total,
+        u0,
+        n,
+        #[inline(always)]
+        |first, mut from, m| {
+            let block = first..first + m.len();
+            for (((&to, &s), &v), &a) in m
+                .iter()
+                .zip(&s[block.clone()])
+                .zip(&v[block.clone()])
+                .zip(&a[block])
+            {
+                if to <= from + COPIES && from + COPIES <= n {
+                    store_pair(&mut s2[from..from + COPIES], s);
+                    store_pair(&mut v2[from..from + COPIES], v);
+                    store_pair(&mut a2[from..from + COPIES], a);
+                } else {
+                    for j in from..to {
+                        (s2[j], v2[j], a2[j]) = (s, v, a);
+                    }
+                }
+                from = to;
+            }
+            end = from;
+        },
+    );
+    for j in end..n {
+        (s2[j], v2[j], a2[j]) = (s[n - 1], v[n - 1], a[n - 1]);
+    }
+}
+
+/// The resampling step as it was before [`systematic_fill`]: the marks of
+/// [`systematic_indices`] (`marks`: N + 1 entries, all 0, and left so), then their running
+/// maximum and the copy in a second pass. Kept as a second implementation to test against.
+#[cfg(test)]
 fn systematic_copy(
     weights: &[f64],
     total: f64,
@@ -787,7 +865,12 @@ fn systematic_copy(
         return;
     }
     // n ≤ MAX_PARTICLES < 2³²: the indices fit in u32.
-    systematic_starts(weights, total, u0, n, |start, i| marks[start] = i as u32);
+    systematic_counts(weights, total, u0, n, |first, mut from, m| {
+        for (i, &to) in (first..).zip(m) {
+            marks[from] = i as u32;
+            from = to;
+        }
+    });
     let [s, v, a] = src;
     let [s2, v2, a2] = dst;
     let mut r = 0;
@@ -1051,6 +1134,47 @@ mod tests {
             );
         }
         assert!(idx.windows(2).all(|p| p[0] <= p[1]) && idx.iter().any(|&i| i != idx[0]));
+    }
+
+    #[test]
+    fn systematic_fill_copies_what_systematic_indices_picks() {
+        // Even weights (at most two copies), uneven ones (many copies, many without any),
+        // zero weights, lengths below and around the two-copy store, and a total above the
+        // weights' sum (a shortfall at the end: the last particle).
+        let even = |n: usize| (0..n).map(|k| 1.0 + 0.01 * ((k * 7 % 5) as f64)).collect();
+        let uneven = |n: usize| {
+            (0..n)
+                .map(|k| ((k * 37 % 11) as f64).powi(4) * f64::from(k % 3 != 0))
+                .collect()
+        };
+        let cases: Vec<Vec<f64>> = vec![
+            vec![1.0],
+            vec![0.0, 2.0],
+            vec![3.0, 0.0, 0.0],
+            even(97),
+            uneven(97),
+            even(1000),
+            uneven(1003),
+            uneven(2),
+        ];
+        for w in &cases {
+            let n = w.len();
+            let sum: f64 = w.iter().sum();
+            let src: [Vec<f64>; 3] =
+                [0.0, 1e4, 2e4].map(|o| (0..n).map(|k| o + k as f64).collect());
+            for (total, u0) in [(sum, 0.0), (sum, 0.37), (sum, 0.999), (sum * 1.01, 0.5)] {
+                let mut idx = vec![0; n];
+                systematic_indices(w, total, u0, &mut idx);
+                let mut dst = [vec![f64::NAN; n], vec![f64::NAN; n], vec![f64::NAN; n]];
+                let [d0, d1, d2] = &mut dst;
+                systematic_fill(w, total, u0, [&src[0], &src[1], &src[2]], [d0, d1, d2]);
+                for (j, &i) in idx.iter().enumerate() {
+                    let got = [dst[0][j], dst[1][j], dst[2][j]];
+                    let want = [src[0][i], src[1][i], src[2][i]];
+                    assert_eq!(got, want, "n {n}, total {total}, u0 {u0}, pointer {j}");
+                }
+            }
+        }
     }
 
     #[test]
