@@ -66,7 +66,9 @@
 //! block's pointer counts in one SIMD loop, then copies the block's particles (above). On
 //! x86 the whole update is also compiled with AVX2 (256-bit registers, no FMA: the same
 //! rounding, the same bits as the SSE2 code; tested) and chosen at run time where the CPU
-//! has it.
+//! has it; there the sums are written with AVX2 intrinsics, one register per sum's four
+//! lanes (`LaneSums::add_groups_avx2`: the compiler vectorized that loop across the sums
+//! instead, with shuffles), the same operations lane by lane as the portable loop.
 
 use rand::rngs::SmallRng;
 use rand::{Rng, SeedableRng};
@@ -253,6 +255,53 @@ impl LaneSums {
         }
     }
 
+    /// [`LaneSums::add`] of the particles of a block in groups of [`LANES`] (particle `k` of
+    /// a group into lane `k`; a remainder of fewer is left out), each sum's lanes in one
+    /// 256-bit register: lane by lane the same operations in the same order as `add` (the
+    /// compiler, left to itself, put different sums of one particle into a register and
+    /// moved the lanes around). `_mm256_min_pd(d², m)` is `d² < m ? d² : m`, `add`'s rule.
+    #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+    #[target_feature(enable = "avx2")]
+    fn add_groups_avx2(&mut self, z: f64, s: &[f64], v: &[f64], a: &[f64], w: &[f64]) {
+        #[cfg(target_arch = "x86")]
+        use std::arch::x86::*;
+        #[cfg(target_arch = "x86_64")]
+        use std::arch::x86_64::*;
+        let load = |x: &[f64]| {
+            let x: &[f64; LANES] = x.try_into().expect("a group of LANES");
+            // SAFETY: 4 readable f64 (`loadu`: no alignment needed).
+            unsafe { _mm256_loadu_pd(x.as_ptr()) }
+        };
+        let store = |x: &mut [f64; LANES], r: __m256d| {
+            // SAFETY: 4 writable f64.
+            unsafe { _mm256_storeu_pd(x.as_mut_ptr(), r) }
+        };
+        let (mut sw, mut sw2, mut sws) = (load(&self.w), load(&self.w2), load(&self.ws));
+        let (mut swv, mut swa, mut smin) = (load(&self.wv), load(&self.wa), load(&self.d2_min));
+        let zz = _mm256_set1_pd(z);
+        let groups = s
+            .chunks_exact(LANES)
+            .zip(v.chunks_exact(LANES))
+            .zip(a.chunks_exact(LANES))
+            .zip(w.chunks_exact(LANES));
+        for (((s, v), a), w) in groups {
+            let (s, v, a, w) = (load(s), load(v), load(a), load(w));
+            sw = _mm256_add_pd(sw, w);
+            sw2 = _mm256_add_pd(sw2, _mm256_mul_pd(w, w));
+            sws = _mm256_add_pd(sws, _mm256_mul_pd(w, s));
+            swv = _mm256_add_pd(swv, _mm256_mul_pd(w, v));
+            swa = _mm256_add_pd(swa, _mm256_mul_pd(w, a));
+            let d = _mm256_sub_pd(zz, s);
+            smin = _mm256_min_pd(_mm256_mul_pd(d, d), smin);
+        }
+        store(&mut self.w, sw);
+        store(&mut self.w2, sw2);
+        store(&mut self.ws, sws);
+        store(&mut self.wv, swv);
+        store(&mut self.wa, swa);
+        store(&mut self.d2_min, smin);
+    }
+
     /// The lanes added up, pairwise.
     fn total(&self) -> Sums {
         let sum = |x: [f64; LANES]| (x[0] + x[1]) + (x[2] + x[3]);
@@ -282,9 +331,9 @@ impl Block<'_> {
     /// State update, weights and sums of every particle of the block, in two loops that the
     /// compiler turns into SIMD instructions: the state update and the new weights (element
     /// by element), then the sums, [`LANES`] particles at a time into the lanes (the block is
-    /// in the L1 cache by then).
+    /// in the L1 cache by then; `AVX2`: [`LaneSums::add_groups_avx2`], the same bits).
     #[inline(always)]
-    fn run<const D: usize, const UNIFORM: bool>(
+    fn run<const D: usize, const UNIFORM: bool, const AVX2: bool>(
         self,
         z: f64,
         lik: impl Fn(f64) -> f64 + Copy,
@@ -312,10 +361,18 @@ impl Block<'_> {
             .zip(v.chunks_exact(LANES))
             .zip(a.chunks_exact(LANES))
             .zip(wn.chunks_exact(LANES));
-        for (((s, v), a), wn) in groups {
-            for k in 0..LANES {
-                let d = z - s[k];
-                acc.add(k, wn[k], s[k], v[k], a[k], d * d);
+        if AVX2 {
+            #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
+            // SAFETY: AVX2 is true only below `update_avx2`, which runs where the CPU has AVX2.
+            unsafe {
+                acc.add_groups_avx2(z, s, v, a, wn)
+            };
+        } else {
+            for (((s, v), a), wn) in groups {
+                for k in 0..LANES {
+                    let d = z - s[k];
+                    acc.add(k, wn[k], s[k], v[k], a[k], d * d);
+                }
             }
         }
         for i in len - len % LANES..len {
@@ -455,17 +512,21 @@ impl ParticleFilter {
     /// One pass: `x_i ← F(dt) x_i + noise` (eq. 19) and the new weight `w_i · p(z | x_i)`
     /// (eqs. 22–23) into `wn`, without shift (fast; may underflow, checked by the caller).
     #[inline(always)]
-    fn propagate_and_weigh(&mut self, dt: f64, z: f64, lik: Lik) -> Sums {
+    fn propagate_and_weigh<const AVX2: bool>(&mut self, dt: f64, z: f64, lik: Lik) -> Sums {
         // One monomorphized loop per likelihood: no per-particle dispatch.
         match lik {
-            Lik::Gaussian { c } => self.pass(dt, z, move |d2| (c * d2).exp()),
-            Lik::StudentTInt { c, k: 2 } => self.pass(dt, z, move |d2| {
+            Lik::Gaussian { c } => self.pass::<AVX2>(dt, z, move |d2| (c * d2).exp()),
+            Lik::StudentTInt { c, k: 2 } => self.pass::<AVX2>(dt, z, move |d2| {
                 let x = 1.0 + c * d2;
                 1.0 / (x * x)
             }),
-            Lik::StudentTInt { c, k } => self.pass(dt, z, move |d2| (1.0 + c * d2).powi(-k)),
-            Lik::StudentT { c, k } => self.pass(dt, z, move |d2| (-k * (c * d2).ln_1p()).exp()),
-            Lik::Mixture { c, b } => self.pass(dt, z, move |d2| (c * d2).exp() + b),
+            Lik::StudentTInt { c, k } => {
+                self.pass::<AVX2>(dt, z, move |d2| (1.0 + c * d2).powi(-k))
+            }
+            Lik::StudentT { c, k } => {
+                self.pass::<AVX2>(dt, z, move |d2| (-k * (c * d2).ln_1p()).exp())
+            }
+            Lik::Mixture { c, b } => self.pass::<AVX2>(dt, z, move |d2| (c * d2).exp() + b),
         }
     }
 
@@ -477,7 +538,7 @@ impl ParticleFilter {
     /// of one draw per particle (bootstrap: per block, the position draws of its particles,
     /// then the velocity draws, then the acceleration draws).
     #[inline(always)]
-    fn pass(&mut self, dt: f64, z: f64, lik: impl Fn(f64) -> f64 + Copy) -> Sums {
+    fn pass<const AVX2: bool>(&mut self, dt: f64, z: f64, lik: impl Fn(f64) -> f64 + Copy) -> Sums {
         let scale = (dt / self.p.frame_period_s).max(0.0);
         match self.p.variant {
             PfVariant::Marginalized => {
@@ -489,7 +550,7 @@ impl ParticleFilter {
                     *v += k[0] * e + dt * va;
                     *a = va;
                 };
-                self.pass_with::<1>(z, lik, step)
+                self.pass_with::<1, AVX2>(z, lik, step)
             }
             PfVariant::Bootstrap => {
                 let [sd1, sd2, sd3] = self.p.q.map(|q| (q * scale).sqrt());
@@ -499,7 +560,7 @@ impl ParticleFilter {
                     *v += *a * dt + sd2 * n[1];
                     *a += sd3 * n[2];
                 };
-                self.pass_with::<3>(z, lik, step)
+                self.pass_with::<3, AVX2>(z, lik, step)
             }
         }
     }
@@ -507,21 +568,21 @@ impl ParticleFilter {
     /// [`ParticleFilter::pass`] with `D` normal draws per particle and the state update
     /// `step(s, v, a, draws)`, one loop for uniform prior weights and one for uneven ones.
     #[inline(always)]
-    fn pass_with<const D: usize>(
+    fn pass_with<const D: usize, const AVX2: bool>(
         &mut self,
         z: f64,
         lik: impl Fn(f64) -> f64 + Copy,
         step: impl Fn(&mut f64, &mut f64, &mut f64, [f64; 3]) + Copy,
     ) -> Sums {
         if self.uniform {
-            self.blocks::<D, true>(z, lik, step)
+            self.blocks::<D, true, AVX2>(z, lik, step)
         } else {
-            self.blocks::<D, false>(z, lik, step)
+            self.blocks::<D, false, AVX2>(z, lik, step)
         }
     }
 
     #[inline(always)]
-    fn blocks<const D: usize, const UNIFORM: bool>(
+    fn blocks<const D: usize, const UNIFORM: bool, const AVX2: bool>(
         &mut self,
         z: f64,
         lik: impl Fn(f64) -> f64 + Copy,
@@ -542,7 +603,7 @@ impl ParticleFilter {
                 wn: &mut self.wn[start..][..len],
                 w: &self.w[start..][..len],
             }
-            .run::<D, UNIFORM>(z, lik, step, &mut lanes);
+            .run::<D, UNIFORM, AVX2>(z, lik, step, &mut lanes);
             start += len;
         }
         lanes.total()
@@ -551,9 +612,16 @@ impl ParticleFilter {
     /// [`AxisFilter::update`] compiled for the target's baseline (x86-64: SSE2).
     #[inline(always)]
     fn update_portable(&mut self, t: f64, z: f64, r: f64) -> bool {
+        self.update_with::<false>(t, z, r)
+    }
+
+    /// [`AxisFilter::update`]; `AVX2`: the pass's sums with AVX2 instructions
+    /// ([`LaneSums::add_groups_avx2`]; only where the CPU has them).
+    #[inline(always)]
+    fn update_with<const AVX2: bool>(&mut self, t: f64, z: f64, r: f64) -> bool {
         let dt = t - self.t;
         let lik = Lik::new(&self.p, r);
-        let mut sums = self.propagate_and_weigh(dt, z, lik);
+        let mut sums = self.propagate_and_weigh::<AVX2>(dt, z, lik);
         if !sums.usable() {
             sums = self.weigh_log_domain(z, lik);
         }
@@ -597,7 +665,7 @@ impl ParticleFilter {
     #[cfg(any(target_arch = "x86", target_arch = "x86_64"))]
     #[target_feature(enable = "avx2")]
     fn update_avx2(&mut self, t: f64, z: f64, r: f64) -> bool {
-        self.update_portable(t, z, r)
+        self.update_with::<true>(t, z, r)
     }
 
     /// The marginalized variant's shared quantities for a step of `dt` (module doc):
