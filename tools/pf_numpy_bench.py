@@ -13,15 +13,24 @@ Vectorized NumPy, one array operation per step, no Python loop over particles.
 Prints milliseconds per frame (update of both axes + 1 s prediction), wall clock and CPU time,
 beside the Rust filter's figures from `cargo run --release --example pf_timing` (run here, the
 same moment, so that machine load affects both alike), and the ratios.
+
+Both sides run on one thread: the BLAS that NumPy calls for its dot products is held to one
+thread (OPENBLAS_NUM_THREADS etc., unless set already), as the Rust filter uses one. Left to
+itself, OpenBLAS starts a thread per core whose busy waiting, on a loaded machine, counted
+ten times NumPy's own CPU time (49 ms instead of 4.6 ms per frame at load 6 on 2 cores).
 """
 
 import argparse
 import json
+import os
 import re
 import subprocess
 import time
 
-import numpy as np
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402  (after the thread settings, which it reads on import)
 
 N = 32768
 DT = 1.0 / 30.0
