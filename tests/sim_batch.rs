@@ -512,6 +512,58 @@ fn at_14_cm_per_s_bowls_that_ran_out_of_reach_are_grasped() {
 }
 
 #[test]
+fn at_20_cm_per_s_the_quicker_gaits_take_bowls_the_nominal_gait_cannot_reach() {
+    // Issue 13: at 20 cm/s the bowl is past the waiting pose when it is first planned; the
+    // nominal approach and descent find no meeting in reach (session 8: 4 of 100 grasped),
+    // the quicker gaits of `[tasks] approach_speed_max` / `descend_min_s` do.
+    let model = PandaModel::embedded().expect("model");
+    let quick = Config::embedded_sim().expect("config");
+    let mut nominal = quick.clone();
+    nominal.tasks.approach_speed_max = nominal.tasks.approach_speed;
+    nominal.tasks.descend_min_s = nominal.tasks.descend_s;
+    let seeds = [1u64, 2, 3, 4];
+    let run = |config: &Config, seed: u64| {
+        let s = TrialSpec {
+            speed: 0.20,
+            filter: FilterKind::Pf,
+            ..spec(Scenario::Conveyor, ObjectClass::Bowl, seed)
+        };
+        run_trial(config, &model, &s, false, false).expect("trial")
+    };
+    let mut nominal_grasped = 0;
+    for seed in seeds {
+        let r = run(&nominal, seed);
+        nominal_grasped += usize::from(r.grasped);
+        if !r.grasped {
+            assert!(
+                matches!(
+                    r.failure,
+                    Some(
+                        FailureReason::NoMeetingPoint
+                            | FailureReason::OutOfReach
+                            | FailureReason::RanOffBelt
+                    )
+                ),
+                "nominal gait, seed {seed}: {r:?}"
+            );
+        }
+    }
+    let quick_ok = seeds
+        .iter()
+        .filter(|&&seed| {
+            let r = run(&quick, seed);
+            assert!(r.success || r.failure.is_some(), "seed {seed}: {r:?}");
+            r.success
+        })
+        .count();
+    assert!(
+        nominal_grasped <= 1,
+        "nominal gait: {nominal_grasped} of 4 grasped"
+    );
+    assert!(quick_ok >= 3, "quicker gaits: {quick_ok} of 4 succeeded");
+}
+
+#[test]
 fn a_held_bowl_is_set_down_without_tripping_the_velocity_guard() {
     // Before `Move::set_down` these seeds (pf, 6 cm/s) ended in a safety stop of joint 6
     // during `lower to place` (2.40–2.66 rad/s against 2.35): the bowl, hanging tilted from
