@@ -11,8 +11,9 @@
 //! ([`Gait::ladder`]): the nominal `[tasks] descend_s`, `approach_speed` first, then
 //! quicker ones in even steps down to `descend_min_s` and up to `approach_speed_max`;
 //! the gentlest whose meeting lies in reach and whose object is still in reach when the
-//! hand has closed wins (failing that, the one in reach that meets earliest). A bowl on a 20 cm/s belt is past the waiting pose when it is
-//! first planned, and the nominal approach (0.27 m/s on average) cannot catch it in reach.
+//! hand has closed wins (failing that, the one in reach that meets earliest). A bowl on a
+//! 20 cm/s belt is past the waiting pose when it is first planned, and the nominal
+//! approach (0.27 m/s on average) cannot catch it in reach.
 //! **Speed along the belt.** With the belt's direction known (`[tasks] belt_direction`)
 //! the plan's speed along it is the least-squares slope of the track's own estimates
 //! over the confidence window once they span [`MIN_URGENT_AGE_S`]
@@ -771,7 +772,7 @@ impl ConveyorGrasp {
         for gait in Gait::ladder(&self.tasks) {
             match self.plan_meeting_at(t, now, gait) {
                 Ok((t_m, at, hover)) => {
-                    if self.inside_reach(&self.belt.predict(t, t_m + BLIND_MARGIN_S)) {
+                    if self.closes_in_reach(t, t_m) {
                         return Ok((t_m, at, hover, gait));
                     }
                     if earliest.is_none_or(|e| t_m < e.0) {
@@ -788,6 +789,12 @@ impl ConveyorGrasp {
             (None, Some(why)) => Err(why),
             (None, None) => Err("no gait to plan with".to_string()),
         }
+    }
+
+    /// Whether the object of `t` is still in reach when the hand, closing from the
+    /// meeting at `t_m` on, has closed ([`BLIND_MARGIN_S`] later).
+    fn closes_in_reach(&self, t: &ObjectTrack, t_m: f64) -> bool {
+        self.inside_reach(&self.belt.predict(t, t_m + BLIND_MARGIN_S))
     }
 
     /// [`plan_meeting`](ConveyorGrasp::plan_meeting) at one gait.
@@ -1241,9 +1248,9 @@ mod tests {
         // Gentler gaits of the ladder than the one chosen find no meeting that lies in
         // reach and lets the hand close there.
         for g in Gait::ladder(&tasks).take_while(|g| *g != gait) {
-            let closes_in_reach = quick.plan_meeting_at(&fast, now, g).is_ok_and(|(t, _, _)| {
-                quick.inside_reach(&quick.belt.predict(&fast, t + BLIND_MARGIN_S))
-            });
+            let closes_in_reach = quick
+                .plan_meeting_at(&fast, now, g)
+                .is_ok_and(|(t_m, _, _)| quick.closes_in_reach(&fast, t_m));
             assert!(!closes_in_reach, "{g:?} would have done");
         }
         // A slow bowl still coming is met at the nominal gait.
